@@ -1,0 +1,46 @@
+"""The one command-line entry point: ``forte-gym <subcommand>``.
+
+Each subcommand lives in ``forte_gym/commands/<name>.py`` and defines
+``add_arguments(parser)`` and ``run(args) -> int``; they are imported lazily so that
+``forte-gym --help`` is fast.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("forte_gym.commands.demo", "the main job: run a policy on ForteCorridor-v0, print outcomes, write a GIF"),
+    "bench-env": ("forte_gym.commands.bench_env", "env steps per second for every registered id"),
+    "render-scenarios": ("forte_gym.commands.render_scenarios", "render a picture of every scenario"),
+    "collect": ("forte_gym.commands.collect", "collect an OGM dataset in the OGM-Turtlebot2 layout"),
+    "bench-mapping": ("forte_gym.commands.bench_mapping", "speed of OGM construction, alignment, static map, grid transform, loader"),
+    "predict-bench": ("forte_gym.commands.predict_bench", "prediction benchmark: IoU/SSIM/NMI per step and latency"),
+    "train-ldm": ("forte_gym.commands.train_ldm", "train the LDM predictor (autoencoder, then denoiser)"),
+    "bench-planning": ("forte_gym.commands.bench_planning", "speed of TSR, DWA and TEB-like planners"),
+    "eval-nav": ("forte_gym.commands.eval_nav", "navigation benchmark: success rate and time to goal per scenario"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="forte-gym", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    argv = sys.argv[1:] if argv is None else argv
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    modules = {}
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if name == chosen:
+            try:
+                modules[name] = importlib.import_module(module)
+            except ModuleNotFoundError as exc:
+                parser.error(f"subcommand {name!r} is not available yet ({exc})")
+            modules[name].add_arguments(p)
+    args = parser.parse_args(argv)
+    return int(modules[args.command].run(args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,88 @@
+"""The Predictor interface every OGM predictor implements (DESIGN.md).
+
+``forecast(history, n_samples, generator) -> Forecast``. ``history`` holds the last tau scans,
+poses and velocities (oldest first); ``Forecast.probs`` holds tau future occupancy
+probability grids and ``Forecast.frames`` the world pose of the frame each step is expressed
+in (FORTE: all steps in the one-step-ahead frame F^_{t+1}; SCOPE: step k in its own
+predicted frame F^_{t+k}). The shared grid transform (``forte_gym.mapping``) then brings every
+step into the current robot frame.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import torch
+
+
+@dataclass
+class History:
+    """The last tau observations, oldest first.
+
+    scans: (tau, n_beams) float32 ranges in m (beam angles linspace(-135 deg, 135 deg, n_beams))
+    poses: (tau, 3) float64 odometry poses (x, y, yaw) in the world/odometry frame
+    velocities: (tau, 2) float64 measured (v, omega) in m/s, rad/s
+    dt: control period in s
+    """
+
+    scans: np.ndarray
+    poses: np.ndarray
+    velocities: np.ndarray
+    dt: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (len(self.scans) == len(self.poses) == len(self.velocities)):
+            raise ValueError(
+                f"History lengths differ: scans {len(self.scans)}, poses {len(self.poses)}, "
+                f"velocities {len(self.velocities)}"
+            )
+
+    @property
+    def tau(self) -> int:
+        return len(self.scans)
+
+
+@dataclass
+class Forecast:
+    """A probability forecast of tau future OGMs.
+
+    probs: (tau, H, W) float32 in [0, 1], the mean over ``n_samples`` stochastic samples
+    frames: (tau, 3) world poses of the frame each step is expressed in
+    samples: optional (n_samples, tau, H, W) individual samples
+    info: free-form diagnostics (e.g. per-stage timings)
+    """
+
+    probs: np.ndarray
+    frames: np.ndarray
+    n_samples: int = 1
+    samples: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Predictor(Protocol):
+    """An OGM predictor. ``name`` is the key used by the benchmark and the policies."""
+
+    name: str
+
+    def forecast(
+        self, history: History, n_samples: int = 8, generator: torch.Generator | None = None
+    ) -> Forecast:
+        ...
+
+
+PREDICTOR_REGISTRY: dict[str, str] = {
+    # name -> "module:factory"; factories take **kwargs and return a Predictor.
+    # Filled in as predictors land (copy-last, oracle, ldm, scope, scope++, so-scope).
+}
+
+
+def make_predictor(name: str, **kwargs: Any) -> Predictor:
+    """Build a registered predictor by name (lazy import, so ``import forte_gym`` stays light)."""
+    import importlib
+
+    if name not in PREDICTOR_REGISTRY:
+        raise KeyError(f"unknown predictor {name!r}; registered: {sorted(PREDICTOR_REGISTRY)}")
+    module, attr = PREDICTOR_REGISTRY[name].split(":")
+    return getattr(importlib.import_module(module), attr)(**kwargs)

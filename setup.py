@@ -1,0 +1,36 @@
+"""forte-gym: FORTE (Forecasting Occupancy for Spatiotemporal Risk-Aware Planning) as a
+Python product: pymunk crowd environments with a Gymnasium API, the FORTE policy, the
+SCOPE-family and HEIGHT-style baselines, and the paper's evaluations."""
+from setuptools import find_packages, setup
+
+setup(
+    name="forte-gym",
+    version="0.1.0",
+    description="FORTE crowd navigation: LiDAR OGM forecasting with latent diffusion and "
+    "topology-driven spatiotemporal risk-aware planning, on pymunk Gymnasium environments",
+    long_description=open("README.md", encoding="utf-8").read(),
+    long_description_content_type="text/markdown",
+    python_requires=">=3.10",
+    packages=find_packages(include=["forte_gym*", "envs*", "policies*", "baselines*"]),
+    package_data={"forte_gym": ["assets/*.safetensors", "assets/*.json"]},
+    install_requires=[
+        # torch first in the Makefile (pinned there to the CPU build on disk); any 2.x works.
+        "torch>=2.1",
+        "gymnasium>=1.0",
+        "pymunk>=6.6",
+        "numpy>=1.24",
+        "scipy>=1.10",
+        "stable-baselines3>=2.3",
+        "scikit-image>=0.22",
+        "safetensors>=0.4",
+        "tqdm>=4.60",
+        "matplotlib>=3.7",
+        "imageio>=2.31",
+        "pillow>=10",
+    ],
+    extras_require={
+        "test": ["pytest>=7.4", "ruff>=0.5"],
+        "profile": ["pyinstrument>=4.6"],
+    },
+    entry_points={"console_scripts": ["forte-gym=forte_gym.cli:main"]},
+)

@@ -1,0 +1,15 @@
+"""Shared pytest setup. Test files carry unique basenames (test_<area>_<topic>.py)."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+# Keep torch light in tests: 2 cores on CI.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(0)
