@@ -29,7 +29,7 @@ setup(
         "pillow>=10",
     ],
     extras_require={
-        "test": ["pytest>=7.4", "ruff>=0.5"],
+        "test": ["pytest>=7.4", "ruff>=0.5", "moviepy>=1.0"],
         "profile": ["pyinstrument>=4.6"],
     },
     entry_points={"console_scripts": ["forte-gym=forte_gym.cli:main"]},

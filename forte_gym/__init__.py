@@ -7,9 +7,8 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-try:
-    from forte_gym.registration import register_envs
-except ModuleNotFoundError:  # pragma: no cover - during bootstrap only
-    register_envs = None
-else:
-    register_envs()
+from forte_gym.registration import ENV_IDS, register_envs
+
+register_envs()
+
+__all__ = ["ENV_IDS", "register_envs", "__version__"]

@@ -1,0 +1,511 @@
+"""The FORTE crowd-navigation environment: an orchestrator over ``forte_gym.sim``.
+
+Scenario classes (``envs/corridor.py``, ``envs/scenarios.py``) only build the static world,
+the pedestrians' routes and the robot's start and goal; ``ForteEnv.step`` runs the fixed
+pipeline: validate action -> physics substeps (robot smoother + kinematics, social-force
+crowd, pymunk contact test) -> observe -> reward terms -> terminated/truncated -> info.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+from gymnasium import spaces
+
+from forte_gym.config import ConfigError, from_kwargs
+from forte_gym.geometry import se2_compose, se2_relative
+from forte_gym.sim.config import LidarConfig, RobotConfig, SocialForceConfig
+from forte_gym.sim.crowd import Crowd, PedestrianSpec
+from forte_gym.sim.lidar import Lidar
+from forte_gym.sim.render import Overlay, TopDownRenderer
+from forte_gym.sim.robot import DiffDriveRobot
+from forte_gym.sim.world import StaticWorld
+
+# outcome strings (info["outcome"])
+SUCCESS = "success"
+COLLISION_PEDESTRIAN = "collision_pedestrian"
+COLLISION_STATIC = "collision_static"
+TIMEOUT = "timeout"
+OUTCOMES = (SUCCESS, COLLISION_PEDESTRIAN, COLLISION_STATIC, TIMEOUT)
+
+DT = 0.1  # s, control period of one env step
+
+
+@dataclass(frozen=True)
+class ForteEnvConfig:
+    """Every knob of a Forte env, settable through ``gymnasium.make(id, **kwargs)``.
+
+    ``None`` means "the scenario's default". Unknown keys raise ``ConfigError``.
+
+    Time limit: the env truncates itself after ``time_limit`` seconds with outcome
+    ``"timeout"``; the registered ids also carry gymnasium's ``TimeLimit`` at the scenario
+    default. To lengthen an episode pass both, e.g.
+    ``gymnasium.make(id, time_limit=120.0, max_episode_steps=1200)`` (a wrapper truncation
+    before the env's own limit has ``info["outcome"] is None``).
+    """
+
+    # crowd
+    n_pedestrians: int | None = None  # count; scenario default if None
+    ped_speed_range: tuple[float, float] | None = None  # m/s, preferred speeds drawn uniformly
+    ped_radius_range: tuple[float, float] = (0.2, 0.3)  # m
+    pedestrians_see_robot: bool = False  # if True the social force also repels from the robot
+    social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
+    # geometry
+    corridor_width: float | None = None  # m, the scenario's main passage (corridor or doorway) width
+    time_limit: float | None = None  # s, truncation time (scenario default if None)
+    goal_tolerance: float = 0.3  # m, success when the robot centre is this close to the goal
+    # sensing
+    lidar_beams: int = 1080
+    lidar_fov_deg: float = 270.0  # deg
+    lidar_max_range: float = 20.0  # m
+    lidar_noise_std: float = 0.01  # m
+    odom_noise_std: float = 0.0  # fractional odometry drift: std of error per m (and per rad) moved
+    max_humans: int = 24  # rows of the `humans` observation
+    # robot
+    robot_radius: float = 0.18  # m
+    v_min: float = -0.2  # m/s
+    v_max: float = 0.5  # m/s
+    omega_max: float = 1.5  # rad/s
+    acc_v: float = 1.0  # m/s^2
+    acc_omega: float = 3.0  # rad/s^2
+    # simulation
+    physics_substeps: int = 2  # pymunk substeps per 0.1 s env step
+    # reward weights (reward = sum of weight * raw term)
+    reward_success: float = 10.0  # per success (raw term 1)
+    reward_collision: float = -10.0  # per collision (raw term 1)
+    reward_progress: float = 1.0  # per m of decrease in distance to goal (potential-based)
+    reward_discomfort: float = -2.0  # per m of intrusion into the comfort distance of a pedestrian
+    reward_time: float = -0.01  # per step
+    comfort_distance: float = 0.3  # m, surface-to-surface distance below which discomfort accrues
+
+    def __post_init__(self) -> None:
+        for name in ("ped_speed_range", "ped_radius_range"):
+            v = getattr(self, name)
+            if v is not None:
+                v = tuple(float(x) for x in v)
+                if len(v) != 2 or not (0 < v[0] <= v[1]):
+                    raise ConfigError(f"{name} must be (low, high) with 0 < low <= high, got {v}")
+                object.__setattr__(self, name, v)
+        if self.n_pedestrians is not None and self.n_pedestrians < 0:
+            raise ConfigError(f"n_pedestrians must be >= 0, got {self.n_pedestrians}")
+        if self.physics_substeps < 1:
+            raise ConfigError("physics_substeps must be >= 1")
+        if self.time_limit is not None and self.time_limit <= 0:
+            raise ConfigError("time_limit must be > 0 s")
+        if not isinstance(self.social_force, SocialForceConfig):
+            raise ConfigError("social_force must be a forte_gym.sim.config.SocialForceConfig")
+
+    @property
+    def robot(self) -> RobotConfig:
+        return RobotConfig(radius=self.robot_radius, v_min=self.v_min, v_max=self.v_max,
+                           omega_max=self.omega_max, acc_v=self.acc_v, acc_omega=self.acc_omega)
+
+    @property
+    def lidar(self) -> LidarConfig:
+        return LidarConfig(n_beams=self.lidar_beams, fov_deg=self.lidar_fov_deg,
+                           max_range=self.lidar_max_range, noise_std=self.lidar_noise_std)
+
+
+@dataclass(frozen=True)
+class ScenarioParams:
+    """What a scenario needs from the config to build its world and crowd."""
+
+    n_pedestrians: int
+    speed_range: tuple[float, float]  # m/s
+    radius_range: tuple[float, float]  # m
+    width: float  # m
+
+
+class Scenario:
+    """A scene: static world, pedestrian routes, fixed robot start and goal, time limit.
+
+    Subclasses set the class attributes and implement ``build_world`` and
+    ``sample_pedestrians`` (drawing only from the ``rng`` passed in).
+    """
+
+    name: ClassVar[str] = "scenario"
+    robot_start: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 0.0)  # m, m, rad
+    goal: ClassVar[tuple[float, float]] = (5.0, 0.0)  # m
+    n_pedestrians: ClassVar[int] = 0
+    speed_range: ClassVar[tuple[float, float]] = (0.8, 1.3)  # m/s
+    width: ClassVar[float] = 3.0  # m
+    time_limit: ClassVar[float] = 60.0  # s
+
+    def build_world(self, p: ScenarioParams) -> StaticWorld:
+        raise NotImplementedError
+
+    def sample_pedestrians(self, rng: np.random.Generator, p: ScenarioParams) -> list[PedestrianSpec]:
+        raise NotImplementedError
+
+
+def _has_display() -> bool:
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+class ForteEnv(gym.Env):
+    """LiDAR crowd navigation with a differential-drive robot (the FORTE benchmark).
+
+    ## Description
+    A TurtleBot2-like robot (disk, 0.18 m) must reach a fixed goal through pedestrians moved
+    by a social-force model (pymunk bodies) among walls, door frames and pillars. One env step
+    is 0.1 s. By default pedestrians do not react to the robot.
+
+    ## Observation Space
+    ``Dict``: ``scan`` (n_beams,) float32 ranges in m (beams at ``linspace(-135, 135 deg)``,
+    no return = max range, Gaussian noise 0.01 m); ``pose`` (3,) odometry pose (x, y, yaw) in
+    the world frame (noise-free by default); ``velocity`` (2,) reached (v, omega);
+    ``goal`` (2,) goal in the robot frame; ``humans`` (max_humans, 5) pedestrians detected
+    this step (hit by at least one beam) as robot-frame (x, y, vx, vy, radius), velocities
+    being the pedestrian's world velocity rotated into the robot frame, nearest first;
+    ``humans_mask`` (max_humans,) int8, 1 for valid rows.
+
+    ## Action Space
+    ``Box(float32)`` (v, omega) in m/s and rad/s, bounds [v_min, v_max] x [-omega_max,
+    omega_max] (default [-0.2, 0.5] x [-1.5, 1.5]). Out-of-bounds values are clipped; NaN or
+    inf raise ``ValueError``. The reached velocity follows the command under the acceleration
+    limits (1.0 m/s^2, 3.0 rad/s^2). For SB3, wrap with ``gymnasium.wrappers.RescaleAction``.
+
+    ## Rewards
+    Sum of weighted named terms, each reported in ``info["reward_terms"]``: ``success``
+    (+10), ``collision`` (-10), ``progress`` (+1 per m of distance-to-goal decrease),
+    ``discomfort`` (-2 per m inside 0.3 m of a pedestrian's surface), ``time`` (-0.01/step).
+
+    ## Episode End
+    ``terminated`` on success (distance to goal <= 0.3 m) or collision (pymunk contact of the
+    robot with a pedestrian or a static shape); ``truncated`` at the scenario's time limit.
+    ``info["outcome"]`` is one of ``"success"``, ``"collision_pedestrian"``,
+    ``"collision_static"``, ``"timeout"``, or None while running.
+
+    ## Registered Configurations
+    ``ForteCorridor-v0``, ``ForteCrowdedCorridor-v0``, ``ForteScenario1-v0`` ...
+    ``ForteScenario6-v0`` (see ``forte_gym.registration.ENV_IDS``); every field of
+    ``ForteEnvConfig`` is a ``gymnasium.make`` kwarg.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    scenario_cls: ClassVar[type[Scenario] | None] = None
+
+    def __init__(self, render_mode: str | None = None, scenario: Scenario | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        if scenario is None:
+            if self.scenario_cls is None:
+                raise ValueError("ForteEnv needs a scenario (or use a registered subclass)")
+            scenario = self.scenario_cls()
+        self.scenario = scenario
+        self.config = from_kwargs(ForteEnvConfig, **kwargs)
+        c = self.config
+        self.params = ScenarioParams(
+            n_pedestrians=scenario.n_pedestrians if c.n_pedestrians is None else int(c.n_pedestrians),
+            speed_range=scenario.speed_range if c.ped_speed_range is None else c.ped_speed_range,
+            radius_range=c.ped_radius_range,
+            width=scenario.width if c.corridor_width is None else float(c.corridor_width),
+        )
+        if self.params.n_pedestrians > c.max_humans:
+            raise ConfigError(f"n_pedestrians={self.params.n_pedestrians} exceeds max_humans={c.max_humans}")
+        self.robot_config = c.robot
+        self.lidar_config = c.lidar
+        self.dt = DT
+        self.time_limit = float(scenario.time_limit if c.time_limit is None else c.time_limit)
+        self.max_steps = int(round(self.time_limit / self.dt))
+        self.world = scenario.build_world(self.params)
+        self.static_segments = self.world.segments  # (S, 4) for drawing/mapping
+        self.static_circles = self.world.circles  # (P, 3)
+        self.lidar = Lidar(self.lidar_config)
+        self.lidar_angles = self.lidar.angles
+        self.robot = DiffDriveRobot(self.robot_config)
+        self.goal_world = np.asarray(scenario.goal, dtype=np.float64)
+        self.start_pose = np.asarray(scenario.robot_start, dtype=np.float64)
+
+        rc, lc, n = self.robot_config, self.lidar_config, c.max_humans
+        self.action_space = spaces.Box(
+            low=np.array([rc.v_min, -rc.omega_max], dtype=np.float32),
+            high=np.array([rc.v_max, rc.omega_max], dtype=np.float32), dtype=np.float32)
+        self.observation_space = spaces.Dict({
+            "scan": spaces.Box(0.0, lc.max_range, (lc.n_beams,), np.float32),
+            "pose": spaces.Box(-np.inf, np.inf, (3,), np.float32),
+            "velocity": spaces.Box(np.array([rc.v_min, -rc.omega_max], np.float32),
+                                   np.array([rc.v_max, rc.omega_max], np.float32), dtype=np.float32),
+            "goal": spaces.Box(-np.inf, np.inf, (2,), np.float32),
+            "humans": spaces.Box(-np.inf, np.inf, (n, 5), np.float32),
+            "humans_mask": spaces.MultiBinary(n),
+        })
+        self._overlay: Overlay | None = None
+        self._renderer: TopDownRenderer | None = None
+        self._window = None
+        self.crowd: Crowd | None = None
+        self.space: pymunk.Space | None = None
+
+    # -- public properties -------------------------------------------------------------
+    @property
+    def robot_pose(self) -> np.ndarray:
+        """(3,) true world pose (x, y, yaw) of the robot."""
+        return self.robot.pose.copy()
+
+    @property
+    def sim_time(self) -> float:
+        return self._steps * self.dt
+
+    # -- reset / step ------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.world.add_to_space(self.space)
+        specs = self.scenario.sample_pedestrians(self.np_random, self.params)
+        self.crowd = Crowd(specs, self.space, self.config.social_force, self.world.segments, self.world.circles)
+        self.routes = [np.array((s.start, *s.waypoints)) for s in specs]
+        self.robot.reset(self.start_pose)
+        self.odom_pose = self.start_pose.copy()
+        self._steps = 0
+        self._done = False
+        self._prev_goal_dist = float(np.linalg.norm(self.goal_world - self.robot.pose[:2]))
+        obs = self._observe()
+        info = self._info(outcome=None, min_dist=self._min_ped_distance(), terms=None)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        if self.crowd is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        v_cmd, w_cmd = self._validate_action(action)
+        c = self.config
+        h = self.dt / c.physics_substeps
+        robot_disk = None
+        hit_static = hit_ped = False
+        pose_before = self.robot.pose
+        if c.pedestrians_see_robot:
+            robot_disk = (self.robot.pose[0], self.robot.pose[1], self.robot_config.radius)
+        # pedestrians decide at the control rate; robot and bodies move together per substep
+        self.crowd.plan(self.dt, robot_disk)
+        # (the robot stops at its first contact; the crowd always completes the step, so its
+        # evolution never depends on the robot unless pedestrians_see_robot)
+        for _ in range(c.physics_substeps):
+            self.crowd.integrate(h)
+            if not (hit_static or hit_ped):
+                self.robot.step(v_cmd, w_cmd, h)
+                hit_static, hit_ped = self.robot.contacts(self.space)
+        self.crowd.finish(self.dt)
+        self._steps += 1
+        self._update_odometry(pose_before, self.robot.pose)
+
+        obs = self._observe()
+        goal_dist = float(np.linalg.norm(self.goal_world - self.robot.pose[:2]))
+        min_dist = self._min_ped_distance()
+        outcome = None
+        if hit_ped:
+            outcome = COLLISION_PEDESTRIAN
+        elif hit_static:
+            outcome = COLLISION_STATIC
+        elif goal_dist <= c.goal_tolerance:
+            outcome = SUCCESS
+        terminated = outcome is not None
+        truncated = not terminated and self._steps >= self.max_steps
+        if truncated:
+            outcome = TIMEOUT
+        terms = {
+            "success": c.reward_success * float(outcome == SUCCESS),
+            "collision": c.reward_collision * float(outcome in (COLLISION_PEDESTRIAN, COLLISION_STATIC)),
+            "progress": c.reward_progress * (self._prev_goal_dist - goal_dist),
+            "discomfort": c.reward_discomfort * max(0.0, c.comfort_distance - min_dist),
+            "time": c.reward_time,
+        }
+        self._prev_goal_dist = goal_dist
+        reward = float(sum(terms.values()))
+        info = self._info(outcome, min_dist, terms)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def _validate_action(self, action) -> tuple[float, float]:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) = (v [m/s], omega [rad/s]), got shape {a.shape}")
+        for k, name in enumerate(("v (linear velocity)", "omega (angular velocity)")):
+            if not math.isfinite(a[k]):
+                raise ValueError(f"action component {k} = {name} is {a[k]}; actions must be finite")
+        return self.robot.clip_command(float(a[0]), float(a[1]))
+
+    def _update_odometry(self, before: np.ndarray, after: np.ndarray) -> None:
+        std = self.config.odom_noise_std
+        if std <= 0:
+            self.odom_pose = after.copy()
+            return
+        inc = se2_relative(before, after)
+        scale = np.array([abs(inc[0]), abs(inc[0]), abs(inc[2])]) + 1e-12
+        inc = inc + self.np_random.normal(0.0, std, 3) * scale
+        self.odom_pose = se2_compose(self.odom_pose, inc)
+
+    # -- sensing -----------------------------------------------------------------------
+    def _cast(self, pose: np.ndarray, crowd: Crowd) -> tuple[np.ndarray, np.ndarray]:
+        circles = crowd.circles_array()
+        if len(self.world.circles):
+            circles = np.concatenate([self.world.circles, circles])
+        return self.lidar.cast(pose, self.world.segments, circles)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        pose = self.robot.pose
+        ranges, hit = self._cast(pose, self.crowd)
+        lc = self.lidar_config
+        if lc.noise_std > 0:
+            noisy = ranges + self.np_random.normal(0.0, lc.noise_std, ranges.shape)
+            ranges = np.where(ranges < lc.max_range, np.clip(noisy, 0.0, lc.max_range), ranges)
+        self._last_scan = ranges
+        n_max = self.config.max_humans
+        humans = np.zeros((n_max, 5), np.float32)
+        mask = np.zeros(n_max, np.int8)
+        n_static = len(self.world.circles)
+        if self.crowd.n:
+            seen = np.bincount(hit[hit >= n_static] - n_static, minlength=self.crowd.n) > 0
+            idx = np.flatnonzero(seen)
+            if len(idx):
+                st = self.crowd.states()[idx]
+                c, s = math.cos(pose[2]), math.sin(pose[2])
+                rot = np.array([[c, s], [-s, c]])  # world -> robot frame rotation
+                rel = (st[:, :2] - pose[:2]) @ rot.T
+                vel = st[:, 2:4] @ rot.T
+                order = np.argsort((rel * rel).sum(-1), kind="stable")
+                k = len(idx)
+                humans[:k, :2] = rel[order]
+                humans[:k, 2:4] = vel[order]
+                humans[:k, 4] = st[order, 4]
+                mask[:k] = 1
+        gx, gy = self.goal_world[0] - pose[0], self.goal_world[1] - pose[1]
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        goal = np.array([c * gx + s * gy, -s * gx + c * gy])
+        return {
+            "scan": ranges.astype(np.float32),
+            "pose": self.odom_pose.astype(np.float32),
+            "velocity": self.robot.velocity.astype(np.float32),
+            "goal": goal.astype(np.float32),
+            "humans": humans,
+            "humans_mask": mask,
+        }
+
+    def _min_ped_distance(self) -> float:
+        """Smallest surface-to-surface distance (m) from the robot to a pedestrian (inf if none)."""
+        if self.crowd.n == 0:
+            return math.inf
+        d = np.sqrt(((self.crowd.pos - self.robot.pose[:2]) ** 2).sum(-1)) - self.crowd.radius
+        return float(d.min() - self.robot_config.radius)
+
+    def _info(self, outcome: str | None, min_dist: float, terms: dict[str, float] | None) -> dict[str, Any]:
+        info: dict[str, Any] = {
+            "outcome": outcome,
+            "sim_time": self.sim_time,
+            "distance_to_goal": float(np.linalg.norm(self.goal_world - self.robot.pose[:2])),
+            "min_dist_pedestrian": min_dist,
+            "robot_pose": self.robot.pose.copy(),
+            "privileged_humans": self.crowd.states(),
+            "reward_terms": terms if terms is not None else {},
+        }
+        if outcome is not None:
+            info["is_success"] = outcome == SUCCESS
+        return info
+
+    # -- privileged oracle API (never for a policy's own observations) -----------------
+    def _future_crowd(self, k: int):
+        if self.crowd is None:
+            raise gym.error.ResetNeeded("call reset() before using the privileged API")
+        clone = self.crowd.clone()
+        disk = None
+        if self.config.pedestrians_see_robot:  # approximate: the robot is held at its current pose
+            disk = (self.robot.pose[0], self.robot.pose[1], self.robot_config.radius)
+        for _ in range(k):
+            clone.step(self.dt, disk, self.config.physics_substeps)
+            yield clone
+
+    def privileged_future_humans(self, k: int) -> np.ndarray:
+        """(k, N, 5) true future pedestrian states (x, y, vx, vy, radius), world frame, at steps
+        t+1 ... t+k. Rolls a copy of the crowd; the episode is not disturbed. Exact when
+        pedestrians do not react to the robot."""
+        n = self.crowd.n if self.crowd is not None else 0
+        out = np.zeros((k, n, 5))
+        for j, c in enumerate(self._future_crowd(int(k))):
+            out[j] = c.states()
+        return out
+
+    def privileged_future_scans(self, poses: np.ndarray) -> np.ndarray:
+        """(k, n_beams) float32 noise-free scans: scan j cast from world pose ``poses[j]`` with
+        the crowd advanced j+1 steps (a copy; the episode is not disturbed)."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        out = np.zeros((len(poses), self.lidar_config.n_beams), np.float32)
+        for j, c in enumerate(self._future_crowd(len(poses))):
+            out[j] = self._cast(poses[j], c)[0]
+        return out
+
+    # -- rendering ---------------------------------------------------------------------
+    def set_render_overlay(self, fn: Callable[[np.ndarray, Callable[[np.ndarray], np.ndarray]], None] | None) -> None:
+        """Register ``fn(frame, world_to_px)`` drawing into the (H, W, 3) uint8 frame in place
+        (``world_to_px`` maps (N, 2) world metres to (N, 2) float pixel (col, row)); None clears."""
+        self._overlay = fn
+
+    def world_to_px(self, pts: np.ndarray) -> np.ndarray:
+        return self._get_renderer().world_to_px(pts)
+
+    def _get_renderer(self) -> TopDownRenderer:
+        if self._renderer is None:
+            self._renderer = TopDownRenderer(self.world)
+        return self._renderer
+
+    def render_frame(self, show_routes: bool = False) -> np.ndarray:
+        """The current top-down frame (H, W, 3) uint8, whatever the render mode."""
+        if self.crowd is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        pose = self.robot.pose
+        pts = None
+        if getattr(self, "_last_scan", None) is not None:
+            r = self._last_scan
+            ok = r < self.lidar_config.max_range
+            dx, dy = self.lidar.directions(pose[2])
+            pts = np.stack([pose[0] + r[ok] * dx[ok], pose[1] + r[ok] * dy[ok]], axis=-1)
+        return self._get_renderer().render(
+            pose, self.robot_config.radius, self.goal_world, self.crowd.states(), self.crowd.headings(),
+            scan_points=pts, start=self.start_pose, routes=self.routes if show_routes else None,
+            overlay=self._overlay)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; use render_mode='rgb_array' or 'human'")
+            return None
+        frame = self.render_frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _show(self, frame: np.ndarray) -> None:
+        if not _has_display():
+            if self._window is None:
+                gym.logger.warn("render_mode='human' but no display is available; frames are not shown")
+                self._window = False
+            return
+        if self._window is False:
+            return
+        import matplotlib.pyplot as plt
+        if self._window is None:
+            plt.ion()
+            fig, ax = plt.subplots()
+            ax.set_axis_off()
+            self._window = (fig, ax.imshow(frame))
+        fig, im = self._window
+        im.set_data(frame)
+        fig.canvas.draw_idle()
+        plt.pause(1.0 / self.metadata["render_fps"])
+
+    def close(self) -> None:
+        if self._window not in (None, False):
+            import matplotlib.pyplot as plt
+            plt.close(self._window[0])
+        self._window = None
