@@ -1,0 +1,108 @@
+"""``forte-gym bench-planning``: per-cycle wall time of TSR, A* reference, DWA and TEB-like.
+
+The scene is synthetic but shaped like the env's: a 3 m wide corridor ahead of the robot
+with a few pedestrian blobs (0.25 m radius) walking toward and away from the robot and
+across; o_t is the binary grid at time t and the forecast the blobs' true positions over
+the next tau steps (an oracle forecast, so every cycle exercises the time-indexed checks).
+The robot stays at the grid origin while the crowd moves, so every cycle is a new scene.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--cycles", type=int, default=200, help="planning cycles per planner (>= 100)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--warmup", type=int, default=10, help="untimed cycles first")
+
+
+def corridor_scene(rng: np.random.Generator, n_peds: int = 4, n_cycles: int = 200, tau: int = 10,
+                   dt: float = 0.1) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(o_t, forecast) per cycle for a corridor with ``n_peds`` moving pedestrian blobs."""
+    from forte_gym.mapping.grid import DEFAULT_GRID as g
+
+    centers = g.cell_centers()
+    walls = (np.abs(centers[..., 1]) > 1.5) & (np.abs(centers[..., 1]) < 1.7)
+    pos = np.column_stack([rng.uniform(1.0, 6.0, n_peds), rng.uniform(-1.2, 1.2, n_peds)])
+    vel = np.column_stack([rng.choice([-1.0, 1.0], n_peds) * rng.uniform(0.5, 1.2, n_peds),
+                           rng.uniform(-0.3, 0.3, n_peds)])
+
+    def raster(p: np.ndarray) -> np.ndarray:
+        d = np.hypot(centers[None, ..., 0] - p[:, None, None, 0], centers[None, ..., 1] - p[:, None, None, 1])
+        return walls | (d < 0.25).any(axis=0)
+
+    out = []
+    for _ in range(n_cycles):
+        o = raster(pos).astype(np.float64)
+        fc = np.stack([raster(pos + vel * (k + 1) * dt) for k in range(tau)]).astype(np.float64)
+        out.append((o, fc))
+        pos = pos + vel * dt
+        wrap = (pos[:, 0] < 0.3) | (pos[:, 0] > 6.3)
+        pos[wrap, 0] = np.where(vel[wrap, 0] < 0, 6.2, 0.4)
+        flip = np.abs(pos[:, 1]) > 1.2
+        vel[flip, 1] *= -1
+    return out
+
+
+def _stats(ts: list[float]) -> str:
+    a = np.asarray(ts) * 1e3
+    return f"median {np.median(a):6.2f} ms  p90 {np.percentile(a, 90):6.2f} ms  max {a.max():6.2f} ms  (n={len(a)})"
+
+
+def run(args: argparse.Namespace) -> int:
+    from forte_gym.planning import (
+        AStarReferencePlanner,
+        DWAPlanner,
+        TEBPlanner,
+        TSRPlanner,
+    )
+
+    n = max(args.cycles, 100)
+    scenes = corridor_scene(np.random.default_rng(args.seed), n_cycles=n + args.warmup)
+    goal = np.array([8.0, 0.0])
+    tsr, ref, dwa, teb = TSRPlanner(), AStarReferencePlanner(), DWAPlanner(), TEBPlanner()
+    times: dict[str, list[float]] = {k: [] for k in ("tsr", "tsr_no_prev", "astar_ref", "dwa", "teb")}
+    modes: dict[str, int] = {}
+    teb_nfev = []
+    prev, v = None, 0.3
+    for c, (o, fc) in enumerate(scenes):
+        timed = c >= args.warmup
+        t = time.perf_counter()
+        r = tsr.plan(o, fc, v, goal, prev)
+        t1 = time.perf_counter()
+        tsr.plan(o, fc, v, goal, None)
+        t2 = time.perf_counter()
+        ref.plan(o, fc, v, goal)
+        t3 = time.perf_counter()
+        d = dwa.plan(o, fc, r.path, v, 0.0)
+        t4 = time.perf_counter()
+        e = teb.plan(o, fc, r.path, v, 0.0, delta_pose=np.zeros(3))
+        t5 = time.perf_counter()
+        prev = r.path
+        if timed:
+            for k, dt_ in zip(times, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+                times[k].append(dt_)
+            modes[r.status] = modes.get(r.status, 0) + 1
+            teb_nfev.append(e.nfev)
+        del d
+    load = os.getloadavg()
+    print(f"forte-gym bench-planning: {n} cycles, synthetic corridor with 4 moving pedestrians, seed {args.seed}")
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs, "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; "
+          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    bars = {"tsr": 5.0, "tsr_no_prev": 5.0, "dwa": 10.0, "teb": 30.0}
+    labels = {"tsr": "TSR (with hysteresis)", "tsr_no_prev": "TSR (no previous path)",
+              "astar_ref": "A* reference (w/o TSR)", "dwa": "DWA", "teb": "TEB-like"}
+    for k, ts in times.items():
+        bar = bars.get(k)
+        verdict = "" if bar is None else (f"  bar {bar:.0f} ms: " + ("PASS" if np.median(ts) * 1e3 <= bar else "FAIL"))
+        print(f"  {labels[k]:24s} {_stats(ts)}{verdict}")
+    print(f"  TSR selection modes: {modes}; TEB function evaluations median {np.median(teb_nfev):.0f}")
+    return 0

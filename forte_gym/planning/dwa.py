@@ -1,0 +1,269 @@
+"""Dynamic Window Approach (Fox, Burgard, Thrun 1997), vectorized over velocity samples.
+
+Per cycle: the dynamic window is the set of (v, omega) reachable within one control period
+under the acceleration limits, intersected with the velocity limits; it is sampled on an
+``n_v x n_omega`` lattice; each sample is rolled out as a constant-(v, omega) arc for
+``n_steps`` steps of ``sim_dt`` (10 x 0.1 s by default, matching the forecast layers); a
+rollout is rejected when any of its poses collides with o_t, or (``use_forecast``) with the
+forecast layer matching its time (pose at t = k * sim_dt against o~_{t+k}). The admissible
+rollout of lowest cost wins, the cost being a weighted sum of
+
+* ``path``: mean distance (m) of the rollout's poses to the guidance path;
+* ``heading``: |heading error| / pi at the end pose w.r.t. the path tangent there;
+* ``progress``: remaining path arc length from the end pose's projection, over path length;
+* ``clearance``: 1 - min(c, clearance_max) / clearance_max, c the rollout's smallest
+  obstacle clearance (m, beyond the robot radius) on o_t;
+* ``speed``: (v_max - v) / v_max.
+
+Besides the constant-(v, omega) lattice, one *braking* rollout per omega sample is checked:
+the command is the window's lowest v and the rollout keeps decelerating at ``acc_v`` to
+``v_min`` (what the robot does if it keeps braking), so that "stop and let it pass" is an
+admissible choice even when every constant-speed arc would run into the forecast
+(``braking_rollouts``, on by default).
+
+Recovery, in order: when no rollout survives the forecast check, the forecast check is
+relaxed to "latest first collision": among the rollouts free on o_t, those whose first
+forecast hit comes latest are kept (status ``"static_only"``); when none survives o_t either, the robot decelerates as hard as
+allowed and turns in place toward the path (status ``"recovery"``, ``best_index = -1``).
+A guidance path that is a single point (TSR ``no_path``) gives status ``"no_path"`` and a
+braking command.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from forte_gym.config import from_kwargs
+from forte_gym.geometry import wrap_angle
+from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.planning.collision import inflate_layers, lookup
+from forte_gym.planning.grid_search import obstacle_clearance
+
+__all__ = ["DWAParams", "DWAResult", "DWAPlanner", "dynamic_window", "rollout_arcs", "project_on_path"]
+
+
+@dataclass(frozen=True)
+class DWAParams:
+    """Parameters of the DWA local planner."""
+
+    v_min: float = 0.0  # m/s, lowest commanded speed (robot allows -0.2; DWA drives forward)
+    v_max: float = 0.5  # m/s
+    omega_max: float = 1.5  # rad/s, |omega| limit
+    acc_v: float = 1.0  # m/s^2
+    acc_omega: float = 3.0  # rad/s^2
+    dt: float = 0.1  # s, control period (dynamic window width = acc * dt)
+    sim_dt: float = 0.1  # s, rollout step
+    n_steps: int = 10  # rollout steps (tau)
+    n_v: int = 11  # velocity samples
+    n_omega: int = 21  # angular velocity samples
+    robot_radius: float = 0.18  # m
+    occupancy_threshold: float = 0.5  # o_t cells >= this are occupied
+    use_forecast: bool = True  # reject rollouts against the time-matched forecast layer
+    forecast_threshold: float = 0.5  # forecast cells >= this are occupied
+    w_path: float = 1.0
+    w_heading: float = 0.3
+    w_progress: float = 1.0
+    w_clearance: float = 0.3
+    w_speed: float = 0.2
+    clearance_max: float = 0.5  # m, clearance beyond which the clearance cost is 0
+    path_horizon: float = 2.0  # m, only this much of the guidance path is followed
+    braking_rollouts: bool = True  # also check decelerate-to-v_min rollouts (one per omega sample)
+    grid: GridSpec = DEFAULT_GRID
+
+    def __post_init__(self) -> None:
+        if not (self.v_max > self.v_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
+            raise ValueError("DWAParams: need v_max > v_min, omega_max, acc_v, acc_omega > 0")
+        if self.n_v < 1 or self.n_omega < 1 or self.n_steps < 1 or not self.dt > 0 or not self.sim_dt > 0:
+            raise ValueError("DWAParams: n_v, n_omega, n_steps >= 1 and dt, sim_dt > 0")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> DWAParams:
+        return from_kwargs(cls, **kwargs)
+
+
+@dataclass
+class DWAResult:
+    """One DWA cycle (robot frame)."""
+
+    v: float  # m/s command
+    omega: float  # rad/s command
+    status: str  # ok | static_only | recovery | no_path
+    samples: np.ndarray  # (S, 2) sampled (v, omega)
+    trajectories: np.ndarray  # (S, n_steps + 1, 3) rollouts (x, y, yaw), pose 0 = robot
+    admissible: np.ndarray  # (S,) bool, passed the check that was used for the choice
+    costs: np.ndarray  # (S,) total cost, inf where not admissible
+    cost_terms: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (S,) unweighted
+    best_index: int = -1  # index into samples, -1 for recovery / no_path
+
+    @property
+    def best_trajectory(self) -> np.ndarray | None:
+        return None if self.best_index < 0 else self.trajectories[self.best_index]
+
+
+def dynamic_window(v_t: float, omega_t: float, p: DWAParams) -> tuple[float, float, float, float]:
+    """(v_lo, v_hi, w_lo, w_hi): velocities reachable in one period, within the limits.
+
+    A current velocity outside the limits (e.g. reversing while v_min = 0) is first brought
+    back toward the limits as fast as the acceleration allows.
+    """
+    def window(x: float, a: float, lo: float, hi: float) -> tuple[float, float]:
+        a_lo, a_hi = max(lo, x - a), min(hi, x + a)
+        if a_lo > a_hi:  # x lies outside [lo, hi] by more than one step: move toward it
+            a_lo = a_hi = x + a if x < lo else x - a
+        return a_lo, a_hi
+
+    v_lo, v_hi = window(float(v_t), p.acc_v * p.dt, p.v_min, p.v_max)
+    w_lo, w_hi = window(float(omega_t), p.acc_omega * p.dt, -p.omega_max, p.omega_max)
+    return v_lo, v_hi, w_lo, w_hi
+
+
+def rollout_arcs(v: np.ndarray, omega: np.ndarray, n_steps: int, sim_dt: float) -> np.ndarray:
+    """Exact constant-(v, omega) unicycle arcs from the origin: (S, n_steps + 1, 3)."""
+    v = np.asarray(v, dtype=np.float64)[:, None]
+    w = np.asarray(omega, dtype=np.float64)[:, None]
+    t = np.arange(n_steps + 1)[None, :] * sim_dt
+    a = w * t
+    x = v * t * np.sinc(a / np.pi)
+    y = v * t * np.sin(0.5 * a) * np.sinc(a / (2.0 * np.pi))
+    return np.stack([x, y, np.broadcast_to(a, x.shape)], axis=-1)
+
+
+def rollout_profile(v: np.ndarray, omega: np.ndarray, sim_dt: float) -> np.ndarray:
+    """Unicycle rollouts from the origin for per-step velocities (S, T): (S, T + 1, 3).
+
+    Step k moves along the exact arc of (v[:, k], omega[:, k]) for ``sim_dt``.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    w = np.asarray(omega, dtype=np.float64)
+    S, T = v.shape
+    out = np.zeros((S, T + 1, 3))
+    dth = w * sim_dt
+    # chord of an arc: length v dt sinc(dth / 2), direction yaw + dth / 2
+    chord = v * sim_dt * np.sinc(dth / (2.0 * np.pi))
+    yaw = np.concatenate([np.zeros((S, 1)), np.cumsum(dth, axis=1)], axis=1)
+    mid = yaw[:, :-1] + 0.5 * dth
+    out[:, 1:, 0] = np.cumsum(chord * np.cos(mid), axis=1)
+    out[:, 1:, 1] = np.cumsum(chord * np.sin(mid), axis=1)
+    out[:, :, 2] = yaw
+    return out
+
+
+def project_on_path(pts: np.ndarray, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Project points (M, 2) on a polyline (L+1, 2): (distance, arc length s, tangent yaw)."""
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    ll = np.maximum((ab**2).sum(1), 1e-12)
+    t = np.clip(((pts[:, None, :] - a[None]) * ab[None]).sum(-1) / ll[None], 0.0, 1.0)  # (M, L)
+    proj = a[None] + t[..., None] * ab[None]
+    d = np.hypot(*(pts[:, None, :] - proj).transpose(2, 0, 1))
+    k = d.argmin(1)
+    m = np.arange(len(pts))
+    seg_len = np.sqrt(ll)
+    s0 = np.concatenate([[0.0], np.cumsum(seg_len)])[:-1]
+    s = s0[k] + t[m, k] * seg_len[k]
+    yaw = np.arctan2(ab[k, 1], ab[k, 0])
+    return d[m, k], s, yaw
+
+
+def _truncate(path: np.ndarray, horizon: float) -> np.ndarray:
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = int(np.searchsorted(s, horizon, side="right"))
+    return path[: max(n, 2)]
+
+
+class DWAPlanner:
+    """DWA local planner; stateless apart from its parameters."""
+
+    def __init__(self, params: DWAParams | None = None) -> None:
+        self.params = params or DWAParams()
+
+    def reset(self) -> None:  # symmetry with the other planners
+        pass
+
+    def plan(
+        self,
+        o_t: np.ndarray,
+        forecast: np.ndarray | None,
+        path_robot_frame: np.ndarray,
+        v_t: float,
+        omega_t: float,
+    ) -> DWAResult:
+        """One DWA cycle: ``o_t`` (H, W), ``forecast`` (tau, H, W) / (N_s, tau, H, W) / None,
+        guidance path (n, 2) m in the robot frame, current (v_t m/s, omega_t rad/s)."""
+        p, g = self.params, self.params.grid
+        v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
+        vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
+        ws = np.linspace(w_lo, w_hi, p.n_omega) if p.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
+        if w_lo < 0.0 < w_hi:
+            ws = np.unique(np.append(ws, 0.0))
+        vv, ww = np.meshgrid(vs, ws, indexing="ij")
+        samples = np.stack([vv.ravel(), ww.ravel()], axis=1)
+        traj = rollout_arcs(samples[:, 0], samples[:, 1], p.n_steps, p.sim_dt)
+        if p.braking_rollouts and v_t > p.v_min + 1e-6:
+            t_end = np.arange(1, p.n_steps + 1) * p.sim_dt  # speed over step k: v at its end
+            v_prof = np.maximum(float(v_t) - p.acc_v * t_end, p.v_min)
+            v_prof = np.minimum(v_prof, v_hi)
+            bv = np.broadcast_to(v_prof, (len(ws), p.n_steps))
+            bw = np.broadcast_to(ws[:, None], (len(ws), p.n_steps))
+            samples = np.vstack([samples, np.stack([np.full(len(ws), v_lo), ws], axis=1)])
+            traj = np.concatenate([traj, rollout_profile(bv, bw, p.sim_dt)], axis=0)
+        pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
+
+        occupied = np.asarray(o_t) >= p.occupancy_threshold
+        clearance = obstacle_clearance(occupied, g.resolution)
+        c_pts = lookup(clearance, pts, g, outside=np.inf)
+        ok_static = (c_pts >= p.robot_radius + 0.5 * g.resolution).all(axis=1)
+        admissible, status = ok_static, "ok"
+        if p.use_forecast and forecast is not None:
+            f = np.asarray(forecast, dtype=np.float64)
+            if f.ndim == 4:
+                f = f.mean(axis=0)
+            n = min(p.n_steps, f.shape[0])
+            blocked = inflate_layers(f[:n] >= p.forecast_threshold, p.robot_radius, g.resolution)
+            cells = g.point_to_cell(pts[:, :n])
+            inb = g.in_bounds(cells)
+            ci = np.clip(cells, 0, g.size - 1)
+            hit = blocked[np.arange(n)[None, :], ci[..., 0], ci[..., 1]] & inb
+            ok_dyn = ok_static & ~hit.any(axis=1)
+            if ok_dyn.any():
+                admissible = ok_dyn
+            elif ok_static.any():
+                # least bad: among rollouts free on o_t, those whose first forecast hit is latest
+                first = np.where(hit.any(axis=1), hit.argmax(axis=1), n)
+                admissible = ok_static & (first == first[ok_static].max())
+                status = "static_only"
+            else:
+                status = "static_only"
+
+        path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
+        S = len(samples)
+        if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
+            v_cmd = float(np.clip(0.0, v_lo, v_hi))
+            w_cmd = float(np.clip(0.0, w_lo, w_hi))
+            return DWAResult(v_cmd, w_cmd, "no_path", samples, traj, admissible, np.full(S, np.inf))
+        path = _truncate(path, p.path_horizon)
+        length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+        d, _, _ = project_on_path(pts.reshape(-1, 2), path)
+        term_path = d.reshape(S, -1).mean(axis=1)
+        d_end, s_end, yaw_t = project_on_path(pts[:, -1], path)
+        term_heading = np.abs(wrap_angle(traj[:, -1, 2] - yaw_t)) / np.pi
+        term_progress = (length - s_end) / max(length, 1e-6)
+        c_min = np.minimum(c_pts.min(axis=1) - p.robot_radius, p.clearance_max).clip(0.0)
+        term_clear = 1.0 - c_min / p.clearance_max
+        term_speed = (p.v_max - samples[:, 0]) / p.v_max
+        cost = (p.w_path * term_path + p.w_heading * term_heading + p.w_progress * term_progress
+                + p.w_clearance * term_clear + p.w_speed * term_speed)
+        terms = {"path": term_path, "heading": term_heading, "progress": term_progress,
+                 "clearance": term_clear, "speed": term_speed}
+        if not admissible.any():
+            # recovery: brake as hard as allowed and turn in place toward the path
+            yaw_goal = float(np.arctan2(*(path[min(len(path) - 1, 3)] - path[0])[::-1]))
+            w_cmd = float(np.clip(np.sign(yaw_goal) * p.omega_max, w_lo, w_hi))
+            return DWAResult(float(v_lo), w_cmd, "recovery", samples, traj, admissible,
+                             np.full(S, np.inf), terms, -1)
+        costs = np.where(admissible, cost, np.inf)
+        best = int(np.argmin(costs))
+        return DWAResult(float(samples[best, 0]), float(samples[best, 1]), status, samples, traj,
+                         admissible, costs, terms, best)

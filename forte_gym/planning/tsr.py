@@ -1,0 +1,362 @@
+"""The topology-driven spatiotemporal risk-aware (TSR) guidance planner (Sec. V).
+
+One cycle, given o_t (inflated by the robot radius), the forecast o~_{t+1:t+tau} in the
+current robot frame, the robot's speed v_t, the goal (robot frame; pi_ref is the straight
+line robot -> goal) and the previous guidance path (already expressed in the current robot
+frame by the caller):
+
+1. local goal sampling on the goal line (:mod:`.goal_line`);
+2. candidate guidance paths: one Dijkstra from the robot gives the shortest grid path to
+   every local goal; approximate topology classes by ray casting (:mod:`.topology`), one
+   representative (the shortest) per class;
+3. spatiotemporal risk J_risk = w_arr J_arr + w_dir J_dir of each representative (:mod:`.risk`);
+4. path selection with hysteresis (:func:`select_guidance_path`).
+
+Defined results for the corner cases (``TSRResult.status``):
+
+* ``"reuse"`` / ``"same_class"`` / ``"argmin"``: the paper's three selection outcomes;
+* ``"fallback"``: no local goal is reachable (the goal line has no free segment, or every
+  segment is cut off); the path leads to the reachable cell closest to the goal line centre;
+* ``"no_path"``: nothing is reachable from the robot's cell; the path is the robot's
+  position alone, and the local planner is expected to run its recovery behaviour.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from forte_gym.config import from_kwargs
+from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.planning.goal_line import (
+    GoalLine,
+    build_goal_line,
+    lookahead_distance,
+    sample_local_goals,
+)
+from forte_gym.planning.grid_search import (
+    astar,
+    build_search_graph,
+    dijkstra_from,
+    extract_path,
+    inflate_obstacles,
+)
+from forte_gym.planning.risk import spatiotemporal_risk
+from forte_gym.planning.topology import (
+    cast_rays,
+    group_by_topology,
+    path_masks,
+    sample_occupied_cells,
+    separation_matrix,
+)
+
+__all__ = [
+    "TSRParams",
+    "Candidate",
+    "TSRResult",
+    "TSRPlanner",
+    "select_guidance_path",
+    "prune_previous_path",
+    "as_forecast",
+]
+
+
+@dataclass(frozen=True)
+class TSRParams:
+    """Parameters of the TSR planner (names follow Sec. V of the paper)."""
+
+    tau: int = 10  # forecast horizon (layers)
+    dt: float = 0.1  # s, forecast step Delta t
+    v_max: float = 0.5  # m/s, robot's maximum translational speed (d_g rule)
+    d_g: float | None = None  # m, goal-line lookahead; None -> v_max * tau * dt (paper)
+    goal_line_half_width: float = 1.5  # m, lateral extent of the goal line on each side of pi_ref
+    goal_line_step: float = 0.05  # m, spacing of the goal line samples
+    min_segment_length: float = 0.1  # m, free segments shorter than this are dropped
+    n_local_goals: int = 12  # local goals over all segments (proportional to length)
+    min_goals_per_segment: int = 1  # so that a narrow gap still yields a candidate
+    max_goal_bearing: float = 1.3962634  # rad (80 deg); goals beyond it are clamped to it
+    robot_radius: float = 0.18  # m, inflation of o_t for feasibility
+    occupancy_threshold: float = 0.5  # o_t cells >= this are occupied
+    path_clearance_weight: float = 1.0  # -, Nav2-style extra edge cost near obstacles (0: pure length)
+    path_clearance_range: float = 0.4  # m, clearance below which that extra cost applies
+    n_occupied_samples: int = 64  # |O_s|, occupied cells sampled for the topology check
+    v_min: float = 0.2  # m/s, lower bound of v_bar = max(v_t, v_min)
+    peak_threshold: float = 0.3  # occupancy a peak must exceed
+    B: int = 3  # temporal window (layers) of directivity edges
+    w_arr: float = 1.0  # weight of J_arr
+    w_dir: float = 1.0  # weight of J_dir
+    eta: float = 1.0  # risk threshold of the hysteresis
+    always_generate_candidates: bool = False  # also build candidates when pi_prev* is reused (drawing)
+    seed: int = 0  # seed of the O_s sampler (one Generator per planner)
+    grid: GridSpec = DEFAULT_GRID
+
+    def __post_init__(self) -> None:
+        pos = ("dt", "v_max", "goal_line_half_width", "goal_line_step", "v_min", "robot_radius")
+        for name in pos:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"TSRParams.{name} must be > 0, got {getattr(self, name)}")
+        if self.tau < 1 or self.B < 1 or self.n_local_goals < 1 or self.n_occupied_samples < 0:
+            raise ValueError("TSRParams: tau, B, n_local_goals must be >= 1, n_occupied_samples >= 0")
+        if self.d_g is not None and not self.d_g > 0:
+            raise ValueError(f"TSRParams.d_g must be > 0 or None, got {self.d_g}")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> TSRParams:
+        """Strict construction: a misspelt key raises :class:`forte_gym.config.ConfigError`."""
+        return from_kwargs(cls, **kwargs)
+
+    @property
+    def lookahead(self) -> float:
+        """d_g in metres."""
+        return self.d_g if self.d_g is not None else lookahead_distance(self.v_max, self.tau, self.dt)
+
+
+@dataclass
+class Candidate:
+    """One grid path to a local goal."""
+
+    goal_index: int  # index into TSRResult.local_goals
+    cells: np.ndarray  # (n, 2) int grid cells, robot cell first
+    path: np.ndarray  # (n, 2) robot-frame points (m), p^0 = (0, 0)
+    length: float  # m, geometric length
+    topology_class: int  # approximate topology class
+    is_representative: bool
+    J_arr: float = np.nan  # only evaluated for representatives
+    J_dir: float = np.nan
+    J_risk: float = np.nan
+    arrival_index: np.ndarray | None = None  # k^j per point
+
+
+@dataclass
+class TSRResult:
+    """Everything one TSR cycle computed (robot frame, metres)."""
+
+    path: np.ndarray  # (n, 2) chosen guidance path pi*, p^0 = (0, 0)
+    status: str  # reuse | same_class | argmin | fallback | no_path
+    J_risk: float  # risk of pi* (nan for fallback / no_path)
+    goal_line: GoalLine | None
+    local_goals: np.ndarray  # (G, 2) m
+    candidates: list[Candidate]  # every path found (representatives carry costs)
+    chosen: int  # index into candidates, -1 when pi_prev* was reused or no candidate
+    chosen_class: int  # topology class of pi*, -1 if unknown
+    prev_extended: np.ndarray | None  # pi_prev* (pruned + extended previous path) or None
+    prev_J_risk: float  # J_risk(pi_prev*), nan if none
+    prev_class: int  # class of pi_prev among the candidates, -1 if none / not computed
+    blocked: np.ndarray  # (H, W) bool inflated o_t
+    sampled_occupied: np.ndarray  # (K, 2) int cells O_s used by the topology check
+    timings: dict[str, float] = field(default_factory=dict)  # s per stage
+
+    @property
+    def representatives(self) -> list[Candidate]:
+        return [c for c in self.candidates if c.is_representative]
+
+
+def select_guidance_path(
+    risks: np.ndarray, prev_risk: float | None, prev_class_rep: int | None, eta: float
+) -> tuple[int, str]:
+    """The paper's selection rule; returns ``(index, mode)``.
+
+    ``risks`` are J_risk of the representatives, ``prev_risk`` J_risk(pi_prev*) (None if no
+    previous path), ``prev_class_rep`` the index of the representative pi_h in pi_prev's
+    class (None if none). Modes: ``"reuse"`` (index -1) when J_risk(pi_prev*) <= eta; else
+    ``"same_class"`` when J_risk(pi_h) <= eta; else ``"argmin"`` (index -1 if no candidates).
+    """
+    if prev_risk is not None and np.isfinite(prev_risk) and prev_risk <= eta:
+        return -1, "reuse"
+    risks = np.asarray(risks, dtype=np.float64)
+    if prev_class_rep is not None and 0 <= prev_class_rep < len(risks) and risks[prev_class_rep] <= eta:
+        return int(prev_class_rep), "same_class"
+    if len(risks) == 0:
+        return -1, "argmin"
+    return int(np.argmin(risks)), "argmin"
+
+
+def prune_previous_path(prev_path: np.ndarray, line: GoalLine) -> np.ndarray | None:
+    """Drop the part of pi_prev already passed and the part beyond the current goal line.
+
+    Keeps the points from the one closest to the robot onward, up to the last point whose
+    projection on pi_ref does not pass the goal line, and puts the robot (0, 0) first.
+    Returns None when nothing is left.
+    """
+    prev = np.asarray(prev_path, dtype=np.float64).reshape(-1, 2)
+    if len(prev) < 2:
+        return None
+    i0 = int(np.argmin(np.hypot(prev[:, 0], prev[:, 1])))
+    rest = prev[i0:]
+    along = rest @ line.direction
+    beyond = np.flatnonzero(along > float(line.center @ line.direction) + 1e-9)
+    if len(beyond):
+        rest = rest[: beyond[0]]
+    if len(rest) == 0:
+        return None
+    if np.hypot(*rest[0]) > 1e-9:
+        rest = np.vstack([[0.0, 0.0], rest])
+    return rest
+
+
+def as_forecast(forecast: np.ndarray, tau: int) -> np.ndarray:
+    """Accept (tau, H, W) or (N_s, tau, H, W) (averaged over samples) forecast probabilities."""
+    f = np.asarray(forecast, dtype=np.float64)
+    if f.ndim == 4:
+        f = f.mean(axis=0)
+    if f.ndim != 3 or f.shape[0] < tau:
+        raise ValueError(f"forecast must be (tau={tau}, H, W) or (N_s, tau, H, W), got {np.shape(forecast)}")
+    return f[:tau]
+
+
+def _cells_to_path(cells: np.ndarray, grid: GridSpec) -> np.ndarray:
+    pts = grid.cell_to_point(cells)
+    pts[0] = 0.0  # p^0 is the robot itself
+    return pts
+
+
+def _path_length(path: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
+
+
+class TSRPlanner:
+    """TSR guidance planner. ``plan`` runs one cycle; the planner holds only its RNG.
+
+    The caller keeps pi* between cycles and passes it back (in the new robot frame) as
+    ``prev_path``.
+    """
+
+    def __init__(self, params: TSRParams | None = None) -> None:
+        self.params = params or TSRParams()
+        self.rng = np.random.default_rng(self.params.seed)
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self.params.seed)
+
+    def _risk(self, path: np.ndarray, forecast: np.ndarray, v_t: float):
+        p = self.params
+        return spatiotemporal_risk(
+            path, forecast, v_t, p.grid, v_min=p.v_min, dt=p.dt, tau=p.tau,
+            peak_threshold=p.peak_threshold, B=p.B, w_arr=p.w_arr, w_dir=p.w_dir,
+        )
+
+    def plan(
+        self,
+        o_t: np.ndarray,
+        forecast: np.ndarray,
+        v_t: float,
+        goal_robot_frame: np.ndarray,
+        prev_path: np.ndarray | None = None,
+    ) -> TSRResult:
+        """One TSR cycle. ``o_t`` (H, W) occupancy in [0, 1]; ``forecast`` (tau, H, W) or
+        (N_s, tau, H, W) probabilities in the current robot frame; ``v_t`` m/s;
+        ``goal_robot_frame`` (2,) m; ``prev_path`` (n, 2) m in the current robot frame or None.
+        """
+        p, g = self.params, self.params.grid
+        tm: dict[str, float] = {}
+        t0 = time.perf_counter()
+        fc = as_forecast(forecast, p.tau)
+        occupied = np.asarray(o_t) >= p.occupancy_threshold
+        blocked, clearance = inflate_obstacles(occupied, p.robot_radius, g.resolution)
+        si, sj = g.robot_cell
+        blocked[si, sj] = False  # the robot's own cell is where every path starts
+        free = ~blocked
+        graph = build_search_graph(free, g.resolution, clearance, p.path_clearance_weight, p.path_clearance_range)
+        start = int(si * g.size + sj)
+        line = build_goal_line(
+            goal_robot_frame, free, g, p.lookahead, p.goal_line_half_width, p.goal_line_step,
+            p.max_goal_bearing, p.min_segment_length,
+        )
+        goals, goal_cells, _ = sample_local_goals(line, p.n_local_goals, p.goal_line_step, p.min_goals_per_segment)
+        tm["goal_line"] = time.perf_counter() - t0
+
+        # --- previous path: prune, extend to the nearest current local goal, evaluate
+        prev_ext, prev_risk, prev_cells = None, np.nan, None
+        if prev_path is not None and len(goals):
+            pruned = prune_previous_path(prev_path, line)
+            if pruned is not None:
+                pc = g.point_to_cell(pruned)
+                pc[0] = (si, sj)
+                ok = bool(np.all(g.in_bounds(pc))) and bool(np.all(free[np.clip(pc[:, 0], 0, g.size - 1), np.clip(pc[:, 1], 0, g.size - 1)]))
+                if ok:
+                    end = pruned[-1]
+                    gi = int(np.argmin(np.hypot(*(goals - end).T)))
+                    ext = astar(graph, int(pc[-1, 0] * g.size + pc[-1, 1]), int(goal_cells[gi, 0] * g.size + goal_cells[gi, 1]), g.size, g.resolution)
+                    if ext is not None:
+                        prev_cells = np.vstack([pc, ext[1:]])
+                        prev_ext = np.vstack([pruned, g.cell_to_point(ext[1:])])
+                        prev_risk = self._risk(prev_ext, fc, v_t)[0]
+        tm["prev"] = time.perf_counter() - t0 - sum(tm.values())
+
+        reuse = prev_ext is not None and prev_risk <= p.eta
+        candidates: list[Candidate] = []
+        sampled = np.zeros((0, 2), dtype=np.int64)
+        prev_class = -1
+        if not reuse or p.always_generate_candidates:
+            dist, pred = dijkstra_from(graph, start)
+            flat_goals = goal_cells[:, 0] * g.size + goal_cells[:, 1] if len(goals) else np.zeros(0, dtype=np.int64)
+            for gidx, fg in enumerate(flat_goals):
+                if not np.isfinite(dist[fg]):
+                    continue
+                cells = extract_path(pred, start, int(fg), g.size)
+                if cells is None:
+                    continue
+                path = _cells_to_path(cells, g)
+                candidates.append(Candidate(gidx, cells, path, _path_length(path), -1, False))
+            tm["search"] = time.perf_counter() - t0 - sum(tm.values())
+            if candidates:
+                order = np.argsort([c.length for c in candidates], kind="stable")
+                paths = [c.cells for c in candidates]
+                if prev_cells is None and prev_path is not None:
+                    pr = prune_previous_path(prev_path, line)
+                    if pr is not None:
+                        prev_cells = np.clip(g.point_to_cell(pr), 0, g.size - 1)
+                if prev_cells is not None:
+                    paths = paths + [prev_cells]
+                sampled = sample_occupied_cells(occupied, p.n_occupied_samples, self.rng)
+                tp, tmn = cast_rays(path_masks(paths, g.size), sampled, line.normal, g.size)
+                sep = separation_matrix(tp, tmn)
+                n = len(candidates)
+                labels, reps = group_by_topology(sep[:n, :n], order)
+                for c, lab in zip(candidates, labels):
+                    c.topology_class = int(lab)
+                for r in reps:
+                    candidates[r].is_representative = True
+                if prev_cells is not None:
+                    for cls, r in enumerate(reps):
+                        if not sep[n, r]:
+                            prev_class = cls
+                            break
+                tm["topology"] = time.perf_counter() - t0 - sum(tm.values())
+                for r in reps:
+                    c = candidates[r]
+                    c.J_risk, c.J_arr, c.J_dir, c.arrival_index = self._risk(c.path, fc, v_t)
+                tm["risk"] = time.perf_counter() - t0 - sum(tm.values())
+
+        reps_idx = [i for i, c in enumerate(candidates) if c.is_representative]
+        risks = np.array([candidates[i].J_risk for i in reps_idx])
+        rep_of_prev = prev_class if prev_class >= 0 else None  # class id == position in reps_idx
+        k, mode = select_guidance_path(risks, prev_risk if prev_ext is not None else None, rep_of_prev, p.eta)
+        status, chosen, chosen_class = mode, -1, -1
+        if mode == "reuse":
+            path, risk, chosen_class = prev_ext, float(prev_risk), prev_class
+        elif k >= 0:
+            chosen = reps_idx[k]
+            path, risk, chosen_class = candidates[chosen].path, float(candidates[chosen].J_risk), candidates[chosen].topology_class
+        else:
+            path, risk, status = self._fallback(graph, start, line, g)
+        tm["total"] = time.perf_counter() - t0
+        return TSRResult(
+            path=path, status=status, J_risk=risk, goal_line=line, local_goals=goals,
+            candidates=candidates, chosen=chosen, chosen_class=chosen_class, prev_extended=prev_ext,
+            prev_J_risk=float(prev_risk), prev_class=prev_class, blocked=blocked,
+            sampled_occupied=sampled, timings=tm,
+        )
+
+    @staticmethod
+    def _fallback(graph, start: int, line: GoalLine, g: GridSpec) -> tuple[np.ndarray, float, str]:
+        dist, pred = dijkstra_from(graph, start)  # predecessors are needed either way
+        reach = np.flatnonzero(np.isfinite(dist))
+        reach = reach[reach != start]
+        if len(reach) == 0:
+            return np.zeros((1, 2)), np.nan, "no_path"
+        pts = g.cell_to_point(np.stack([reach // g.size, reach % g.size], axis=1))
+        target = int(reach[np.argmin(np.hypot(*(pts - line.center).T))])
+        cells = extract_path(pred, start, target, g.size)
+        return _cells_to_path(cells, g), np.nan, "fallback"

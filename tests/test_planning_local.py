@@ -1,0 +1,170 @@
+"""DWA and TEB-like local planners: collision-free choices, limits, Jacobian, recovery."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forte_gym.geometry import constant_velocity_pose
+from forte_gym.mapping.grid import DEFAULT_GRID as G
+from forte_gym.planning.dwa import DWAParams, DWAPlanner, dynamic_window, rollout_arcs
+from forte_gym.planning.grid_search import obstacle_clearance
+from forte_gym.planning.teb import TEBParams, TEBPlanner, teb_sparsity
+from forte_gym.planning.tsr import TSRParams, TSRPlanner
+
+TAU = 10
+R_COLLIDE = 0.18 + 0.05  # radius + half a cell: the planners' collision rule
+
+
+def block(grid: np.ndarray, x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
+    c = G.cell_centers()
+    grid[(c[..., 0] >= x0) & (c[..., 0] <= x1) & (c[..., 1] >= y0) & (c[..., 1] <= y1)] = 1
+    return grid
+
+
+def straight_path(length: float = 2.0, y: float = 0.0) -> np.ndarray:
+    xs = np.linspace(0.0, length, 21)
+    return np.column_stack([xs, np.linspace(0.0, y, 21)])
+
+
+def collides(traj_xy: np.ndarray, occ: np.ndarray) -> bool:
+    clear = obstacle_clearance(occ >= 0.5, G.resolution)
+    cells = G.point_to_cell(traj_xy)
+    inb = G.in_bounds(cells)
+    c = np.clip(cells, 0, 63)
+    return bool((clear[c[:, 0], c[:, 1]][inb] < R_COLLIDE).any())
+
+
+def scenes() -> list[np.ndarray]:
+    out = []
+    out.append(block(np.zeros((64, 64)), 0.5, 0.7, -1.0, 1.0))  # wall right ahead
+    g = block(np.zeros((64, 64)), 0.4, 0.6, -3.2, -0.25)  # narrow gap
+    out.append(block(g, 0.4, 0.6, 0.25, 3.2))
+    rng = np.random.default_rng(3)
+    for _ in range(6):  # random clutter, kept off the robot
+        g = np.zeros((64, 64))
+        for _ in range(8):
+            x, y = rng.uniform(0.4, 2.0), rng.uniform(-1.0, 1.0)
+            block(g, x, x + 0.2, y, y + 0.2)
+        out.append(g)
+    return out
+
+
+@pytest.mark.parametrize("v_t,omega_t", [(0.0, 0.0), (0.3, 0.0), (0.5, 1.0)])
+def test_dwa_never_returns_colliding_trajectory(v_t, omega_t):
+    dwa = DWAPlanner()
+    for occ in scenes():
+        for path in (straight_path(), straight_path(1.5, 1.0), straight_path(1.5, -1.0)):
+            r = dwa.plan(occ, None, path, v_t, omega_t)
+            if r.best_index >= 0:
+                assert r.admissible[r.best_index]
+                assert not collides(r.best_trajectory[1:, :2], occ)
+            else:
+                assert r.status in ("recovery", "no_path")
+            assert not collides(r.trajectories[r.admissible][:, 1:, :2].reshape(-1, 2), occ)
+
+
+def test_dwa_rejects_forecast_collisions_and_relaxes_when_needed():
+    occ = np.zeros((64, 64))
+    f = np.zeros((TAU, 64, 64))
+    for k in range(1, TAU + 1):  # a pedestrian crossing the straight line right ahead
+        block(f[k - 1], 0.25 + 0.03 * k, 0.45 + 0.03 * k, -0.3, 0.3)
+    r = DWAPlanner().plan(occ, f, straight_path(), 0.3, 0.0)
+    assert r.status == "ok"
+    traj = r.best_trajectory
+    for k in range(1, TAU + 1):
+        assert not collides(traj[k : k + 1, :2], f[k - 1])
+    # the same prediction ignored: the straight, fast rollout is taken
+    r2 = DWAPlanner(DWAParams(use_forecast=False)).plan(occ, f, straight_path(), 0.3, 0.0)
+    assert r2.v > r.v or abs(r2.omega) < abs(r.omega)
+    # a forecast that blocks everything, even standing still: fall back to o_t only
+    f_all = np.ones((TAU, 64, 64))
+    r3 = DWAPlanner().plan(occ, f_all, straight_path(), 0.3, 0.0)
+    assert r3.status == "static_only" and r3.best_index >= 0
+
+
+def test_dwa_window_and_recovery():
+    p = DWAParams()
+    assert dynamic_window(0.3, 0.0, p) == pytest.approx((0.2, 0.4, -0.3, 0.3))
+    assert dynamic_window(0.0, 1.5, p)[:2] == pytest.approx((0.0, 0.1))
+    tr = rollout_arcs(np.array([0.5]), np.array([1.0]), 10, 0.1)
+    ref = constant_velocity_pose(np.zeros(3), 0.5, 1.0, 1.0)
+    assert np.allclose(tr[0, -1], ref)
+    # obstacle touching the robot on all sides: every rollout collides -> recovery
+    occ = block(np.zeros((64, 64)), 0.0, 0.3, -0.3, 0.3)
+    occ[0, 32] = 0
+    r = DWAPlanner().plan(occ, None, straight_path(), 0.3, 0.0)
+    assert r.status == "recovery" and r.best_index == -1 and r.v == pytest.approx(0.2)
+    r = DWAPlanner().plan(np.zeros((64, 64)), None, np.zeros((1, 2)), 0.3, 0.0)
+    assert r.status == "no_path" and r.v == pytest.approx(0.2)
+
+
+def test_dwa_follows_path_in_free_space():
+    r = DWAPlanner().plan(np.zeros((64, 64)), None, straight_path(), 0.4, 0.0)
+    assert r.v == pytest.approx(0.5) and abs(r.omega) < 0.05
+    r = DWAPlanner().plan(np.zeros((64, 64)), None, straight_path(1.0, 1.0), 0.4, 0.0)
+    assert r.omega > 0.1
+
+
+# ---------------------------------------------------------------- TEB
+def _teb_scene():
+    o = block(np.zeros((64, 64)), 0.8, 1.1, -0.4, 0.4)
+    o[:, :2] = 1
+    o[:, 62:] = 1
+    path = TSRPlanner(TSRParams(d_g=1.5)).plan(o, np.zeros((TAU, 64, 64)), 0.3, np.array([5.0, 0.0])).path
+    return o, path
+
+
+def test_teb_jacobian_matches_finite_differences_and_pattern():
+    o, path = _teb_scene()
+    f = np.repeat(o[None], TAU, axis=0)
+    teb = TEBPlanner()
+    teb.plan(o, f, path, 0.3, 0.0)
+    ev, z0, _ = teb.last_problem
+    z = z0 + np.random.default_rng(0).normal(0.0, 0.05, z0.shape)
+    z[-11:] = np.abs(z[-11:]) + 0.05
+    _, J = ev(z)
+    J = J.toarray()
+    eye = np.eye(len(z)) * 1e-6
+    Jn = np.stack([(ev(z + e)[0] - ev(z - e)[0]) / 2e-6 for e in eye], axis=1)
+    assert np.abs(J - Jn).max() < 1e-4
+    pattern = teb_sparsity(TEBParams().n_poses).toarray().astype(bool)
+    assert np.all(J[~pattern] == 0.0)
+
+
+def test_teb_respects_velocity_and_acceleration_limits():
+    p = TEBParams()
+    o, path = _teb_scene()
+    teb = TEBPlanner(p)
+    v, w = 0.0, 0.0
+    # the commanded velocity is fed back as the current one (the scene held fixed in the
+    # robot frame, so the warm start is not moved)
+    for it in range(15):
+        r = teb.plan(o, None, path, v, w, delta_pose=np.zeros(3) if it else None)
+        assert r.status in ("ok", "infeasible")
+        assert p.v_min - 1e-9 <= r.v <= p.v_max + 1e-9
+        assert abs(r.omega) <= p.omega_max + 1e-9
+        assert abs(r.v - v) <= p.acc_v * p.dt + 1e-9
+        assert abs(r.omega - w) <= p.acc_omega * p.dt + 1e-9
+        # the optimised band itself stays (softly) inside the limits
+        vel = r.velocities
+        assert vel[:, 0].max() <= 1.1 * p.v_max and vel[:, 0].min() >= -0.05
+        assert np.abs(vel[:, 1]).max() <= 1.1 * p.omega_max
+        assert np.all((r.dts >= p.dT_min - 1e-12) & (r.dts <= p.dT_max + 1e-12))
+        v, w = r.v, r.omega
+    assert v > 0.2  # it got going
+
+
+def test_teb_band_clears_obstacles_and_warm_starts():
+    o, path = _teb_scene()
+    teb = TEBPlanner()
+    r1 = teb.plan(o, None, path, 0.3, 0.0)
+    assert not r1.warm_started
+    r2 = teb.plan(o, None, path, 0.3, 0.0, delta_pose=np.zeros(3))
+    assert r2.warm_started
+    clear = obstacle_clearance(o >= 0.5, G.resolution)
+    cells = np.clip(G.point_to_cell(r2.poses[:, :2]), 0, 63)
+    assert clear[cells[:, 0], cells[:, 1]].min() >= R_COLLIDE
+    teb.reset()
+    assert teb.state is None
+    r = teb.plan(o, None, np.zeros((1, 2)), 0.3, 0.0)
+    assert r.status == "no_path" and r.v == pytest.approx(0.2)
