@@ -1,0 +1,361 @@
+"""FORTE as a stable-baselines3-style policy (paper Sec. IV-V).
+
+Per control step and per batch index::
+
+    HistoryBuffer.push(scan, pose, velocity)
+      -> predictor.forecast(history, N_s)          # FORTE frame F^_{t+1} (scan alignment inside)
+      -> transform_grids(..., current pose)        # o~_{t+1:t+tau} in the current robot frame
+      -> guidance: TSR | A* on the flattened forecast | straight line to the goal
+      -> local planner: DWA | TEB-like             # (v, omega) in m/s, rad/s
+
+The policy reads only ``scan``, ``pose``, ``velocity`` and ``goal`` from the observation;
+``humans`` / ``humans_mask`` are never touched. The previous guidance path is carried across
+cycles in the odometry frame and brought into the current robot frame each cycle.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from forte_gym.config import ConfigError, from_kwargs
+from forte_gym.geometry import inverse_transform_points, se2_relative, transform_points
+from forte_gym.mapping.grid import DEFAULT_GRID
+from forte_gym.mapping.history import HistoryBuffer
+from forte_gym.mapping.ogm import scans_to_ogm
+from forte_gym.mapping.transform import transform_grids
+from forte_gym.planning import (
+    AStarParams,
+    AStarReferencePlanner,
+    DWAParams,
+    DWAPlanner,
+    TEBParams,
+    TEBPlanner,
+    TSRParams,
+    TSRPlanner,
+)
+
+__all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES"]
+
+STAGES = ("prediction", "transform", "guidance", "local_planner", "total")
+OBS_KEYS = ("scan", "pose", "velocity", "goal")  # the only keys the policy reads
+
+# TSR lookahead used by the FORTE variants (see ForteConfig.tsr): the paper's rule
+# d_g = v_max * tau * dt gives 0.5 m for a 0.5 m/s robot, only ~3 robot radii ahead, where
+# the candidate paths barely diverge around a pedestrian; 1.5 m (= 3 s at v_max, 1 s at
+# walking speed) lets the topology classes separate. Override with tsr={"d_g": None}.
+DEFAULT_D_G = 1.5  # m
+
+
+def resolve_default_predictor() -> str:
+    """"ldm" when its shipped weights exist (and it is importable), else "copy-last" (warned)."""
+    try:
+        from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS
+
+        if DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.with_suffix(".json").exists():
+            return "ldm"
+    except Exception:  # noqa: BLE001 - the LDM package may be mid-development
+        pass
+    warnings.warn("LDM weights not found in forte_gym/assets/; FORTE falls back to the copy-last predictor",
+                  stacklevel=3)
+    return "copy-last"
+
+
+def _make_predictor(name: str, kwargs: dict[str, Any]):
+    from forte_gym.prediction.base import PREDICTOR_REGISTRY, make_predictor
+
+    if name == "ldm" and "ldm" not in PREDICTOR_REGISTRY:
+        from forte_gym.prediction.ldm.predictor import LDMPredictor
+
+        return LDMPredictor(**kwargs)
+    return make_predictor(name, **kwargs)
+
+
+@dataclass(frozen=True)
+class ForteConfig:
+    """One FORTE configuration (a named variant is one of these; see ``policies.make_policy``).
+
+    predictor: "default" (ldm if its weights exist, else copy-last), "ldm", "copy-last",
+        "oracle" or "none" (no forecast: planners see o_t only)
+    guidance: "tsr" (the TSR planner), "astar" (A* to the goal on the flattened forecast,
+        the w/o-TSR ablation) or "straight" (the straight line robot -> goal)
+    local_planner: "dwa" or "teb"
+    n_samples: N_s, stochastic forecast samples averaged per cycle
+    tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys)
+    predictor_kwargs: extra kwargs of the predictor factory
+    seed: seed of the per-index torch generators (forecast sampling)
+    """
+
+    predictor: str = "default"
+    guidance: str = "tsr"
+    local_planner: str = "dwa"
+    n_samples: int = 8
+    tau: int = 10  # forecast layers
+    dt: float = 0.1  # s, control period
+    tsr: dict[str, Any] = field(default_factory=lambda: {"d_g": DEFAULT_D_G})
+    dwa: dict[str, Any] = field(default_factory=dict)
+    teb: dict[str, Any] = field(default_factory=dict)
+    astar: dict[str, Any] = field(default_factory=dict)
+    predictor_kwargs: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.predictor not in ("default", "ldm", "copy-last", "oracle", "none"):
+            from forte_gym.prediction.base import PREDICTOR_REGISTRY
+
+            if self.predictor not in PREDICTOR_REGISTRY:
+                raise ConfigError(f"unknown predictor {self.predictor!r}")
+        if self.guidance not in ("tsr", "astar", "straight"):
+            raise ConfigError(f"guidance must be 'tsr', 'astar' or 'straight', got {self.guidance!r}")
+        if self.local_planner not in ("dwa", "teb"):
+            raise ConfigError(f"local_planner must be 'dwa' or 'teb', got {self.local_planner!r}")
+        # validate the planner overrides now (strict keys), not at the first step
+        TSRParams.from_kwargs(**self.tsr)
+        DWAParams.from_kwargs(**self.dwa)
+        TEBParams.from_kwargs(**self.teb)
+        AStarParams.from_kwargs(**self.astar)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> ForteConfig:
+        return from_kwargs(cls, **kwargs)
+
+
+@dataclass
+class StepRecord:
+    """What one cycle of one batch index computed (robot frame of that cycle)."""
+
+    pose: np.ndarray  # (3,) odometry pose of the planning frame
+    o_t: np.ndarray  # (H, W) current OGM
+    forecast: np.ndarray | None  # (tau, H, W) in the current robot frame
+    guidance: Any  # TSRResult | AStarResult | None
+    path: np.ndarray  # (n, 2) guidance path handed to the local planner
+    local: Any  # DWAResult | TEBResult
+    action: np.ndarray  # (2,) (v, omega)
+
+
+class _IndexState:
+    """Everything FORTE keeps per batch index (one episode at a time)."""
+
+    def __init__(self, policy: FortePolicy) -> None:
+        cfg = policy.config
+        self.history = HistoryBuffer(cfg.tau, cfg.dt)
+        self.predictor = policy._new_predictor()
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.guidance = None
+        if cfg.guidance == "tsr":
+            self.guidance = TSRPlanner(TSRParams.from_kwargs(**cfg.tsr))
+        elif cfg.guidance == "astar":
+            self.guidance = AStarReferencePlanner(AStarParams.from_kwargs(**cfg.astar))
+        if cfg.local_planner == "dwa":
+            self.local = DWAPlanner(DWAParams.from_kwargs(**cfg.dwa))
+        else:
+            self.local = TEBPlanner(TEBParams.from_kwargs(**cfg.teb))
+        self.prev_path_world: np.ndarray | None = None  # guidance path in the odometry frame
+        self.prev_pose: np.ndarray | None = None
+        self.last: StepRecord | None = None
+        self.env: Any = None
+
+    def reset(self, seed: int) -> None:
+        self.history.reset()
+        self.generator.manual_seed(seed)
+        if self.guidance is not None:
+            self.guidance.reset()
+        self.local.reset()
+        self.prev_path_world = None
+        self.prev_pose = None
+        self.last = None
+
+
+class FortePolicy:
+    """FORTE planner-as-policy with SB3's ``predict`` interface.
+
+    ``FortePolicy(config=None, name="forte", **config_kwargs)``; see :class:`ForteConfig`.
+
+    Attributes: ``timings`` is a list of per-cycle dicts (seconds) with keys ``STAGES``
+    (``guidance`` is the TSR / A* time) plus ``index``; ``timing_summary()`` gives the median
+    per stage in ms. ``last_records[i]`` is the last :class:`StepRecord` of batch index i;
+    ``draw_overlay(frame, world_to_px)`` draws index ``overlay_index``'s last cycle.
+    """
+
+    def __init__(self, config: ForteConfig | None = None, name: str = "forte", **kwargs: Any) -> None:
+        if config is not None and kwargs:
+            raise ConfigError("pass either a ForteConfig or config kwargs, not both")
+        self.config = config if config is not None else ForteConfig.from_kwargs(**kwargs)
+        self.name = name
+        self.predictor_name = self.config.predictor
+        if self.predictor_name == "default":
+            self.predictor_name = resolve_default_predictor()
+        self.grid = DEFAULT_GRID
+        self._states: list[_IndexState] = []
+        self._envs: list[Any] = []
+        self._episodes: list[int] = []
+        self.timings: list[dict[str, float]] = []
+        self.overlay_index = 0
+
+    # -- setup ---------------------------------------------------------------------------
+    def _new_predictor(self):
+        if self.predictor_name == "none":
+            return None
+        kw = dict(self.config.predictor_kwargs)
+        if self.predictor_name in ("copy-last", "oracle"):
+            kw.setdefault("tau", self.config.tau)
+        return _make_predictor(self.predictor_name, kw)
+
+    def attach_env(self, env: Any) -> FortePolicy:
+        """Give the privileged oracle predictor its simulator(s).
+
+        ``env`` is a gymnasium env (batch index 0) or a VecEnv with ``.envs`` (index i gets
+        ``envs[i]``, e.g. a ``DummyVecEnv``). Harmless for the other predictors.
+        """
+        envs = list(env.envs) if hasattr(env, "envs") else [env]
+        self._envs = envs
+        for i, st in enumerate(self._states):
+            self._attach(st, i)
+        return self
+
+    def _attach(self, st: _IndexState, i: int) -> None:
+        if i < len(self._envs) and st.predictor is not None and hasattr(st.predictor, "attach_env"):
+            st.predictor.attach_env(self._envs[i])
+
+    def _state(self, i: int) -> _IndexState:
+        while len(self._states) <= i:
+            st = _IndexState(self)
+            self._attach(st, len(self._states))
+            self._states.append(st)
+            self._episodes.append(0)
+        return self._states[i]
+
+    def reset(self, index: int | None = None) -> None:
+        """Forget the history of one batch index (or all)."""
+        for i in range(len(self._states)) if index is None else [index]:
+            st = self._state(i)
+            self._episodes[i] += 1
+            st.reset(self.config.seed + 1000003 * self._episodes[i] + i)
+
+    # -- SB3 interface -------------------------------------------------------------------
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """Actions (B, 2) (v m/s, omega rad/s) for a batched dict observation (B, ...).
+
+        An unbatched observation (``scan`` of shape (n_beams,)) gives an unbatched (2,) action.
+        ``episode_start[i]`` true resets index i's history and previous path. ``state`` is
+        passed through (the policy keeps its own per-index state).
+        """
+        missing = [k for k in OBS_KEYS if k not in observation]
+        if missing:
+            raise KeyError(f"FortePolicy needs observation keys {OBS_KEYS}; missing {missing}")
+        obs = {k: np.asarray(observation[k]) for k in OBS_KEYS}  # never reads humans keys
+        single = obs["scan"].ndim == 1
+        if single:
+            obs = {k: v[None] for k, v in obs.items()}
+        b = obs["scan"].shape[0]
+        starts = np.zeros(b, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(b)
+        actions = np.zeros((b, 2), dtype=np.float32)
+        for i in range(b):
+            st = self._state(i)
+            if starts[i]:
+                self.reset(i)
+            actions[i] = self._step(i, st, obs["scan"][i], obs["pose"][i], obs["velocity"][i], obs["goal"][i])
+        return (actions[0] if single else actions), state
+
+    # -- one cycle -----------------------------------------------------------------------
+    def _step(self, i: int, st: _IndexState, scan, pose, velocity, goal) -> np.ndarray:
+        cfg, g = self.config, self.grid
+        t0 = time.perf_counter()
+        pose = np.asarray(pose, dtype=np.float64)
+        v_t, w_t = (float(x) for x in velocity)
+        st.history.push(scan, pose, velocity)
+        tm = {"index": i}
+
+        # prediction (scan alignment to F^_{t+1} happens inside the predictor)
+        fc_probs = fc_frames = None
+        if st.predictor is not None:
+            fc = st.predictor.forecast(st.history.as_history(), n_samples=cfg.n_samples, generator=st.generator)
+            fc_probs, fc_frames = fc.probs, fc.frames
+        t1 = time.perf_counter()
+        tm["prediction"] = t1 - t0
+
+        # grid transform into the current robot frame F_cur, and o_t from the current scan
+        forecast = None
+        if fc_probs is not None:
+            forecast = transform_grids(fc_probs, fc_frames, pose, g)
+        o_t = scans_to_ogm(np.asarray(scan, dtype=np.float32)[None], g)[0]
+        t2 = time.perf_counter()
+        tm["transform"] = t2 - t1
+
+        # guidance path (robot frame)
+        goal = np.asarray(goal, dtype=np.float64)
+        prev = None
+        if st.prev_path_world is not None:
+            prev = inverse_transform_points(pose, st.prev_path_world)
+        guid = None
+        if cfg.guidance == "straight":
+            path = _straight_path(goal)
+        else:
+            guid = st.guidance.plan(o_t, forecast, v_t, goal, prev)
+            path = guid.path
+        t3 = time.perf_counter()
+        tm["guidance"] = t3 - t2
+        st.prev_path_world = transform_points(pose, path) if len(path) > 1 else None
+
+        # local planner
+        if cfg.local_planner == "dwa":
+            res = st.local.plan(o_t, forecast, path, v_t, w_t)
+        else:
+            delta = None if st.prev_pose is None else se2_relative(st.prev_pose, pose)
+            res = st.local.plan(o_t, forecast, path, v_t, w_t, delta_pose=delta)
+        t4 = time.perf_counter()
+        tm["local_planner"] = t4 - t3
+        tm["total"] = t4 - t0
+        st.prev_pose = pose
+        action = np.array([res.v, res.omega], dtype=np.float32)
+        st.last = StepRecord(pose, o_t, forecast, guid, path, res, action)
+        self.timings.append(tm)
+        return action
+
+    # -- diagnostics -----------------------------------------------------------------------
+    @property
+    def last_records(self) -> list[StepRecord | None]:
+        return [st.last for st in self._states]
+
+    def timing_summary(self, timings: list[dict[str, float]] | None = None) -> dict[str, float]:
+        """Median wall time per stage in ms over ``timings`` (default: every recorded cycle)."""
+        rows = self.timings if timings is None else timings
+        if not rows:
+            return {s: float("nan") for s in STAGES}
+        return {s: 1e3 * float(np.median([r[s] for r in rows])) for s in STAGES}
+
+    def clear_timings(self) -> None:
+        self.timings = []
+
+    def draw_overlay(self, frame: np.ndarray, world_to_px) -> None:
+        """Draw the last cycle of ``overlay_index`` into ``frame`` (H, W, 3) uint8 in place.
+
+        For ``env.unwrapped.set_render_overlay(policy.draw_overlay)``: o_t (grey), the
+        forecast (cells >= 0.5, tinted from yellow at k = 1 to red at k = tau), the goal line,
+        TSR candidates (thin, one colour per topology class), the chosen guidance path
+        (thick green) and the local plan (DWA trajectory / TEB band, blue).
+        """
+        from policies.overlay import draw_record
+
+        if self.overlay_index < len(self._states) and self._states[self.overlay_index].last is not None:
+            draw_record(frame, world_to_px, self._states[self.overlay_index].last, self.grid)
+
+
+def _straight_path(goal: np.ndarray, step: float = 0.1, max_len: float = 6.0) -> np.ndarray:
+    """pi_ref: the straight line robot -> goal (robot frame), sampled every ``step`` m."""
+    d = float(np.hypot(*goal[:2]))
+    if d < 1e-6:
+        return np.zeros((1, 2))
+    L = min(d, max_len)
+    s = np.append(np.arange(0.0, L, step), L)
+    return s[:, None] * (goal[:2] / d)[None]
