@@ -75,6 +75,9 @@ class Predictor(Protocol):
 PREDICTOR_REGISTRY: dict[str, str] = {
     # name -> "module:factory"; factories take **kwargs and return a Predictor.
     # Filled in as predictors land (copy-last, oracle, ldm, scope, scope++, so-scope).
+    "copy-last": "forte_gym.prediction.simple:CopyLastPredictor",
+    "oracle": "forte_gym.prediction.simple:OraclePredictor",
+    "ldm": "forte_gym.prediction.ldm.predictor:make_ldm_predictor",
 }
 
 

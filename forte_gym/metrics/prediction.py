@@ -1,0 +1,90 @@
+"""OGM prediction metrics per future step (paper Sec. VI-B, Fig. 4): IoU, SSIM, NMI.
+
+* IoU: |pred > thr AND gt > 0.5| / |pred > thr OR gt > 0.5| with the forecast thresholded at
+  ``threshold`` (0.5 by default; stated in every table). Two empty maps agree perfectly: 1.
+* SSIM: ``skimage.metrics.structural_similarity`` on the probability maps with
+  ``data_range=1`` (fixed, so constant maps are well defined: identical maps give 1).
+* NMI: ``skimage.metrics.normalized_mutual_information`` (Studholme, (H(A)+H(B))/H(A,B), in
+  [1, 2], ``bins``=100 by default). When both maps are constant the joint entropy is 0 and
+  the ratio undefined: we return 2 (maximal) if they are equal and 1 (no shared
+  information) if not; when only one is constant skimage already gives 1.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from skimage.metrics import normalized_mutual_information, structural_similarity
+
+METRICS = ("iou", "ssim", "nmi")
+
+
+def iou(pred: np.ndarray, target: np.ndarray, threshold: float = 0.5) -> np.ndarray:
+    """IoU over the last two axes: (..., H, W) -> (...). Empty-vs-empty gives 1."""
+    p = np.asarray(pred) > threshold
+    g = np.asarray(target) > 0.5
+    inter = (p & g).sum(axis=(-2, -1))
+    union = (p | g).sum(axis=(-2, -1))
+    return np.where(union > 0, inter / np.maximum(union, 1), 1.0)
+
+
+def ssim(pred: np.ndarray, target: np.ndarray) -> float:
+    """SSIM of one (H, W) probability map against the ground truth (data_range 1)."""
+    return float(structural_similarity(np.asarray(target, np.float64), np.asarray(pred, np.float64), data_range=1.0))
+
+
+def nmi(pred: np.ndarray, target: np.ndarray, bins: int = 100) -> float:
+    """NMI of one (H, W) map against the ground truth, constant maps handled (module docstring)."""
+    a, b = np.asarray(target, np.float64), np.asarray(pred, np.float64)
+    ca, cb = np.ptp(a) == 0, np.ptp(b) == 0
+    if ca and cb:
+        return 2.0 if a.flat[0] == b.flat[0] else 1.0
+    return float(normalized_mutual_information(a, b, bins=bins))
+
+
+def per_step_metrics(pred: np.ndarray, target: np.ndarray, threshold: float = 0.5, bins: int = 100) -> dict[str, np.ndarray]:
+    """Metrics of one forecast (tau, H, W) against ground truth (tau, H, W): each (tau,) float64."""
+    pred, target = np.asarray(pred), np.asarray(target)
+    if pred.shape != target.shape:
+        raise ValueError(f"forecast {pred.shape} and ground truth {target.shape} differ")
+    return dict(
+        iou=iou(pred, target, threshold).astype(np.float64),
+        ssim=np.array([ssim(p, g) for p, g in zip(pred, target)]),
+        nmi=np.array([nmi(p, g, bins) for p, g in zip(pred, target)]),
+    )
+
+
+@dataclass
+class MetricAccumulator:
+    """Running per-step sums over a split: ``update(pred, target)`` per window, ``summary()`` at the end."""
+
+    tau: int = 10
+    threshold: float = 0.5
+    bins: int = 100
+    _sum: dict[str, np.ndarray] = field(default_factory=dict)
+    _sq: dict[str, np.ndarray] = field(default_factory=dict)
+    count: int = 0
+
+    def __post_init__(self) -> None:
+        for m in METRICS:
+            self._sum[m] = np.zeros(self.tau)
+            self._sq[m] = np.zeros(self.tau)
+
+    def update(self, pred: np.ndarray, target: np.ndarray) -> dict[str, np.ndarray]:
+        r = per_step_metrics(pred, target, self.threshold, self.bins)
+        for m in METRICS:
+            self._sum[m] += r[m]
+            self._sq[m] += r[m] ** 2
+        self.count += 1
+        return r
+
+    def summary(self) -> dict[str, dict[str, list[float] | float]]:
+        """{metric: {"mean": per-step means, "std": per-step stds, "overall": mean over steps}}."""
+        if self.count == 0:
+            raise ValueError("no windows accumulated")
+        out: dict[str, dict] = {}
+        for m in METRICS:
+            mean = self._sum[m] / self.count
+            var = np.maximum(self._sq[m] / self.count - mean**2, 0.0)
+            out[m] = dict(mean=mean.tolist(), std=np.sqrt(var).tolist(), overall=float(mean.mean()))
+        return out

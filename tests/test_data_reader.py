@@ -1,0 +1,175 @@
+"""OGM-Turtlebot2 layout: reader cleaning, errors that name files, windows and the Dataset."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from forte_gym.data import DatasetFormatError, DatasetWriter, read_split
+from forte_gym.data.dataset import OGMWindowDataset, collate_windows, window_starts
+from forte_gym.data.synthetic import synthetic_episode
+from forte_gym.geometry import se2_relative, transform_points
+from forte_gym.mapping import (
+    align_scans,
+    bayesian_static_map,
+    forte_prediction_frame,
+    scope_prediction_frames,
+)
+from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
+
+
+def _write_published_layout(root, n=30, list_in_split=True):
+    """A fixture like the published dataset: no episode file, dirty values."""
+    rng = np.random.default_rng(0)
+    scans, poses, vels = synthetic_episode(rng, n)
+    d = root / "train"
+    for sub in ("scans", "positions", "velocities"):
+        (d / sub).mkdir(parents=True)
+    scans = scans.astype(np.float64)
+    scans[0, 10], scans[1, 20], scans[2, 30], scans[3, 40] = np.nan, np.inf, 30.0, -np.inf
+    poses[4, 1], vels[5, 0], vels[6, 1] = np.nan, np.inf, -np.inf
+    names = [f"{k:07d}.npy" for k in range(n)]
+    for k, nm in enumerate(names):
+        np.save(d / "scans" / nm, scans[k])
+        np.save(d / "positions" / nm, poses[k])
+        np.save(d / "velocities" / nm, vels[k])
+    lst = (d / "train.txt") if list_in_split else (root / "train.txt")
+    lst.write_text("\n".join(names) + "\n")
+    return scans, poses, vels
+
+
+@pytest.mark.parametrize("list_in_split", [True, False])
+def test_reader_cleans_like_the_published_dataset(tmp_path, list_in_split):
+    scans, poses, vels = _write_published_layout(tmp_path, list_in_split=list_in_split)
+    sp = read_split(tmp_path, "train")
+    assert sp.scans.dtype == np.float32 and sp.scans.shape == (30, 1080)
+    assert sp.scans[0, 10] == 20.0 and sp.scans[1, 20] == 20.0 and sp.scans[2, 30] == 20.0 and sp.scans[3, 40] == 20.0
+    assert sp.positions[4, 1] == 0.0 and sp.velocities[5, 0] == 0.0 and sp.velocities[6, 1] == 0.0
+    assert np.isfinite(sp.scans).all()
+    np.testing.assert_allclose(sp.positions[7], poses[7])
+    assert not sp.has_boundaries and sp.episodes.tolist() == [[0, 30]]
+
+
+def test_missing_file_error_names_the_file(tmp_path):
+    _write_published_layout(tmp_path)
+    (tmp_path / "train" / "velocities" / "0000012.npy").unlink()
+    with pytest.raises(DatasetFormatError, match=r"velocities/0000012\.npy"):
+        read_split(tmp_path, "train")
+
+
+def test_list_naming_an_absent_file_names_it(tmp_path):
+    _write_published_layout(tmp_path)
+    with open(tmp_path / "train" / "train.txt", "a") as f:
+        f.write("0009999.npy\n")
+    with pytest.raises(FileNotFoundError, match=r"scans/0009999\.npy"):
+        read_split(tmp_path, "train")
+
+
+def test_missing_list_file_names_it(tmp_path):
+    (tmp_path / "val").mkdir()
+    with pytest.raises(DatasetFormatError, match=r"val\.txt"):
+        read_split(tmp_path, "val")
+
+
+def test_wrong_size_file_is_reported(tmp_path):
+    _write_published_layout(tmp_path)
+    np.save(tmp_path / "train" / "positions" / "0000003.npy", np.zeros(2))
+    with pytest.raises(DatasetFormatError, match=r"positions/0000003\.npy"):
+        read_split(tmp_path, "train")
+
+
+def test_window_starts_never_straddle_episodes():
+    st = window_starts(np.array([[0, 25], [25, 19], [44, 20]]), 20)
+    assert st.tolist() == list(range(0, 6)) + [44]
+
+
+@pytest.fixture(scope="module")
+def ours(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ours")
+    rng = np.random.default_rng(5)
+    w = DatasetWriter(root, overwrite=True)
+    eps = {"train": [40, 33], "val": [25], "test": [30, 19]}
+    for split, lens in eps.items():
+        for n in lens:
+            w.add_episode(split, *synthetic_episode(rng, n), scenario="synthetic", seed=n)
+    w.close({"note": "test"})
+    return root
+
+
+def test_writer_round_trip_with_boundaries(ours):
+    sp = read_split(ours, "train")
+    assert len(sp.scans) == 73 and sp.has_boundaries
+    assert sp.episodes.tolist() == [[0, 40], [40, 33]]
+    assert sp.names[0] == "0000000.npy" and sp.names[-1] == "0000072.npy"
+
+
+def test_dataset_items_are_the_ground_truth(ours):
+    ds = OGMWindowDataset(ours, "train", progress=False)
+    assert len(ds) == (40 - 19) + (33 - 19)
+    assert ds.window_start(21) == 40  # the second episode starts a fresh window
+    sp = read_split(ours, "train")
+    for i in (0, 7, 21, len(ds) - 1):
+        it = ds[i]
+        s = ds.window_start(i)
+        assert it["past_ogm"].shape == (10, 64, 64) and it["future_ogm"].shape == (10, 64, 64)
+        assert it["scans"].shape == (20, 1080) and it["poses"].shape == (20, 3) and it["velocities"].shape == (20, 2)
+        assert all(v.dtype == torch.float32 for v in it.values())
+        sc, po, ve = sp.scans[s : s + 20], sp.positions[s : s + 20], sp.velocities[s : s + 20]
+        frame = forte_prediction_frame(po[:10], ve[:10])
+        np.testing.assert_allclose(it["frame"].numpy(), frame, atol=1e-5)
+        np.testing.assert_array_equal(it["past_ogm"].numpy(), align_scans(sc[:10], po[:10], frame))
+        # ground truth: future scans with their TRUE poses, expressed in F^_{t+1}
+        np.testing.assert_array_equal(it["future_ogm"].numpy(), align_scans(sc[10:], po[10:], frame))
+        prob, _ = bayesian_static_map(sc[:10], po[:10], frame)
+        np.testing.assert_allclose(it["static_map"].numpy(), prob, atol=1 / 510 + 1e-6)
+        np.testing.assert_array_equal(it["scans"].numpy(), sc)
+
+
+def test_cache_is_reused_and_batches_match_items(ours):
+    ds = OGMWindowDataset(ours, "test", progress=False)
+    ds2 = OGMWindowDataset(ours, "test", progress=False)
+    assert ds.cache == ds2.cache and len(ds) == 11
+    b = ds.get_batch([3, 0, 3])
+    for k, v in ds[3].items():
+        torch.testing.assert_close(b[k][0], v)
+        torch.testing.assert_close(b[k][2], v)
+    loader = torch.utils.data.DataLoader(ds, batch_size=4, shuffle=False, collate_fn=collate_windows)
+    first = next(iter(loader))
+    assert first["past_ogm"].shape == (4, 10, 64, 64)
+    torch.testing.assert_close(first["future_ogm"][1], ds[1]["future_ogm"])
+    default = next(iter(torch.utils.data.DataLoader(ds, batch_size=4)))
+    torch.testing.assert_close(default["static_map"], first["static_map"])
+    import pickle
+
+    clone = pickle.loads(pickle.dumps(ds))
+    assert len(pickle.dumps(ds)) < 10_000  # memory maps are not pickled
+    torch.testing.assert_close(clone[5]["past_ogm"], ds[5]["past_ogm"])
+
+
+def test_scope_mode_adds_per_step_frames(ours):
+    ds = OGMWindowDataset(ours, "val", mode="scope", progress=False)
+    it = ds[2]
+    assert it["frames"].shape == (10, 3) and it["past_ogm_scope"].shape == (10, 10, 64, 64)
+    assert it["future_ogm_scope"].shape == (10, 64, 64)
+    sp = read_split(ours, "val")
+    s = ds.window_start(2)
+    po, ve, sc = sp.positions[s : s + 20], sp.velocities[s : s + 20], sp.scans[s : s + 20]
+    fr = scope_prediction_frames(po[:10], ve[:10])
+    np.testing.assert_allclose(it["frames"].numpy(), fr, atol=1e-5)
+    k = 6
+    rel = se2_relative(fr[k], po[10 + k][None])
+    gt = points_to_ogm(transform_points(rel, scan_to_points(sc[10 + k][None])))[0]
+    np.testing.assert_array_equal(it["future_ogm_scope"][k].numpy(), gt)
+    np.testing.assert_array_equal(it["past_ogm_scope"][k].numpy(), align_scans(sc[:10], po[:10], fr[k]))
+    # step 1 of the SCOPE view is the FORTE view
+    np.testing.assert_array_equal(it["future_ogm_scope"][0].numpy(), it["future_ogm"][0].numpy())
+    with pytest.raises(ValueError):
+        OGMWindowDataset(ours, "val", mode="sogmp")
+
+
+def test_published_layout_through_the_same_dataset(tmp_path):
+    _write_published_layout(tmp_path, n=30)
+    ds = OGMWindowDataset(tmp_path, "train", progress=False)
+    assert len(ds) == 11 and np.isfinite(ds[0]["scans"].numpy()).all()
+    cut = OGMWindowDataset(tmp_path, "train", max_pose_jump=0.0, progress=False)  # every step cuts
+    assert len(cut) == 0
