@@ -1,4 +1,11 @@
-"""``forte-gym demo``: the built-in goal-seeking controller on ForteCorridor-v0, with a GIF."""
+"""``forte-gym demo``: the README's main job.
+
+Runs the FORTE policy (by default FORTE (DWA) with the best predictor available: the shipped
+LDM weights, else copy-last) on ForteCorridor-v0 for a few episodes, prints each episode's
+outcome, time to goal and per-stage timings, and writes a GIF with the policy's overlays
+(OGM, forecast, TSR candidates and chosen path). ``--policy goal-seeking`` runs the simple
+built-in controller instead.
+"""
 from __future__ import annotations
 
 import argparse
@@ -7,44 +14,71 @@ from pathlib import Path
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env-id", default="ForteCorridor-v0", help="registered env id")
+    parser.add_argument("--policy", default="forte-dwa",
+                        help="a policies.POLICIES name (forte-dwa, forte-teb, forte-no-tsr, forte-no-dir, "
+                             "forte-oracle, dwa-plain) or 'goal-seeking'")
+    parser.add_argument("--predictor", default="default",
+                        help="default (LDM if its weights ship, else copy-last) | ldm | copy-last | oracle")
     parser.add_argument("--episodes", type=int, default=3, help="number of episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed+1, ...)")
     parser.add_argument("--gif", default="runs/demo/demo.gif", help="GIF of the first episode ('' to skip)")
     parser.add_argument("--fps", type=int, default=10, help="GIF frame rate (10 = real time)")
+    parser.add_argument("--torch-threads", type=int, default=2, help="torch.set_num_threads for the predictor")
 
 
 def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
     import imageio.v2 as imageio
     import numpy as np
+    import torch
 
     import forte_gym  # noqa: F401  (registers the envs)
-    from forte_gym.sim.controllers import GoalSeekingController
 
+    torch.set_num_threads(args.torch_threads)
     env = gym.make(args.env_id, render_mode="rgb_array" if args.gif else None)
-    policy = GoalSeekingController()
+    if args.policy == "goal-seeking":
+        from forte_gym.sim.controllers import GoalSeekingController
+
+        policy = GoalSeekingController()
+        label = "GoalSeekingController"
+    else:
+        from policies import make_policy
+
+        overrides = {} if args.predictor == "default" or args.policy == "dwa-plain" else {
+            "predictor": args.predictor}
+        policy = make_policy(args.policy, **overrides)
+        policy.attach_env(env)
+        label = f"{args.policy} (predictor: {policy.predictor_name})"
     frames: list[np.ndarray] = []
     n_success = 0
-    print(f"{args.env_id}: GoalSeekingController, {args.episodes} episode(s)")
+    print(f"{args.env_id}: {label}, {args.episodes} episode(s), torch threads {args.torch_threads}")
     for ep in range(args.episodes):
         obs, info = env.reset(seed=args.seed + ep)
-        done = False
         record = bool(args.gif) and ep == 0
+        if record and hasattr(policy, "draw_overlay"):
+            env.unwrapped.set_render_overlay(policy.draw_overlay)
+        if hasattr(policy, "clear_timings"):
+            policy.clear_timings()
+        done, start = False, True
         while not done:
+            action, _ = policy.predict(obs, episode_start=np.array([start]))
+            start = False
+            obs, _, terminated, truncated, info = env.step(action)
             if record:
                 frames.append(env.render())
-            action, _ = policy.predict(obs)
-            obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
-        if record:
-            frames.append(env.render())
+        env.unwrapped.set_render_overlay(None)
         n_success += info["outcome"] == "success"
         ttg = f"{info['sim_time']:.1f} s" if info["outcome"] == "success" else "-"
-        print(f"  episode {ep} (seed {args.seed + ep}): outcome={info['outcome']:<21} time to goal={ttg}"
-              f"  (episode time {info['sim_time']:.1f} s)")
+        line = (f"  episode {ep} (seed {args.seed + ep}): outcome={str(info['outcome']):<21} "
+                f"time to goal={ttg:<7} (episode time {info['sim_time']:.1f} s)")
+        if hasattr(policy, "timing_summary"):
+            t = policy.timing_summary()
+            line += "  median ms: " + ", ".join(f"{k} {v:.1f}" for k, v in t.items())
+        print(line)
     print(f"success rate: {n_success}/{args.episodes}")
     env.close()
-    if args.gif:
+    if args.gif and frames:
         path = Path(args.gif)
         path.parent.mkdir(parents=True, exist_ok=True)
         imageio.mimsave(path, frames[::2], duration=2.0 / args.fps, loop=0)
