@@ -1,0 +1,89 @@
+"""``forte-gym train-ldm``: train FORTE's LDM predictor (autoencoder, then denoiser, then
+optionally progressive distillation) on a dataset in the OGM-Turtlebot2 layout.
+
+Stages run for wall-clock budgets (``--ae-minutes``, ``--ldm-minutes``, ``--distill-minutes``)
+so a run's length does not depend on the dataset size; each logs CSV rows
+(``<out>/{ae,ldm,distill*}_log.csv``, ``val_log.csv``), checkpoints its full state as
+safetensors + JSON every ``--ckpt-every`` seconds, and the run resumes where it stopped when
+started again with the same ``--out``. The result is ``<out>/ldm_ogm.safetensors`` + ``.json``;
+pass it to the predictor (``LDMPredictor(weights=...)``) or copy both files into
+``forte_gym/assets/`` to make them the shipped default.
+
+Example (the shipped weights)::
+
+    forte-gym collect --out data/ogm
+    forte-gym train-ldm --data data/ogm --out runs/ldm --ae-minutes 10 --ldm-minutes 35
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from forte_gym.prediction.ldm.train import TrainConfig
+
+    d = TrainConfig()
+    p.add_argument("--data", required=True, help="dataset root (OGM-Turtlebot2 layout, e.g. from `forte-gym collect`)")
+    p.add_argument("--out", default=d.out, help="run folder (logs, checkpoints, final weights); resumes if it has state.json")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--device", default=d.device, help="auto | cpu | cuda | cuda:N")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
+    p.add_argument("--ae-minutes", type=float, default=d.ae_minutes, help="wall-clock budget of the autoencoder stage")
+    p.add_argument("--ldm-minutes", type=float, default=d.ldm_minutes, help="wall-clock budget of the denoiser stage")
+    p.add_argument("--distill-minutes", type=float, default=d.distill_minutes,
+                   help="total budget of progressive distillation (0 = skip)")
+    p.add_argument("--distill-rounds", type=int, default=d.distill_rounds, help="each round halves the DDIM steps")
+    p.add_argument("--teacher-steps", type=int, default=d.teacher_steps, help="DDIM steps of the first distillation teacher")
+    p.add_argument("--ae-max-steps", type=int, default=0)
+    p.add_argument("--ldm-max-steps", type=int, default=0)
+    p.add_argument("--ae-batch", type=int, default=d.ae_batch, help="frames per autoencoder step")
+    p.add_argument("--ldm-batch", type=int, default=d.ldm_batch, help="windows per denoiser step")
+    p.add_argument("--ae-lr", type=float, default=d.ae_lr)
+    p.add_argument("--ldm-lr", type=float, default=d.ldm_lr)
+    p.add_argument("--ema-decay", type=float, default=d.ema_decay)
+    p.add_argument("--bf16", action="store_true", help="bfloat16 autocast (CPUs with AMX, or CUDA)")
+    p.add_argument("--no-mirror", action="store_true", help="disable left-right mirror augmentation")
+    p.add_argument("--window-stride", type=int, default=1, help="stride between training window starts")
+    p.add_argument("--val-windows", type=int, default=d.val_windows)
+    p.add_argument("--val-every", type=float, default=d.val_every_s, help="seconds between validation forecasts")
+    p.add_argument("--ckpt-every", type=float, default=d.ckpt_every_s, help="seconds between checkpoints")
+    p.add_argument("--sample-steps", type=int, default=None, help="default DDIM steps written to the config")
+    p.add_argument("--model-config", default=None, help="JSON file of LDMConfig overrides (new runs only)")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import torch
+
+    from forte_gym.prediction.ldm.config import LDMConfig, ldm_config_from_dict
+    from forte_gym.prediction.ldm.data import open_dataset
+    from forte_gym.prediction.ldm.train import TrainConfig, Trainer
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    model_cfg = LDMConfig()
+    if args.model_config:
+        model_cfg = ldm_config_from_dict({**model_cfg.to_dict(), **json.loads(Path(args.model_config).read_text())})
+    if args.sample_steps:
+        model_cfg = dataclasses.replace(model_cfg, diffusion=dataclasses.replace(model_cfg.diffusion, sample_steps=args.sample_steps))
+    cfg = TrainConfig(
+        out=args.out, seed=args.seed, device=args.device, ae_minutes=args.ae_minutes, ldm_minutes=args.ldm_minutes,
+        distill_minutes=args.distill_minutes, distill_rounds=args.distill_rounds, teacher_steps=args.teacher_steps,
+        ae_max_steps=args.ae_max_steps, ldm_max_steps=args.ldm_max_steps, ae_batch=args.ae_batch,
+        ldm_batch=args.ldm_batch, ae_lr=args.ae_lr, ldm_lr=args.ldm_lr, ema_decay=args.ema_decay, bf16=args.bf16,
+        mirror_aug=not args.no_mirror, val_windows=args.val_windows, val_every_s=args.val_every,
+        ckpt_every_s=args.ckpt_every, progress=not args.no_progress,
+    )
+    print(f"[train-ldm] loading {args.data} (train, val)", flush=True)
+    train_ds = open_dataset(args.data, "train", stride=args.window_stride)
+    val_ds = open_dataset(args.data, "val")
+    print(f"[train-ldm] {len(train_ds)} train windows, {len(val_ds)} val windows; out {cfg.out}", flush=True)
+    command = "forte-gym train-ldm " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "forte-gym train-ldm"
+    path = Trainer(cfg, model_cfg, train_ds, val_ds, command=command).run()
+    print(f"[train-ldm] done: {path} (+ {path.with_suffix('.json').name})", flush=True)
+    return 0

@@ -1,0 +1,107 @@
+"""Weights as safetensors plus a JSON config beside them; never unpickled.
+
+``save_model(model, path)`` writes ``path`` (``.safetensors``) and ``path.with_suffix('.json')``
+holding ``{"config": LDMConfig, "meta": {...}}``. ``load_model(path)`` rebuilds the model from
+the JSON and loads the tensors strictly; anything missing, truncated, corrupt or mismatched
+raises :class:`LDMWeightsError` naming the file and how to train new weights.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from .config import LDMConfig, ldm_config_from_dict
+from .model import LatentDiffusionOGM
+
+ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
+DEFAULT_WEIGHTS = ASSETS_DIR / "ldm_ogm.safetensors"
+
+TRAIN_HINT = (
+    "train weights with `forte-gym collect --out data/ogm` then "
+    "`forte-gym train-ldm --data data/ogm --out runs/ldm`, and pass the resulting "
+    "runs/ldm/ldm_ogm.safetensors as `weights=` (or copy it and its .json to "
+    f"{ASSETS_DIR})"
+)
+
+
+class LDMWeightsError(RuntimeError):
+    """A weights/config file of the LDM predictor is missing, corrupt or does not fit the model."""
+
+
+def config_path_for(weights: str | Path) -> Path:
+    return Path(weights).with_suffix(".json")
+
+
+def save_tensors(tensors: dict[str, torch.Tensor], path: str | Path, metadata: dict[str, str] | None = None) -> None:
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=metadata)
+    tmp.replace(path)  # atomic: a crash never leaves a half-written checkpoint
+
+
+def load_tensors(path: str | Path, what: str = "LDM weights") -> dict[str, torch.Tensor]:
+    """Read a safetensors file, turning every failure into an LDMWeightsError with a hint."""
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise LDMWeightsError(f"{what} file not found: {path}; {TRAIN_HINT}")
+    try:
+        return load_file(str(path))
+    except Exception as exc:  # safetensors raises SafetensorError / OSError / ValueError
+        raise LDMWeightsError(
+            f"{what} file {path} is corrupt or truncated ({type(exc).__name__}: {exc}); {TRAIN_HINT}"
+        ) from exc
+
+
+def write_json(data: dict[str, Any], path: str | Path) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+    tmp.replace(path)
+
+
+def read_config(weights: str | Path) -> tuple[LDMConfig, dict[str, Any]]:
+    cpath = config_path_for(weights)
+    if not cpath.is_file():
+        raise LDMWeightsError(f"LDM config file not found: {cpath} (expected next to {weights}); {TRAIN_HINT}")
+    try:
+        data = json.loads(cpath.read_text())
+        cfg = ldm_config_from_dict(data["config"])
+    except Exception as exc:
+        raise LDMWeightsError(f"LDM config file {cpath} is invalid ({type(exc).__name__}: {exc}); {TRAIN_HINT}") from exc
+    return cfg, dict(data.get("meta", {}))
+
+
+def save_model(model: LatentDiffusionOGM, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+    """Write ``path`` (.safetensors, float32) and its JSON config; returns the weights path."""
+    path = Path(path)
+    state = {k: v.float() if v.is_floating_point() else v for k, v in model.state_dict().items()}
+    save_tensors(state, path, metadata={"format": "pt", "model": "forte_gym.ldm"})
+    write_json({"config": model.cfg.to_dict(), "meta": meta or {}}, config_path_for(path))
+    return path
+
+
+def load_model(path: str | Path | None = None, device: str | torch.device = "cpu") -> tuple[LatentDiffusionOGM, dict[str, Any]]:
+    """Rebuild the model from ``path``'s JSON config and load its tensors strictly (eval mode)."""
+    path = Path(path) if path is not None else DEFAULT_WEIGHTS
+    cfg, meta = read_config(path)
+    tensors = load_tensors(path)
+    model = LatentDiffusionOGM(cfg)
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(tensors))
+    unexpected = sorted(set(tensors) - set(expected))
+    bad_shape = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)
+    if missing or unexpected or bad_shape:
+        raise LDMWeightsError(
+            f"LDM weights {path} do not match its config {config_path_for(path)}: missing {missing[:5]}, "
+            f"unexpected {unexpected[:5]}, wrong shape {bad_shape[:5]}; {TRAIN_HINT}"
+        )
+    model.load_state_dict(tensors, strict=True)
+    return model.to(device).eval(), meta

@@ -1,0 +1,126 @@
+"""Typed, strict configuration of the LDM predictor, saved as JSON next to the weights.
+
+Every sub-config is a frozen dataclass; :func:`ldm_config_from_dict` rejects unknown keys so
+a misspelt key in a JSON file is an error, never silently ignored.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from forte_gym.config import ConfigError, from_kwargs, to_dict
+
+
+@dataclass(frozen=True)
+class AutoencoderConfig:
+    """KL-regularized conv autoencoder E/D mapping one 64x64 OGM to a latent (z_ch, 16, 16)."""
+
+    grid_size: int = 64  # cells per side of the OGM
+    z_channels: int = 4  # latent channels
+    downsample: int = 4  # latent side = grid_size / downsample (pixel-unshuffle factor)
+    enc_channels: int = 32  # encoder width at latent resolution
+    enc_blocks: int = 2  # encoder residual blocks
+    dec_channels: int = 32  # decoder width at latent resolution (runs on N_s * tau latents)
+    dec_blocks: int = 1  # decoder residual blocks
+    kl_weight: float = 1e-6  # weight of the KL term in the AE loss
+    pos_weight: float = 2.0  # BCE weight of occupied cells (OGMs are sparse)
+
+    @property
+    def latent_size(self) -> int:
+        return self.grid_size // self.downsample
+
+
+@dataclass(frozen=True)
+class ConditionConfig:
+    """c_t = [h_t, m_t]: ConvLSTM motion feature h_t and static-map feature m_t.
+
+    Both are computed at grid_size / downsample (8x8 by default), which is the resolution of
+    the U-Net's first level (latent 16x16 / patch 2), where c_t enters. In addition the last
+    ``latent_frames`` aligned OGMs and m_t are encoded by the (frozen) E and enter at the full
+    latent resolution, so that what persists (walls, still people) can be reproduced cell by cell.
+    """
+
+    downsample: int = 8  # pixel-unshuffle factor of the stems: 64x64 -> 8x8
+    stem_channels: int = 32  # per-frame stem width (input of the ConvLSTM)
+    hidden_channels: int = 48  # ConvLSTM hidden channels = channels of h_t
+    static_channels: int = 16  # channels of the encoded static map m_t
+    latent_frames: int = 1  # most recent past OGMs also given as E(o) latents at latent resolution
+    latent_static: bool = True  # the static map m_t also given as its E latent
+
+
+@dataclass(frozen=True)
+class UNetConfig:
+    """2-level U-Net over the (B * tau) future latents with temporal shift in every res block."""
+
+    patch_size: int = 2  # the latent is patchified (p x p, stride p) before level 0
+    channels: tuple[int, ...] = (32, 64)  # widths of level 0 (latent / p) and level 1 (latent / 2p)
+    blocks_per_level: int = 1
+    emb_dim: int = 128  # diffusion-timestep (+ future-step) embedding width
+    shift_fraction: float = 0.125  # fraction of channels shifted forward, and again backward
+    groups: int = 8  # GroupNorm groups
+
+
+@dataclass(frozen=True)
+class DiffusionConfig:
+    """Variance-preserving cosine schedule (Nichol & Dhariwal 2021), v-prediction (Salimans & Ho 2022)."""
+
+    num_train_timesteps: int = 1000
+    schedule: str = "cosine"  # alpha_bar(t) = cos^2(((t/T + s)/(1 + s)) * pi/2) / alpha_bar(0)
+    cosine_s: float = 0.008
+    prediction_type: str = "v"  # v = alpha_t * eps - sigma_t * x0
+    sample_steps: int = 4  # default DDIM steps at inference
+    eta: float = 0.0  # DDIM stochasticity (0 = deterministic given the initial noise)
+    latent_scale: float = 1.0  # z_diffusion = (z - latent_shift) * latent_scale (set after AE training)
+    latent_shift: float = 0.0
+
+
+@dataclass(frozen=True)
+class LDMConfig:
+    """The whole predictor: tau past/future steps, AE, conditioning, U-Net, diffusion."""
+
+    tau: int = 10
+    autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
+    condition: ConditionConfig = field(default_factory=ConditionConfig)
+    unet: UNetConfig = field(default_factory=UNetConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_dict(self)
+
+
+_SUB = {
+    "autoencoder": AutoencoderConfig,
+    "condition": ConditionConfig,
+    "unet": UNetConfig,
+    "diffusion": DiffusionConfig,
+}
+
+
+def _build(cls: type, data: dict[str, Any]) -> Any:
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name in data and isinstance(data[f.name], list):
+            kwargs[f.name] = tuple(data[f.name])
+        elif f.name in data:
+            kwargs[f.name] = data[f.name]
+    unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {unknown} for {cls.__name__}")
+    return from_kwargs(cls, **kwargs)
+
+
+def ldm_config_from_dict(data: dict[str, Any]) -> LDMConfig:
+    """Inverse of ``LDMConfig.to_dict``; raises ConfigError on unknown keys."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"LDM config must be a JSON object, got {type(data).__name__}")
+    top = dict(data)
+    kwargs: dict[str, Any] = {}
+    for name, cls in _SUB.items():
+        if name in top:
+            kwargs[name] = _build(cls, top.pop(name))
+    if "tau" in top:
+        kwargs["tau"] = int(top.pop("tau"))
+    if top:
+        raise ConfigError(f"unknown config key(s) {sorted(top)} for LDMConfig")
+    return LDMConfig(**kwargs)

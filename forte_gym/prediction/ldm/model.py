@@ -1,0 +1,178 @@
+"""The latent diffusion OGM predictor as one module: E/D, conditioner, U-Net, schedule, sampler.
+
+Shapes (tau = 10, latents (z, h, w) = (4, 16, 16) by default):
+  past_ogm (B, tau, 64, 64) aligned to F^_{t+1}; static_map (B, 64, 64) in [0, 1];
+  future_ogm (B, tau, 64, 64) in {0, 1} (training target);
+  samples (B, N_s, tau, 64, 64) occupancy probabilities from ``sample``.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .autoencoder import OGMAutoencoder
+from .conditioning import Conditioner
+from .config import LDMConfig
+from .sampler import DDIMSampler
+from .schedule import alpha_sigma, q_sample, v_target
+
+
+class LatentDiffusionOGM(nn.Module):
+    """FORTE's LDM predictor network (Sec. IV-B); see the module docstring for shapes."""
+
+    def __init__(self, cfg: LDMConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        ae = cfg.autoencoder
+        self.autoencoder = OGMAutoencoder(ae)
+        self.conditioner = Conditioner(cfg.condition)
+        level0 = ae.latent_size // cfg.unet.patch_size
+        if ae.grid_size // cfg.condition.downsample != level0:
+            raise ValueError(
+                f"condition resolution {ae.grid_size // cfg.condition.downsample} must equal the U-Net's "
+                f"level-0 resolution {level0} (latent {ae.latent_size} / patch {cfg.unet.patch_size})"
+            )
+        # local import keeps unet.py free of the config graph
+        from .unet import LatentSequenceUNet
+
+        self.unet = LatentSequenceUNet(
+            cfg.unet, ae.z_channels, self.conditioner.out_channels, cfg.tau, cfg.diffusion.num_train_timesteps,
+            cond_latent_channels=ae.z_channels * self.n_cond_latents,
+        )
+
+    @property
+    def n_cond_latents(self) -> int:
+        c = self.cfg.condition
+        return c.latent_frames + int(c.latent_static)
+
+    def condition(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """c_t = [h_t, m_t] (B, Cc, 8, 8), and the E latents of the last past OGMs and of m_t
+        (B, z * n, 16, 16) (None when the config asks for none)."""
+        feats = self.conditioner(past_ogm, static_map)
+        c = self.cfg.condition
+        imgs = []
+        if c.latent_frames:
+            imgs.append(past_ogm[:, -c.latent_frames :])
+        if c.latent_static:
+            imgs.append(static_map[:, None])
+        if not imgs:
+            return feats, None
+        x = torch.cat(imgs, 1)
+        b, n, h, w = x.shape
+        with torch.no_grad():
+            z = self.autoencoder.encode(x.reshape(b * n, 1, h, w)).mode()
+        d = self.cfg.diffusion
+        z = ((z - d.latent_shift) * d.latent_scale).reshape(b, n * z.shape[1], *z.shape[2:])
+        return feats, z
+
+    # ----- latents -------------------------------------------------------------------------
+    @property
+    def latent_shape(self) -> tuple[int, int, int]:
+        ae = self.cfg.autoencoder
+        return (ae.z_channels, ae.latent_size, ae.latent_size)
+
+    def encode_latents(self, ogm: torch.Tensor, generator: torch.Generator | None = None, sample: bool = False) -> torch.Tensor:
+        """(B, T, 64, 64) -> scaled diffusion latents (B * T, z, 16, 16) (mode, or a posterior sample)."""
+        b, t, h, w = ogm.shape
+        post = self.autoencoder.encode(ogm.reshape(b * t, 1, h, w))
+        z = post.sample(generator) if sample else post.mode()
+        d = self.cfg.diffusion
+        return (z - d.latent_shift) * d.latent_scale
+
+    def decode_latents(self, z: torch.Tensor) -> torch.Tensor:
+        """Scaled latents (N, z, 16, 16) -> occupancy probabilities (N, 64, 64)."""
+        d = self.cfg.diffusion
+        return self.autoencoder.decode(z / d.latent_scale + d.latent_shift)[:, 0]
+
+    # ----- training ------------------------------------------------------------------------
+    def diffusion_loss(
+        self,
+        past_ogm: torch.Tensor,
+        static_map: torch.Tensor,
+        future_ogm: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        z0: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """v-prediction MSE at t ~ U(0, T), one t per sequence (shared by its tau steps)."""
+        if z0 is None:
+            with torch.no_grad():
+                z0 = self.encode_latents(future_ogm)
+        b = past_ogm.shape[0]
+        dev = z0.device
+        tau = self.cfg.tau
+        T = self.cfg.diffusion.num_train_timesteps
+        t = torch.rand(b, generator=generator).to(dev) * T
+        eps = torch.randn(z0.shape, generator=generator).to(dev)
+        a, s = alpha_sigma(t.cpu(), T, self.cfg.diffusion.cosine_s)
+        a, s = a.to(dev).repeat_interleave(tau), s.to(dev).repeat_interleave(tau)
+        x_t = q_sample(z0, eps, a, s)
+        cond = self.condition(past_ogm, static_map)
+        v_pred = self.unet(x_t, t, cond)
+        return F.mse_loss(v_pred.float(), v_target(z0, eps, a, s))
+
+    # ----- inference -----------------------------------------------------------------------
+    @property
+    def dtype(self) -> torch.dtype:
+        return next(self.unet.parameters()).dtype
+
+    @torch.no_grad()
+    def sample_latents(
+        self,
+        past_ogm: torch.Tensor,
+        static_map: torch.Tensor,
+        n_samples: int = 8,
+        num_steps: int | None = None,
+        generator: torch.Generator | None = None,
+        eta: float | None = None,
+    ) -> torch.Tensor:
+        """DDIM from x_T ~ N(0, I): (B, tau, 64, 64) history -> latents (B * N_s * tau, z, 16, 16).
+
+        The initial noise is drawn on the CPU from ``generator`` (so a seed gives the same
+        bits on any device); N_s samples of all B histories go through the U-Net in one batch;
+        c_t and its projections are computed once and reused at every step. The network runs
+        in the module's dtype (float32, or bfloat16 after ``.to(torch.bfloat16)``); the sampler
+        arithmetic is always float32.
+        """
+        d = self.cfg.diffusion
+        dev, dt = past_ogm.device, self.dtype
+        b = past_ogm.shape[0]
+        sampler = DDIMSampler(d.num_train_timesteps, d.cosine_s, d.eta if eta is None else eta)
+        sampler.set_timesteps(num_steps or d.sample_steps)
+        n = b * n_samples * self.cfg.tau
+        x = torch.randn((n, *self.latent_shape), generator=generator).to(dev)
+        cond_feats = self.unet.prepare_condition(self.condition(past_ogm.to(dt), static_map.to(dt)))
+        for t in sampler.timesteps:
+            tb = torch.full((b * n_samples,), float(t), device=dev)
+            v = self.unet(x.to(dt), tb, cond_feats)
+            x = sampler.step(v.float(), t, x, generator=generator).prev_sample
+        return x
+
+    @torch.no_grad()
+    def sample(
+        self,
+        past_ogm: torch.Tensor,
+        static_map: torch.Tensor,
+        n_samples: int = 8,
+        num_steps: int | None = None,
+        generator: torch.Generator | None = None,
+        eta: float | None = None,
+    ) -> torch.Tensor:
+        """Sampled occupancy probabilities (B, N_s, tau, 64, 64); all B*N_s*tau decoded in one batch."""
+        b = past_ogm.shape[0]
+        z = self.sample_latents(past_ogm, static_map, n_samples, num_steps, generator, eta)
+        probs = self.decode_latents(z.to(self.dtype))
+        g = self.cfg.autoencoder.grid_size
+        return probs.float().reshape(b, n_samples, self.cfg.tau, g, g)
+
+    def num_parameters(self) -> dict[str, int]:
+        def count(m: nn.Module) -> int:
+            return sum(p.numel() for p in m.parameters())
+
+        return {
+            "encoder": count(self.autoencoder.encoder),
+            "decoder": count(self.autoencoder.decoder),
+            "conditioner": count(self.conditioner),
+            "unet": count(self.unet),
+            "total": count(self),
+        }

@@ -1,0 +1,101 @@
+"""``LDMPredictor``: FORTE's latent diffusion OGM predictor behind the Predictor interface.
+
+``forecast(history)``: scans -> ``prepare_forte_inputs`` (past scans aligned to the one-step
+ahead frame F^_{t+1}, Bayesian static map) -> c_t -> DDIM over all tau future latents for
+N_s samples in one batch -> decode -> mean over samples. All tau steps are expressed in
+F^_{t+1}, so ``Forecast.frames`` repeats that pose.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from forte_gym.prediction.base import Forecast, History
+
+from .checkpoint import DEFAULT_WEIGHTS, load_model
+from .model import LatentDiffusionOGM
+
+
+class LDMPredictor:
+    """FORTE's LDM predictor (Sec. IV-B). Loads ``forte_gym/assets/ldm_ogm.safetensors`` by default.
+
+    weights: a .safetensors file with its .json config beside it (None: the shipped weights)
+    num_steps: DDIM steps (None: the config's ``sample_steps``)
+    eta: DDIM eta (None: the config's, 0 = deterministic given the initial noise)
+    dtype: "float32" or "bfloat16" (the network only; bf16 is faster on CPUs with AMX)
+    keep_samples: also return the N_s individual sample forecasts
+    """
+
+    name = "ldm"
+
+    def __init__(
+        self,
+        weights: str | Path | None = None,
+        device: str = "cpu",
+        num_steps: int | None = None,
+        eta: float | None = None,
+        dtype: str = "float32",
+        keep_samples: bool = False,
+        model: LatentDiffusionOGM | None = None,
+    ) -> None:
+        self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+        if model is None:
+            model, self.meta = load_model(self.weights, device)
+        else:
+            self.meta = {}
+        if dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"dtype must be 'float32' or 'bfloat16', got {dtype!r}")
+        self.model = model.to(device=device, dtype=getattr(torch, dtype)).eval()
+        self.device = torch.device(device)
+        self.num_steps = num_steps
+        self.eta = eta
+        self.keep_samples = keep_samples
+
+    @property
+    def tau(self) -> int:
+        return self.model.cfg.tau
+
+    @torch.no_grad()
+    def forecast_from_inputs(
+        self,
+        past_ogm: np.ndarray | torch.Tensor,
+        static_map: np.ndarray | torch.Tensor,
+        n_samples: int = 8,
+        generator: torch.Generator | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Aligned (tau, 64, 64) past OGMs + (64, 64) static map -> (mean (tau, 64, 64), samples)."""
+        past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
+        static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
+        samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta)[0]
+        return samples.mean(0).cpu().numpy(), samples.cpu().numpy()
+
+    def forecast(
+        self, history: History, n_samples: int = 8, generator: torch.Generator | None = None
+    ) -> Forecast:
+        from forte_gym.mapping.pipeline import prepare_forte_inputs
+
+        t0 = time.perf_counter()
+        inputs = prepare_forte_inputs(history)
+        t1 = time.perf_counter()
+        probs, samples = self.forecast_from_inputs(inputs.past_ogm, inputs.static_prob, n_samples, generator)
+        t2 = time.perf_counter()
+        frames = np.repeat(np.asarray(inputs.frame, dtype=np.float64)[None], self.tau, axis=0)
+        return Forecast(
+            probs=probs.astype(np.float32),
+            frames=frames,
+            n_samples=n_samples,
+            samples=samples.astype(np.float32) if self.keep_samples else None,
+            info={
+                "time_inputs_s": t1 - t0,
+                "time_model_s": t2 - t1,
+                "num_steps": self.num_steps or self.model.cfg.diffusion.sample_steps,
+            },
+        )
+
+
+def make_ldm_predictor(**kwargs) -> LDMPredictor:
+    """Registry factory (``make_predictor("ldm", ...)``)."""
+    return LDMPredictor(**kwargs)

@@ -1,0 +1,537 @@
+"""Training of the LDM predictor: the autoencoder, then the denoiser, then (optionally)
+progressive distillation of the sampler (Salimans & Ho 2022).
+
+Every stage runs for a wall-clock budget (or a step cap), logs CSV rows, checkpoints its full
+state (model, EMA, optimizer, RNG, elapsed time) as safetensors + JSON every
+``ckpt_every_s`` seconds and at its end, and resumes from that state. The exported predictor
+is ``<out>/ldm_ogm.safetensors`` + ``<out>/ldm_ogm.json`` (EMA weights, float32).
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import json
+import sys
+import time
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from .checkpoint import load_tensors, read_config, save_model, save_tensors, write_json
+from .config import LDMConfig, ldm_config_from_dict
+from .data import get_batch, lr_at, mirror_batch
+from .model import LatentDiffusionOGM
+from .schedule import alpha_sigma, q_sample, v_target, x0_from_v
+
+STAGES = ("ae", "ldm", "distill", "done")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Budgets (minutes of wall clock), batch sizes and optimizer settings of ``train-ldm``."""
+
+    out: str = "runs/ldm"
+    seed: int = 0
+    device: str = "auto"  # "auto" = cuda when available, else cpu
+    ae_minutes: float = 10.0  # wall-clock budget of the autoencoder stage
+    ldm_minutes: float = 30.0  # wall-clock budget of the denoiser stage
+    distill_minutes: float = 0.0  # total wall clock of all distillation rounds (0 = skip)
+    ae_max_steps: int = 0  # 0 = no step cap (budget only)
+    ldm_max_steps: int = 0
+    distill_max_steps: int = 0  # per round
+    ae_batch: int = 64  # frames per AE step
+    ldm_batch: int = 32  # windows per denoiser step
+    ae_lr: float = 1e-3
+    ldm_lr: float = 1e-3
+    distill_lr: float = 2e-4
+    warmup_steps: int = 200
+    weight_decay: float = 0.0
+    ema_decay: float = 0.999
+    grad_clip: float = 1.0
+    mirror_aug: bool = True  # left-right mirror augmentation of whole windows
+    bf16: bool = False  # bfloat16 autocast for the networks (CPU with AMX, or CUDA)
+    teacher_steps: int = 8  # distillation: DDIM steps of the first teacher
+    distill_rounds: int = 2  # distillation: each round halves the sampler steps
+    val_windows: int = 256
+    val_every_s: float = 120.0
+    ckpt_every_s: float = 120.0
+    log_every: int = 20
+    progress: bool = True
+
+
+# ------------------------------------------------------------------------------------------
+# small utilities
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+class CSVLog:
+    """Append-only CSV log with a fixed header (resuming appends to the same file)."""
+
+    def __init__(self, path: Path, fields: list[str]) -> None:
+        self.path, self.fields = path, fields
+        new = not path.is_file()
+        self._f = path.open("a", newline="")
+        self._w = csv.DictWriter(self._f, fieldnames=fields, extrasaction="ignore")
+        if new:
+            self._w.writeheader()
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+class EMA:
+    """Exponential moving average of a module's floating-point parameters and buffers."""
+
+    def __init__(self, module: nn.Module, decay: float) -> None:
+        self.decay = decay
+        self.module = copy.deepcopy(module).eval()
+        for p in self.module.parameters():
+            p.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, module: nn.Module, step: int) -> None:
+        d = min(self.decay, (1 + step) / (10 + step))  # short warm-up of the decay
+        for e, p in zip(self.module.state_dict().values(), module.state_dict().values()):
+            if e.is_floating_point():
+                e.mul_(d).add_(p.detach(), alpha=1 - d)
+            else:
+                e.copy_(p)
+
+
+def _flatten_optimizer(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    sd = opt.state_dict()
+    tensors, scalars = {}, {}
+    for idx, st in sd["state"].items():
+        for k, v in st.items():
+            if torch.is_tensor(v):
+                tensors[f"opt.{idx}.{k}"] = v
+            else:
+                scalars[f"{idx}.{k}"] = v
+    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
+
+
+def _unflatten_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
+    state: dict[int, dict[str, Any]] = {}
+    for name, v in tensors.items():
+        if name.startswith("opt."):
+            _, idx, k = name.split(".", 2)
+            state.setdefault(int(idx), {})[k] = v
+    for name, v in meta.get("scalars", {}).items():
+        idx, k = name.split(".", 1)
+        state.setdefault(int(idx), {})[k] = v
+    opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+
+
+def save_train_state(
+    path: Path, model: nn.Module, ema: EMA, opt: torch.optim.Optimizer, gen: torch.Generator,
+    np_rng: np.random.Generator, info: dict[str, Any], cfg: LDMConfig,
+) -> None:
+    """Full resumable state: ``path`` (.safetensors) + ``path.json``. Nothing is pickled."""
+    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
+    tensors.update({f"ema.{k}": v for k, v in ema.module.state_dict().items()})
+    opt_t, opt_meta = _flatten_optimizer(opt)
+    tensors.update(opt_t)
+    tensors["rng.torch"] = gen.get_state()
+    save_tensors(tensors, path)
+    write_json({"config": cfg.to_dict(), "info": info, "optimizer": opt_meta,
+                "np_rng": np_rng.bit_generator.state}, path.with_suffix(".json"))
+
+
+def load_train_state(
+    path: Path, model: nn.Module, ema: EMA, opt: torch.optim.Optimizer, gen: torch.Generator,
+    np_rng: np.random.Generator,
+) -> dict[str, Any]:
+    tensors = load_tensors(path, "training state")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    ema.module.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")})
+    _unflatten_optimizer(opt, tensors, meta["optimizer"])
+    gen.set_state(tensors["rng.torch"])
+    np_rng.bit_generator.state = meta["np_rng"]
+    return meta["info"]
+
+
+def _autocast(device: torch.device, enabled: bool):
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=enabled)
+
+
+def _bar(total: float, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=round(total), desc=desc, unit="s", disable=not enabled, dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt}s [{elapsed}<{remaining}{postfix}]")
+
+
+# ------------------------------------------------------------------------------------------
+# evaluation helpers
+
+
+@torch.no_grad()
+def reconstruction_iou(model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, device: torch.device, batch: int = 32) -> float:
+    """Dataset-level IoU (threshold 0.5) of D(E(o)) on the future OGMs of ``indices``."""
+    inter = union = 0.0
+    model.eval()
+    for lo in range(0, len(indices), batch):
+        b = get_batch(ds, indices[lo : lo + batch])
+        o = b["future_ogm"].to(device)
+        n, t, h, w = o.shape
+        x = o.reshape(n * t, 1, h, w)
+        rec = model.autoencoder.decode(model.autoencoder.encode(x).mode()) > 0.5
+        tgt = x > 0.5
+        inter += float((rec & tgt).sum())
+        union += float((rec | tgt).sum())
+    return inter / max(union, 1.0)
+
+
+@torch.no_grad()
+def forecast_iou(
+    model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, device: torch.device, n_samples: int = 4,
+    num_steps: int | None = None, seed: int = 0, batch: int = 16, threshold: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step dataset IoU of the sample-mean forecast and of copy-last on ``indices``."""
+    tau = model.cfg.tau
+    acc = np.zeros((2, 2, tau))  # (model|copy, inter|union, step)
+    g = torch.Generator().manual_seed(seed)
+    model.eval()
+    for lo in range(0, len(indices), batch):
+        b = get_batch(ds, indices[lo : lo + batch])
+        past, static, fut = (b[k].to(device) for k in ("past_ogm", "static_map", "future_ogm"))
+        probs = model.sample(past, static, n_samples, num_steps, g).mean(1)
+        tgt = fut > 0.5
+        for j, pred in enumerate((probs > threshold, (past[:, -1:] > 0.5).expand_as(tgt))):
+            acc[j, 0] += (pred & tgt).sum(dim=(0, 2, 3)).cpu().numpy()
+            acc[j, 1] += (pred | tgt).sum(dim=(0, 2, 3)).cpu().numpy()
+    iou = acc[:, 0] / np.maximum(acc[:, 1], 1)
+    return iou[0], iou[1]
+
+
+# ------------------------------------------------------------------------------------------
+# the trainer
+
+
+class Trainer:
+    """Runs the stages ae -> ldm -> distill -> done, resuming from ``<out>/state.json``."""
+
+    def __init__(self, cfg: TrainConfig, model_cfg: LDMConfig, train_ds: Any, val_ds: Any, command: str = "") -> None:
+        self.cfg, self.train_ds, self.val_ds = cfg, train_ds, val_ds
+        self.out = Path(cfg.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.device = resolve_device(cfg.device)
+        self.command = command or " ".join(sys.argv)
+        torch.manual_seed(cfg.seed)
+        self.state_path = self.out / "state.json"
+        if self.state_path.is_file():
+            self.state = json.loads(self.state_path.read_text())
+            model_cfg = ldm_config_from_dict(self.state["model_config"])
+        else:
+            self.state = {"stage": "ae", "model_config": model_cfg.to_dict(), "wall_s": {}, "command": self.command}
+        self.model_cfg = model_cfg
+        self.model = LatentDiffusionOGM(model_cfg).to(self.device)
+        rs = np.random.default_rng(cfg.seed + 12345)
+        nv = min(cfg.val_windows, len(val_ds))
+        self.val_idx = np.sort(rs.choice(len(val_ds), nv, replace=False)) if nv else np.zeros(0, np.int64)
+
+    # -- bookkeeping -----------------------------------------------------------------------
+    def _save_state(self) -> None:
+        self.state["model_config"] = self.model_cfg.to_dict()
+        write_json(self.state, self.state_path)
+
+    def _load_weights(self, name: str, autoencoder_only: bool = False) -> None:
+        """Rebuild the model from ``<out>/<name>``; with ``autoencoder_only`` take only E/D (and
+        the latent statistics) from it and the rest of the config from this run."""
+        path = self.out / name
+        cfg, _ = read_config(path)
+        if autoencoder_only:
+            cfg = dataclasses.replace(self.model_cfg, autoencoder=cfg.autoencoder, diffusion=dataclasses.replace(
+                self.model_cfg.diffusion, latent_shift=cfg.diffusion.latent_shift, latent_scale=cfg.diffusion.latent_scale))
+        self.model_cfg = cfg
+        model = LatentDiffusionOGM(cfg).to(self.device)
+        tensors = load_tensors(path)
+        if autoencoder_only:
+            ae = {k[len("autoencoder."):]: v for k, v in tensors.items() if k.startswith("autoencoder.")}
+            model.autoencoder.load_state_dict(ae)
+        else:
+            model.load_state_dict(tensors)
+        self.model = model
+
+    def run(self) -> Path:
+        t0 = time.perf_counter()
+        if self.state["stage"] == "ae":
+            self.train_autoencoder()
+        if self.state["stage"] == "ldm":
+            self._load_weights("ae.safetensors", autoencoder_only=True)
+            self.train_denoiser()
+        if self.state["stage"] == "distill":
+            self._load_weights("ldm_teacher.safetensors")
+            self.distill()
+        self._load_weights("ldm_ogm.safetensors")
+        self.state["session_wall_s"] = time.perf_counter() - t0
+        self._save_state()
+        return self.out / "ldm_ogm.safetensors"
+
+    def _train_loop(
+        self, stage: str, params: list[nn.Parameter], module: nn.Module, loss_fn, budget_s: float,
+        max_steps: int, lr: float, log_fields: list[str], on_val=None, extra_info: dict | None = None,
+    ) -> EMA:
+        """Generic budgeted loop: AdamW, warm-up + cosine-by-elapsed-time LR, EMA, CSV, checkpoints."""
+        cfg = self.cfg
+        opt = torch.optim.AdamW(params, lr=lr, weight_decay=cfg.weight_decay)
+        ema = EMA(module, cfg.ema_decay)
+        gen = torch.Generator().manual_seed(cfg.seed + zlib.crc32(stage.encode()) % 100_000)
+        np_rng = np.random.default_rng([cfg.seed, zlib.crc32(stage.encode())])
+        ckpt = self.out / f"{stage}_train.safetensors"
+        info = {"step": 0, "elapsed_s": 0.0}
+        if ckpt.is_file():
+            info = load_train_state(ckpt, module, ema, opt, gen, np_rng)
+            print(f"[{stage}] resumed at step {info['step']} ({info['elapsed_s']:.0f}s done)", flush=True)
+        log = CSVLog(self.out / f"{stage}_log.csv", ["step", "elapsed_s", "lr", *log_fields])
+        step, elapsed = int(info["step"]), float(info["elapsed_s"])
+        bar = _bar(budget_s, stage, cfg.progress)
+        bar.update(round(min(elapsed, budget_s)))
+        last_ckpt = last_val = time.perf_counter()
+        start = time.perf_counter() - elapsed
+        module.train()
+        while elapsed < budget_s and (max_steps <= 0 or step < max_steps):
+            cur_lr = lr_at(step, elapsed / budget_s, lr, cfg.warmup_steps)
+            for grp in opt.param_groups:
+                grp["lr"] = cur_lr
+            loss, stats = loss_fn(np_rng, gen)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            gn = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            opt.step()
+            ema.update(module, step)
+            step += 1
+            now = time.perf_counter()
+            new_elapsed = now - start
+            bar.update(round(min(new_elapsed, budget_s)) - bar.n)
+            elapsed = new_elapsed
+            if step % cfg.log_every == 0 or step == 1:
+                row = {"step": step, "elapsed_s": elapsed, "lr": cur_lr, "loss": float(loss.detach()), "grad_norm": float(gn), **stats}
+                log.write(row)
+                bar.set_postfix(loss=f"{float(loss.detach()):.4g}")
+            if on_val is not None and now - last_val > cfg.val_every_s:
+                on_val(ema.module, step, elapsed)
+                module.train()
+                last_val = time.perf_counter()
+            if now - last_ckpt > cfg.ckpt_every_s:
+                save_train_state(ckpt, module, ema, opt, gen, np_rng, {"step": step, "elapsed_s": elapsed, **(extra_info or {})}, self.model_cfg)
+                last_ckpt = time.perf_counter()
+        bar.close()
+        save_train_state(ckpt, module, ema, opt, gen, np_rng, {"step": step, "elapsed_s": elapsed, **(extra_info or {})}, self.model_cfg)
+        log.close()
+        self.state["wall_s"][stage] = elapsed
+        self.state.setdefault("steps", {})[stage] = step
+        return ema
+
+    def _batch(self, np_rng: np.random.Generator, n: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
+        idx = np.sort(np_rng.integers(0, len(self.train_ds), n))
+        b = get_batch(self.train_ds, idx)
+        if self.cfg.mirror_aug:
+            b = mirror_batch(b, torch.rand(n, generator=gen) < 0.5)
+        return {k: v.to(self.device, non_blocking=True) for k, v in b.items()}
+
+    # -- stage 1: autoencoder --------------------------------------------------------------
+    def train_autoencoder(self) -> None:
+        cfg, ae = self.cfg, self.model.autoencoder
+        n_win = max(1, cfg.ae_batch // 4)
+        bf16 = cfg.bf16
+
+        def loss_fn(np_rng, gen):
+            b = self._batch(np_rng, n_win, gen)
+            frames = torch.cat([b["past_ogm"], b["future_ogm"]], 1)  # (n, 2 tau, H, W)
+            n, t2, h, w = frames.shape
+            pick = torch.randint(0, t2, (n, 4), generator=gen).to(self.device)
+            x = torch.gather(frames, 1, pick[:, :, None, None].expand(n, 4, h, w)).reshape(n * 4, 1, h, w)
+            with _autocast(self.device, bf16):
+                loss, stats = ae.loss(x, gen)
+            return loss, stats
+
+        ema = self._train_loop("ae", list(ae.parameters()), ae, loss_fn, cfg.ae_minutes * 60, cfg.ae_max_steps,
+                               cfg.ae_lr, ["loss", "grad_norm", "rec", "kl", "iou"])
+        self.model.autoencoder.load_state_dict(ema.module.state_dict())
+        self.model.eval()
+        # latent statistics -> diffusion latent_shift / latent_scale (unit variance latents)
+        rs = np.random.default_rng(cfg.seed)
+        idx = np.sort(rs.choice(len(self.train_ds), min(256, len(self.train_ds)), replace=False))
+        zs = []
+        with torch.no_grad():
+            for lo in range(0, len(idx), 32):
+                b = get_batch(self.train_ds, idx[lo : lo + 32])
+                o = b["future_ogm"].to(self.device)
+                zs.append(self.model.autoencoder.encode(o.reshape(-1, 1, *o.shape[2:])).mode().flatten().cpu())
+        z = torch.cat(zs)
+        shift, scale = float(z.mean()), float(1.0 / z.std().clamp_min(1e-6))
+        d = dataclasses.replace(self.model_cfg.diffusion, latent_shift=shift, latent_scale=scale)
+        self.model_cfg = dataclasses.replace(self.model_cfg, diffusion=d)
+        self.model.cfg = self.model_cfg
+        rec_iou = reconstruction_iou(self.model, self.val_ds, self.val_idx, self.device) if len(self.val_idx) else float("nan")
+        print(f"[ae] val reconstruction IoU {rec_iou:.4f}; latent shift {shift:.4f} scale {scale:.4f}", flush=True)
+        self.state["ae_val_reconstruction_iou"] = rec_iou
+        save_model(self.model, self.out / "ae.safetensors", {"stage": "ae", "val_reconstruction_iou": rec_iou})
+        self.state["stage"] = "ldm"
+        self._save_state()
+
+    # -- stage 2: denoiser -----------------------------------------------------------------
+    def _val_callback(self, tag: str):
+        log = CSVLog(self.out / "val_log.csv", ["stage", "step", "elapsed_s", "num_steps", "iou_mean", "iou_6_10",
+                                                "copy_last_6_10", *[f"iou_{k + 1}" for k in range(self.model_cfg.tau)]])
+        n_val = min(64, len(self.val_idx))
+
+        def on_val(net: LatentDiffusionOGM, step: int, elapsed: float, num_steps: int | None = None) -> float:
+            if n_val == 0:
+                return float("nan")
+            iou, copy_iou = forecast_iou(net, self.val_ds, self.val_idx[:n_val], self.device, 4, num_steps)
+            row = {"stage": tag, "step": step, "elapsed_s": elapsed, "num_steps": num_steps or net.cfg.diffusion.sample_steps,
+                   "iou_mean": float(iou.mean()), "iou_6_10": float(iou[5:].mean()), "copy_last_6_10": float(copy_iou[5:].mean())}
+            row.update({f"iou_{k + 1}": float(v) for k, v in enumerate(iou)})
+            log.write(row)
+            return float(iou[5:].mean())
+
+        return on_val
+
+    def _freeze_ae(self, model: LatentDiffusionOGM) -> None:
+        for p in model.autoencoder.parameters():
+            p.requires_grad_(False)
+        model.autoencoder.eval()
+
+    def train_denoiser(self) -> None:
+        cfg, model = self.cfg, self.model
+        self._freeze_ae(model)
+        params = list(model.conditioner.parameters()) + list(model.unet.parameters())
+
+        def loss_fn(np_rng, gen):
+            b = self._batch(np_rng, cfg.ldm_batch, gen)
+            with torch.no_grad():
+                z0 = model.encode_latents(b["future_ogm"])
+            with _autocast(self.device, cfg.bf16):
+                loss = model.diffusion_loss(b["past_ogm"], b["static_map"], generator=gen, z0=z0)
+            return loss, {}
+
+        on_val = self._val_callback("ldm")
+        ema = self._train_loop("ldm", params, model, loss_fn, cfg.ldm_minutes * 60, cfg.ldm_max_steps,
+                               cfg.ldm_lr, ["loss", "grad_norm"], on_val=lambda m, s, e: on_val(m, s, e))
+        final = ema.module.eval()
+        score = on_val(final, self.state["steps"]["ldm"], self.state["wall_s"]["ldm"])
+        self.state["ldm_val_iou_6_10"] = score
+        meta = self._meta(final, "ldm")
+        save_model(final, self.out / "ldm_teacher.safetensors", meta)
+        save_model(final, self.out / "ldm_ogm.safetensors", meta)
+        self.state["stage"] = "distill" if cfg.distill_minutes > 0 and cfg.distill_rounds > 0 else "done"
+        self._save_state()
+
+    # -- stage 3: progressive distillation -------------------------------------------------
+    def distill(self) -> None:
+        """Progressive distillation (Salimans & Ho 2022, Alg. 2): each round trains a student to
+        match two DDIM steps of its teacher in one, halving the sampler steps."""
+        cfg = self.cfg
+        rounds = self.state.setdefault("distill", {"round": 0, "teacher_steps": cfg.teacher_steps})
+        budget = cfg.distill_minutes * 60 / cfg.distill_rounds
+        on_val = self._val_callback("distill")
+        while rounds["round"] < cfg.distill_rounds:
+            n_teacher = int(rounds["teacher_steps"])
+            if n_teacher < 2:
+                break
+            teacher = self.model.eval()
+            student = copy.deepcopy(teacher)
+            self._freeze_ae(student)
+            for p in teacher.parameters():
+                p.requires_grad_(False)
+            params = list(student.conditioner.parameters()) + list(student.unet.parameters())
+            stage = f"distill{rounds['round']}"
+
+            def loss_fn(np_rng, gen, teacher=teacher, student=student, n_teacher=n_teacher):
+                b = self._batch(np_rng, cfg.ldm_batch, gen)
+                with torch.no_grad():
+                    z0 = teacher.encode_latents(b["future_ogm"])
+                with _autocast(self.device, cfg.bf16):
+                    return distillation_loss(teacher, student, b["past_ogm"], b["static_map"], z0, n_teacher, gen), {}
+
+            self.model = student
+            ema = self._train_loop(stage, params, student, loss_fn, budget, cfg.distill_max_steps, cfg.distill_lr,
+                                   ["loss", "grad_norm"], extra_info={"teacher_steps": n_teacher})
+            d = dataclasses.replace(self.model_cfg.diffusion, sample_steps=n_teacher // 2)
+            self.model_cfg = dataclasses.replace(self.model_cfg, diffusion=d)
+            final = ema.module.eval()
+            final.cfg = self.model_cfg
+            on_val(final, self.state["steps"][stage], self.state["wall_s"][stage], n_teacher // 2)
+            save_model(final, self.out / "ldm_ogm.safetensors", self._meta(final, stage))
+            save_model(final, self.out / "ldm_teacher.safetensors", self._meta(final, stage))
+            self.model = final
+            rounds["round"] += 1
+            rounds["teacher_steps"] = n_teacher // 2
+            self._save_state()
+        self.state["stage"] = "done"
+        self._save_state()
+
+    def _meta(self, model: LatentDiffusionOGM, stage: str) -> dict[str, Any]:
+        return {
+            "stage": stage,
+            "command": self.state.get("command", self.command),
+            "train_windows": len(self.train_ds),
+            "val_windows_used": int(len(self.val_idx)),
+            "wall_s": dict(self.state["wall_s"]),
+            "steps": dict(self.state.get("steps", {})),
+            "ae_val_reconstruction_iou": self.state.get("ae_val_reconstruction_iou"),
+            "ldm_val_iou_6_10": self.state.get("ldm_val_iou_6_10"),
+            "params": model.num_parameters(),
+            "latent_shape": list(model.latent_shape),
+            "seed": self.cfg.seed,
+        }
+
+
+def distillation_loss(
+    teacher: LatentDiffusionOGM, student: LatentDiffusionOGM, past: torch.Tensor, static: torch.Tensor,
+    z0: torch.Tensor, n_teacher: int, gen: torch.Generator,
+) -> torch.Tensor:
+    """Student v-loss against the target x~ that makes one student step from t to t - 1/N'
+    (N' = N/2) land where two teacher DDIM steps land (Salimans & Ho 2022, Alg. 2)."""
+    d = teacher.cfg.diffusion
+    T, tau, dev = d.num_train_timesteps, teacher.cfg.tau, z0.device
+    b = past.shape[0]
+    n_student = n_teacher // 2
+    i = torch.randint(1, n_student + 1, (b,), generator=gen)
+    t = i.float() * (T / n_student)
+    t1, t2 = t - 0.5 * T / n_student, t - T / n_student
+
+    def coef(tt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        a, s = alpha_sigma(tt, T, d.cosine_s)
+        a = torch.where(tt <= 0, torch.ones_like(a), a)
+        s = torch.where(tt <= 0, torch.zeros_like(s), s)
+        return a.to(dev).repeat_interleave(tau), s.to(dev).repeat_interleave(tau)
+
+    (a, s), (a1, s1), (a2, s2) = coef(t), coef(t1), coef(t2)
+    eps = torch.randn(z0.shape, generator=gen).to(dev)
+    z = q_sample(z0, eps, a, s)
+
+    def bc(c: torch.Tensor) -> torch.Tensor:
+        return c.view(-1, 1, 1, 1)
+
+    with torch.no_grad():
+        cond_t = teacher.unet.prepare_condition(teacher.condition(past, static))
+        x_hat = x0_from_v(z, teacher.unet(z, t.to(dev), cond_t).float(), a, s)
+        z1 = bc(a1) * x_hat + bc(s1 / s) * (z - bc(a) * x_hat)
+        x_hat1 = x0_from_v(z1, teacher.unet(z1, t1.to(dev), cond_t).float(), a1, s1)
+        z2 = bc(a2) * x_hat1 + bc(s2 / s1.clamp_min(1e-8)) * (z1 - bc(a1) * x_hat1)
+        ratio = bc(s2 / s)
+        x_tilde = (z2 - ratio * z) / (bc(a2) - ratio * bc(a))
+        eps_tilde = (z - bc(a) * x_tilde) / bc(s)
+        v_tilde = v_target(x_tilde, eps_tilde, a, s)
+    v_pred = student.unet(z, t.to(dev), student.condition(past, static)).float()
+    return torch.mean((v_pred - v_tilde) ** 2)
+
