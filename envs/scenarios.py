@@ -36,7 +36,12 @@ class Scenario1(Scenario):
     The robot drives 11 m along y = 0 while 6 pedestrians cross its path perpendicularly
     (alternating +y/-y) on lanes at x = 3.5, 5, 6.5, 8, 9.5, 11 m (+-0.4 m), walking back and
     forth between y = -4.2 and +4.2 m. Each one's departure is timed to reach y = 0 when a
-    robot at 0.45 m/s would, shifted by U[-2.5, 2.5] s; lanes tilt by U[-1, 1] m.
+    robot at 0.45 m/s would, shifted by U[-2.5, 2.5] s; lanes tilt by U[0, 1] m toward the
+    robot's start (the far end of a lane lies at x0 - U[0, 1] m).
+
+    (Changed from the first version, whose tilt U[-1, 1] m also let crossers drift along the
+    robot's direction and reach it from the side-behind, outside the forward OGM that every
+    method plans on.)
     """
 
     name = "scenario1_crossing_hall"
@@ -58,7 +63,7 @@ class Scenario1(Scenario):
             r, v = _radius(rng, p), _speed(rng, p)
             s = 1.0 if i % 2 == 0 else -1.0
             x0 = float(lanes[i] + rng.uniform(-0.4, 0.4))
-            x1 = float(np.clip(x0 + rng.uniform(-1.0, 1.0), 2.5, 12.0))
+            x1 = float(np.clip(x0 - rng.uniform(0.0, 1.0), 2.5, 12.0))  # tilt toward the robot
             y0 = -s * float(rng.uniform(h - 0.8, h))
             t_meet = (0.5 * (x0 + x1) - self.robot_start[0]) / NOMINAL_SPEED + rng.uniform(-2.5, 2.5)
             peds.append(PedestrianSpec((x0, y0), ((x1, s * h), (x0, -s * h)), v, r,
@@ -103,8 +108,14 @@ class Scenario3(Scenario):
 
     Pillars stand at x = 3.5, 6, 8.5 m on both sides of the robot's line (y = +-1.6 m) and
     occlude people until they step into the open lane. 6 pedestrians cross diagonally through
-    the gaps between pillars (x = 2.25, 4.75, 7.25, 9.75 m; entry and exit gaps differ by one
-    pillar spacing), walking back and forth; departures are timed to the robot (U[-2.5, 2.5] s).
+    the gaps between pillars (x = 2.25, 4.75, 7.25, 9.75 m; the exit gap lies one pillar
+    spacing *toward the robot's start* from the entry gap), walking back and forth;
+    departures are timed to the robot (U[-2.5, 2.5] s).
+
+    (Changed from the first version, where half of the crossers drifted diagonally *along*
+    the robot's direction at about the robot's own speed, 0.6 m/s along x, and so closed in
+    on it from the side-behind, outside the forward OGM (x >= 0) that every method in the
+    benchmark plans on: unavoidable for any of them, so it measured nothing.)
     """
 
     name = "scenario3_pillars"
@@ -130,8 +141,8 @@ class Scenario3(Scenario):
         for i in range(p.n_pedestrians):
             r, v = _radius(rng, p), _speed(rng, p)
             s = 1.0 if i % 2 == 0 else -1.0
-            k = int(rng.integers(0, 3)) if i % 2 == 0 else int(rng.integers(1, 4))
-            g_in, g_out = gaps[k], gaps[k + 1] if i % 2 == 0 else gaps[k - 1]
+            k = int(rng.integers(1, 4))
+            g_in, g_out = gaps[k], gaps[k - 1]  # diagonal toward the robot (see the docstring)
             y_py = self.pillar_y
             start = (float(g_in + rng.uniform(-0.8, 0.8)), -s * float(rng.uniform(h - 0.6, h)))
             jit = rng.uniform(-0.3, 0.3, 2)
@@ -236,9 +247,15 @@ class Scenario6(Scenario):
 
     The robot must cross the door to reach a goal 9 m away. 6 pedestrians waiting in the
     far room (hidden by the wall) stream through the door toward the robot's side one after
-    the other, reaching the door at t = 6 + 1.7 k s (+-0.5 s), then veer to the sides of the
-    near room and stop there. A robot that waits until the stream has passed (about 16 s)
-    gets through; one that enters the doorway early meets the stream head-on.
+    the other, reaching the door at t = 6 + 1.7 k s (+-0.5 s); just past the door (0.4 m) they
+    turn to the sides of the near room (alternating +y / -y), walking along the wall to a stop
+    at x in [wall - 1.6, wall - 0.6] m, |y| in [2.5, 3.4] m. A robot that waits about 1 m or
+    more short of the door until the stream has passed (about 16 s) gets through; one that
+    enters the doorway early meets the stream head-on.
+
+    (Changed from the first version, where the stream fanned out diagonally to x in [1, 3] m,
+    i.e. straight back over the robot's start: then no waiting spot existed in the near room
+    and waiting did not succeed either, which is not what this scenario is meant to test.)
     """
 
     name = "scenario6_doorway"
@@ -267,8 +284,8 @@ class Scenario6(Scenario):
             r, v = _radius(rng, p), _speed(rng, p)
             x, y = sample_free_point(rng, (8.0, 11.4), (-3.3, 3.3), r, taken)
             side = 1.0 if k % 2 == 0 else -1.0
-            before, after = (self.wall_x + 1.0, 0.0), (self.wall_x - 1.0, 0.0)
-            end = (float(rng.uniform(1.0, 3.0)), side * float(rng.uniform(2.5, 3.4)))
+            before, after = (self.wall_x + 1.0, 0.0), (self.wall_x - 0.4, 0.0)
+            end = (self.wall_x - float(rng.uniform(0.6, 1.6)), side * float(rng.uniform(2.5, 3.4)))
             t_door = 6.0 + 1.7 * k + float(rng.uniform(-0.5, 0.5))
             path = float(np.hypot(x - before[0], y - before[1])) + 1.0
             peds.append(PedestrianSpec((x, y), (before, after, end), v, r, _timed_departure(t_door, path, v), "once"))

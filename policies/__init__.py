@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from forte_gym.config import ConfigError
-from policies.forte import DEFAULT_D_G, STAGES, ForteConfig, FortePolicy, StepRecord
+from policies.forte import FORTE_TSR, STAGES, ForteConfig, FortePolicy, StepRecord
 
 __all__ = ["make_policy", "POLICIES", "ForteConfig", "FortePolicy", "StepRecord", "STAGES"]
 
@@ -21,7 +21,7 @@ POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
     "forte-dwa": ("FORTE (DWA): forecast -> TSR -> DWA", {}),
     "forte-teb": ("FORTE (TEB): forecast -> TSR -> TEB-like", {"local_planner": "teb"}),
     "forte-no-tsr": ("FORTE w/o TSR planner: A* on the flattened forecast -> DWA", {"guidance": "astar"}),
-    "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"tsr": {"d_g": DEFAULT_D_G, "w_dir": 0.0}}),
+    "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"tsr": {**FORTE_TSR, "w_dir": 0.0}}),
     "forte-oracle": ("FORTE (DWA) with oracle prediction (privileged upper bound)", {"predictor": "oracle"}),
     "dwa-plain": ("plain DWA reference: straight line to the goal, DWA on o_t only",
                   {"predictor": "none", "guidance": "straight", "dwa": {"use_forecast": False}}),

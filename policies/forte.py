@@ -48,7 +48,22 @@ OBS_KEYS = ("scan", "pose", "velocity", "goal")  # the only keys the policy read
 # d_g = v_max * tau * dt gives 0.5 m for a 0.5 m/s robot, only ~3 robot radii ahead, where
 # the candidate paths barely diverge around a pedestrian; 1.5 m (= 3 s at v_max, 1 s at
 # walking speed) lets the topology classes separate. Override with tsr={"d_g": None}.
-DEFAULT_D_G = 1.5  # m
+DEFAULT_D_G = 2.5  # m
+# (1.5 m first; 2.5 m after the navigation study: a head-on pedestrian closing at ~1.5 m/s
+# must enter the goal-line region ~1.5 s before contact for its topology class to exist)
+
+# TSR settings of the FORTE variants (see issue 4's navigation study and TSRParams):
+# risk_inflation: J_risk reads the forecast max-filtered over the robot's footprint plus a
+#   margin (0.35 m), since a LiDAR-style forecast marks only thin arcs a path slips between;
+# representative="min_risk": a class is scored by its least risky member;
+# shortcut_paths: candidate grid paths are string-pulled (line of sight on inflated o_t).
+FORTE_TSR: dict[str, Any] = {"d_g": DEFAULT_D_G, "risk_inflation": 0.35, "representative": "min_risk",
+                             "shortcut_paths": True}
+# DWA settings of the FORTE variants: forecast inflated by robot radius + 0.1 m, a
+# time-matched forecast-clearance cost, 2 s rollouts whose steps past the 1 s forecast meet
+# the forecast's own cell-wise motion continued (forecast_hold + forecast_extrapolate).
+FORTE_DWA: dict[str, Any] = {"forecast_margin": 0.1, "w_forecast_clearance": 0.5, "n_steps": 20,
+                             "forecast_hold": True, "forecast_extrapolate": True}
 
 
 def resolve_default_predictor() -> str:
@@ -96,8 +111,8 @@ class ForteConfig:
     n_samples: int = 8
     tau: int = 10  # forecast layers
     dt: float = 0.1  # s, control period
-    tsr: dict[str, Any] = field(default_factory=lambda: {"d_g": DEFAULT_D_G})
-    dwa: dict[str, Any] = field(default_factory=dict)
+    tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
+    dwa: dict[str, Any] = field(default_factory=lambda: dict(FORTE_DWA))
     teb: dict[str, Any] = field(default_factory=dict)
     astar: dict[str, Any] = field(default_factory=dict)
     predictor_kwargs: dict[str, Any] = field(default_factory=dict)

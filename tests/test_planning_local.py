@@ -168,3 +168,75 @@ def test_teb_band_clears_obstacles_and_warm_starts():
     assert teb.state is None
     r = teb.plan(o, None, np.zeros((1, 2)), 0.3, 0.0)
     assert r.status == "no_path" and r.v == pytest.approx(0.2)
+
+
+def _dot(f: np.ndarray, x: float, y: float, layers) -> np.ndarray:
+    for k in layers:
+        block(f[k], x - 0.05, x + 0.05, y - 0.05, y + 0.05)
+    return f
+
+
+def test_dwa_forecast_hold_checks_rollout_steps_past_the_horizon():
+    """With n_steps > tau and forecast_hold, steps past the forecast meet its last layer."""
+    occ = np.zeros((64, 64))
+    f = _dot(np.zeros((TAU, 64, 64)), 0.85, 0.0, [TAU - 1])  # appears at t + 1 s, 0.85 m ahead
+    short = DWAPlanner(DWAParams(n_steps=10)).plan(occ, f, straight_path(), 0.5, 0.0)
+    assert short.status == "ok" and short.v == pytest.approx(0.5)  # 1 s at 0.5 m/s stops short
+    held = DWAPlanner(DWAParams(n_steps=20, forecast_hold=True)).plan(occ, f, straight_path(), 0.5, 0.0)
+    traj = held.best_trajectory
+    assert held.status == "ok"
+    assert np.hypot(traj[10:, 0] - 0.85, traj[10:, 1]).min() >= 0.18 + 0.05
+    no_hold = DWAPlanner(DWAParams(n_steps=20, forecast_hold=False)).plan(occ, f, straight_path(), 0.5, 0.0)
+    assert no_hold.v == pytest.approx(0.5) and abs(no_hold.omega) < 1e-9
+
+
+def test_dwa_forecast_margin_widens_the_time_matched_check():
+    occ = np.zeros((64, 64))
+    f = np.zeros((TAU, 64, 64))
+    for k in range(TAU):  # a thin arc 0.35 m beside the straight line, at every layer
+        block(f[k], 0.0, 1.0, 0.33, 0.37)  # cell centres at y = 0.35
+    plain = DWAPlanner(DWAParams()).plan(occ, f, straight_path(), 0.3, 0.0)
+    assert plain.admissible[np.argmin(np.abs(plain.samples[:, 1]) + np.abs(plain.samples[:, 0] - 0.4))]
+    wide = DWAPlanner(DWAParams(forecast_margin=0.15)).plan(occ, f, straight_path(), 0.3, 0.0)
+    straight = (np.abs(wide.samples[:, 1]) < 1e-9) & (wide.samples[:, 0] > 0.1)
+    assert not wide.admissible[straight].any()
+
+
+def test_dwa_forecast_clearance_cost_prefers_distance_to_predicted_occupancy():
+    occ = np.zeros((64, 64))
+    f = np.zeros((TAU, 64, 64))
+    for k in range(TAU):
+        block(f[k], 0.3, 1.5, 0.45, 0.55)  # predicted occupancy on the left, not blocking
+    r = DWAPlanner(DWAParams(w_forecast_clearance=2.0)).plan(occ, f, straight_path(), 0.3, 0.0)
+    assert r.status == "ok" and r.omega < 0.0  # steers away (right)
+    assert r.cost_terms["forecast_clearance"].max() > 0.0
+
+
+def test_extrapolate_layers_continues_cellwise_motion_and_keeps_static_cells():
+    from forte_gym.planning.dwa import extrapolate_layers
+
+    early = np.zeros((64, 64), dtype=bool)
+    last = np.zeros((64, 64), dtype=bool)
+    early[10, 20] = last[10, 25] = True  # a cell moving +5 columns over the lag
+    early[40, 5] = last[40, 5] = True  # a static cell
+    out = extrapolate_layers(early, last, 5, 10, 9.0)
+    assert out.shape == (10, 64, 64)
+    assert out[4, 10, 30] and out[9, 10, 35] and not out[9, 10, 25]
+    assert out[:, 40, 5].all()
+    # a match farther than max_shift is treated as static
+    assert extrapolate_layers(early, last, 5, 3, 2.0)[2, 10, 25]
+
+
+def test_dwa_extrapolated_forecast_sees_a_crosser_past_the_horizon():
+    """A cell-wise moving occupancy whose path crosses the robot's line only after 1 s is
+    caught by a 2 s rollout with extrapolation, but not by the held last layer."""
+    occ = np.zeros((64, 64))
+    f = np.zeros((TAU, 64, 64))
+    for k in range(TAU):  # crossing from the right at 1 m/s toward y = 0 at x = 0.9 m
+        block(f[k], 0.85, 0.95, -1.95 + 0.1 * (k + 1), -1.85 + 0.1 * (k + 1))
+    kw = dict(n_steps=20, forecast_hold=True)
+    held = DWAPlanner(DWAParams(**kw)).plan(occ, f, straight_path(), 0.5, 0.0)
+    ext = DWAPlanner(DWAParams(forecast_extrapolate=True, **kw)).plan(occ, f, straight_path(), 0.5, 0.0)
+    fast_straight = lambda r: (np.abs(r.samples[:, 1]) < 1e-9) & (r.samples[:, 0] > 0.45)  # noqa: E731
+    assert held.admissible[fast_straight(held)].any()
+    assert not ext.admissible[fast_straight(ext)].any()

@@ -258,3 +258,81 @@ def test_reference_planner_avoids_flattened_forecast():
     assert not r.blocked[cells[:, 0], cells[:, 1]].any()
     assert np.abs(r.path[:, 1]).max() > 0.6
     assert tuple(project_goal_to_grid(np.array([10.0, 0.0]), G, 1.4)) == (63, 32)
+
+
+def test_previous_path_starting_behind_the_robot_is_reused():
+    """Regression: pi_prev's first point (the last cycle's p^0) lies just behind the robot
+    once it has moved; pruning must drop it, or pi_prev* falls off the grid (x < 0), is
+    never evaluated, and the hysteresis never acts."""
+    from forte_gym.planning.tsr import prune_previous_path
+
+    planner = TSRPlanner(TSRParams(d_g=2.0))
+    goal = np.array([5.0, 0.0])
+    empty = np.zeros((TAU, 64, 64))
+    first = planner.plan(np.zeros((64, 64)), empty, 0.3, goal)
+    prev = first.path - np.array([0.05, 0.0])  # the robot moved 5 cm forward
+    assert prev[0, 0] < 0
+    pruned = prune_previous_path(prev, first.goal_line)
+    assert np.allclose(pruned[0], 0.0) and (pruned[1:, 0] >= 0).all()
+    again = planner.plan(np.zeros((64, 64)), empty, 0.3, goal, prev)
+    assert again.prev_extended is not None and np.isfinite(again.prev_J_risk)
+    assert again.status == "reuse"
+
+
+def test_risk_inflation_sees_a_thin_forecast_arc_next_to_the_path():
+    """A LiDAR-style forecast marks only a thin arc; with ``risk_inflation`` a path passing
+    within the robot's footprint of it carries risk, without it the path slips through."""
+    path = np.column_stack([np.linspace(0.0, 2.0, 21), np.zeros(21)])
+    f = np.zeros((TAU, 64, 64))
+    c = G.cell_centers()
+    arc = (np.abs(c[..., 0] - 1.05) < 0.05) & (np.abs(c[..., 1] - 0.2) < 0.05)  # one cell, 0.2 m aside
+    f[:, arc] = 1.0
+    p0 = TSRPlanner(TSRParams(d_g=2.0))
+    p1 = TSRPlanner(TSRParams(d_g=2.0, risk_inflation=0.3))
+    assert p0._risk(path, f, 0.5)[1] == 0.0
+    from forte_gym.planning.tsr import dilate_forecast
+
+    assert p1._risk(path, dilate_forecast(f, 0.3, G.resolution), 0.5)[1] > 0.0
+
+
+def test_shortcut_paths_head_for_a_lateral_goal_from_the_start():
+    """Regression: an 8-connected Dijkstra path to a lateral goal runs straight first and
+    turns late; string-pulled, it deviates from the start (the any-angle shortest path)."""
+    from forte_gym.planning.tsr import shortcut_cells
+
+    # the shape Dijkstra returns for a goal 2 m ahead, 1 m right: 10 straight, 10 diagonal
+    raw = np.array([(i, 32) for i in range(10)] + [(10 + k, 32 - k) for k in range(11)])
+    free = np.ones((64, 64), dtype=bool)
+    pulled = shortcut_cells(raw, free)
+    assert (pulled[0] == raw[0]).all() and (pulled[-1] == raw[-1]).all()
+
+    def dev(cells):  # largest distance (cells) from the straight segment start -> end
+        d = (cells - cells[0]).astype(float)
+        e = d[-1] / np.linalg.norm(d[-1])
+        return np.abs(d[:, 0] * e[1] - d[:, 1] * e[0]).max()
+
+    assert dev(raw) > 3.0 and dev(pulled) <= 0.75
+    assert (np.abs(np.diff(pulled, axis=0)).max(axis=1) <= 1).all()
+    # around an obstacle the pulled path stays on free cells and 8-connected
+    o = block(np.zeros((64, 64)), 0.8, 1.2, -0.6, 0.6)
+    res = TSRPlanner(TSRParams(d_g=2.0, shortcut_paths=True)).plan(o, np.zeros((TAU, 64, 64)), 0.3, np.array([4.0, 0.0]))
+    for c in res.candidates:
+        assert (~res.blocked[c.cells[1:, 0], c.cells[1:, 1]]).all()
+        assert (np.abs(np.diff(c.cells, axis=0)).max(axis=1) <= 1).all()
+    assert shortcut_cells(np.array([[0, 32]]), ~res.blocked).shape == (1, 2)
+
+
+def test_min_risk_representative_picks_the_safe_member_of_a_class():
+    """Paths that no occupied cell separates share a class; with representative="min_risk"
+    the class is scored by its least risky member, not by its shortest one, so predicted
+    occupancy on the straight path does not condemn the whole (obstacle-free) class."""
+    f = np.zeros((TAU, 64, 64))
+    c = G.cell_centers()
+    f[:, (np.abs(c[..., 1]) < 0.35) & (c[..., 0] > 0.5) & (c[..., 0] < 2.5)] = 1.0
+    goal = np.array([5.0, 0.0])
+    kw = dict(d_g=2.0, shortcut_paths=True)
+    shortest = TSRPlanner(TSRParams(**kw)).plan(np.zeros((64, 64)), f, 0.5, goal)
+    safe = TSRPlanner(TSRParams(representative="min_risk", **kw)).plan(np.zeros((64, 64)), f, 0.5, goal)
+    assert len(shortest.representatives) == len(safe.representatives) == 1
+    assert shortest.J_risk > safe.J_risk
+    assert abs(safe.path[-1, 1]) > 0.35

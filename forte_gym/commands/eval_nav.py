@@ -184,7 +184,8 @@ def run(args: argparse.Namespace) -> int:
               "predictor": args.predictor, "max_steps": args.max_steps, "workers": args.workers,
               "torch_threads": args.torch_threads, "resolved": resolved}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
-    tasks = [(m, e, s, kws[m], args.max_steps, args.torch_threads) for m in methods for e in envs for s in seeds]
+    # seed-major order: a run stopped early still holds comparable seeds for every method
+    tasks = [(m, e, s, kws[m], args.max_steps, args.torch_threads) for s in seeds for e in envs for m in methods]
     rows: list[dict[str, Any]] = []
     csv_path = out / "episodes.csv"
     with csv_path.open("w", newline="") as fh:

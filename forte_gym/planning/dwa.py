@@ -15,6 +15,19 @@ rollout of lowest cost wins, the cost being a weighted sum of
   obstacle clearance (m, beyond the robot radius) on o_t;
 * ``speed``: (v_max - v) / v_max.
 
+Forecast options (all off by default, i.e. plain DWA; the FORTE variants switch them on,
+see ``policies.forte.FORTE_DWA``):
+
+* ``forecast_margin``: forecast layers are inflated by ``robot_radius + forecast_margin``
+  (a LiDAR-style forecast marks only the visible arc of a pedestrian, so the bare robot
+  radius leaves no room for the body behind the arc or for the 0.1 m cells);
+* ``w_forecast_clearance``: cost ``1 - min(c_k, max) / max`` with c_k the clearance of
+  rollout pose k to forecast layer k (``forecast_clearance`` in ``cost_terms``);
+* ``forecast_hold``: rollouts longer than the forecast (``n_steps > tau``) check the steps
+  past the horizon against the last layer (TSR's clipping k = min(tau, ...));
+  ``forecast_extrapolate`` instead continues the last layer's cell-wise motion
+  (:func:`extrapolate_layers`), so a 2 s rollout sees where a crossing occupancy heads.
+
 Besides the constant-(v, omega) lattice, one *braking* rollout per omega sample is checked:
 the command is the window's lowest v and the rollout keeps decelerating at ``acc_v`` to
 ``v_min`` (what the robot does if it keeps braking), so that "stop and let it pass" is an
@@ -40,7 +53,8 @@ from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
 from forte_gym.planning.collision import inflate_layers, lookup
 from forte_gym.planning.grid_search import obstacle_clearance
 
-__all__ = ["DWAParams", "DWAResult", "DWAPlanner", "dynamic_window", "rollout_arcs", "project_on_path"]
+__all__ = ["DWAParams", "DWAResult", "DWAPlanner", "dynamic_window", "rollout_arcs", "project_on_path",
+           "extrapolate_layers"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +75,13 @@ class DWAParams:
     occupancy_threshold: float = 0.5  # o_t cells >= this are occupied
     use_forecast: bool = True  # reject rollouts against the time-matched forecast layer
     forecast_threshold: float = 0.5  # forecast cells >= this are occupied
+    forecast_hold: bool = False  # rollout steps past the forecast horizon meet its last layer
+    forecast_extrapolate: bool = False  # with forecast_hold: extrapolate the last layer instead
+    extrapolate_lag: int = 5  # layers between the two layers the per-cell motion is read from
+    extrapolate_max_shift: float = 0.9  # m, a cell moving more than this over the lag is static
+    forecast_margin: float = 0.0  # m, extra inflation of the forecast layers beyond robot_radius
+    w_forecast_clearance: float = 0.0  # weight of the time-matched clearance to the forecast
+    forecast_clearance_max: float = 0.8  # m, forecast clearance beyond which that cost is 0
     w_path: float = 1.0
     w_heading: float = 0.3
     w_progress: float = 1.0
@@ -149,6 +170,40 @@ def rollout_profile(v: np.ndarray, omega: np.ndarray, sim_dt: float) -> np.ndarr
     return out
 
 
+def extrapolate_layers(early: np.ndarray, last: np.ndarray, lag: int, n_more: int,
+                       max_shift_cells: float) -> np.ndarray:
+    """Occupancy past the forecast horizon by per-cell constant-velocity extrapolation.
+
+    Each occupied cell of ``last`` (layer tau) is matched to the nearest occupied cell of
+    ``early`` (layer tau - lag); its displacement over ``lag`` layers, when at most
+    ``max_shift_cells``, is continued for ``m = 1 .. n_more`` more layers (no match: it
+    stays). No objects are detected or tracked: this only continues the forecast's own
+    cell-wise motion, so that a rollout longer than the forecast sees where a crossing
+    occupancy is heading instead of where it last was. Returns (n_more, H, W) bool.
+    """
+    from scipy import ndimage
+
+    last = np.asarray(last, dtype=bool)
+    out = np.zeros((n_more,) + last.shape, dtype=bool)
+    cells = np.argwhere(last)
+    if len(cells) == 0:
+        return out
+    early = np.asarray(early, dtype=bool)
+    if early.any():
+        _, idx = ndimage.distance_transform_edt(~early, return_indices=True)
+        src = np.stack([idx[0][cells[:, 0], cells[:, 1]], idx[1][cells[:, 0], cells[:, 1]]], axis=1)
+        disp = (cells - src).astype(np.float64)
+        disp[np.hypot(disp[:, 0], disp[:, 1]) > max_shift_cells] = 0.0
+    else:
+        disp = np.zeros(cells.shape)
+    h, w = last.shape
+    for m in range(1, n_more + 1):
+        c = np.rint(cells + disp * (m / lag)).astype(np.int64)
+        ok = (c[:, 0] >= 0) & (c[:, 0] < h) & (c[:, 1] >= 0) & (c[:, 1] < w)
+        out[m - 1, c[ok, 0], c[ok, 1]] = True
+    return out
+
+
 def project_on_path(pts: np.ndarray, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Project points (M, 2) on a polyline (L+1, 2): (distance, arc length s, tangent yaw)."""
     a, b = path[:-1], path[1:]
@@ -216,16 +271,34 @@ class DWAPlanner:
         c_pts = lookup(clearance, pts, g, outside=np.inf)
         ok_static = (c_pts >= p.robot_radius + 0.5 * g.resolution).all(axis=1)
         admissible, status = ok_static, "ok"
+        term_fclear = np.zeros(len(samples))
         if p.use_forecast and forecast is not None:
             f = np.asarray(forecast, dtype=np.float64)
             if f.ndim == 4:
                 f = f.mean(axis=0)
-            n = min(p.n_steps, f.shape[0])
-            blocked = inflate_layers(f[:n] >= p.forecast_threshold, p.robot_radius, g.resolution)
+            n_layers = min(p.n_steps, f.shape[0])
+            # rollout step k (time k * sim_dt) is checked against layer k; with forecast_hold,
+            # steps past the forecast horizon are checked against its last layer (the same
+            # clipping as TSR's arrival index k = min(tau, ...))
+            n = p.n_steps if p.forecast_hold else n_layers
+            layer = np.minimum(np.arange(n), n_layers - 1)
+            occ_f = f[:n_layers] >= p.forecast_threshold
+            if p.forecast_hold and p.forecast_extrapolate and n > n_layers and n_layers > p.extrapolate_lag:
+                occ_f = np.concatenate([occ_f, extrapolate_layers(
+                    occ_f[-1 - p.extrapolate_lag], occ_f[-1], p.extrapolate_lag, n - n_layers,
+                    p.extrapolate_max_shift / g.resolution)])
+                layer = np.arange(n)
+            blocked = inflate_layers(occ_f, p.robot_radius + p.forecast_margin, g.resolution)
             cells = g.point_to_cell(pts[:, :n])
             inb = g.in_bounds(cells)
             ci = np.clip(cells, 0, g.size - 1)
-            hit = blocked[np.arange(n)[None, :], ci[..., 0], ci[..., 1]] & inb
+            hit = blocked[layer[None, :], ci[..., 0], ci[..., 1]] & inb
+            if p.w_forecast_clearance > 0:
+                # clearance (m, beyond the robot radius) of rollout pose k to forecast layer k
+                dyn = np.stack([obstacle_clearance(lay, g.resolution) for lay in occ_f])
+                c_dyn = np.where(inb, dyn[layer[None, :], ci[..., 0], ci[..., 1]], np.inf)
+                c_dyn_min = (c_dyn.min(axis=1) - p.robot_radius).clip(0.0, p.forecast_clearance_max)
+                term_fclear = 1.0 - c_dyn_min / p.forecast_clearance_max
             ok_dyn = ok_static & ~hit.any(axis=1)
             if ok_dyn.any():
                 admissible = ok_dyn
@@ -254,9 +327,10 @@ class DWAPlanner:
         term_clear = 1.0 - c_min / p.clearance_max
         term_speed = (p.v_max - samples[:, 0]) / p.v_max
         cost = (p.w_path * term_path + p.w_heading * term_heading + p.w_progress * term_progress
-                + p.w_clearance * term_clear + p.w_speed * term_speed)
+                + p.w_clearance * term_clear + p.w_speed * term_speed
+                + p.w_forecast_clearance * term_fclear)
         terms = {"path": term_path, "heading": term_heading, "progress": term_progress,
-                 "clearance": term_clear, "speed": term_speed}
+                 "clearance": term_clear, "speed": term_speed, "forecast_clearance": term_fclear}
         if not admissible.any():
             # recovery: brake as hard as allowed and turn in place toward the path
             yaw_goal = float(np.arctan2(*(path[min(len(path) - 1, 3)] - path[0])[::-1]))

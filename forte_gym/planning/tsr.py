@@ -12,6 +12,13 @@ frame by the caller):
 3. spatiotemporal risk J_risk = w_arr J_arr + w_dir J_dir of each representative (:mod:`.risk`);
 4. path selection with hysteresis (:func:`select_guidance_path`).
 
+Options beyond the paper's text (defaults keep the literal reading; the FORTE variants set
+them, see ``policies.forte.FORTE_TSR``): ``risk_inflation`` (J_risk read on the forecast
+max-filtered over a disc, :func:`dilate_forecast`), ``shortcut_paths`` (string-pulled grid
+paths, :func:`shortcut_cells`) and ``representative="min_risk"`` (the paper keeps "one
+representative per class" without saying which; this scores a class by its least risky
+member instead of its shortest one).
+
 Defined results for the corner cases (``TSRResult.status``):
 
 * ``"reuse"`` / ``"same_class"`` / ``"argmin"``: the paper's three selection outcomes;
@@ -59,6 +66,8 @@ __all__ = [
     "select_guidance_path",
     "prune_previous_path",
     "as_forecast",
+    "dilate_forecast",
+    "shortcut_cells",
 ]
 
 
@@ -87,6 +96,9 @@ class TSRParams:
     w_arr: float = 1.0  # weight of J_arr
     w_dir: float = 1.0  # weight of J_dir
     eta: float = 1.0  # risk threshold of the hysteresis
+    risk_inflation: float = 0.0  # m, forecast grey-dilated by a disc of this radius before J_risk
+    shortcut_paths: bool = False  # string-pull each grid path (line of sight on inflated o_t)
+    representative: str = "shortest"  # class representative: "shortest" member or "min_risk" member
     always_generate_candidates: bool = False  # also build candidates when pi_prev* is reused (drawing)
     seed: int = 0  # seed of the O_s sampler (one Generator per planner)
     grid: GridSpec = DEFAULT_GRID
@@ -98,6 +110,8 @@ class TSRParams:
                 raise ValueError(f"TSRParams.{name} must be > 0, got {getattr(self, name)}")
         if self.tau < 1 or self.B < 1 or self.n_local_goals < 1 or self.n_occupied_samples < 0:
             raise ValueError("TSRParams: tau, B, n_local_goals must be >= 1, n_occupied_samples >= 0")
+        if self.representative not in ("shortest", "min_risk"):
+            raise ValueError(f"TSRParams.representative must be 'shortest' or 'min_risk', got {self.representative!r}")
         if self.d_g is not None and not self.d_g > 0:
             raise ValueError(f"TSRParams.d_g must be > 0 or None, got {self.d_g}")
 
@@ -184,6 +198,13 @@ def prune_previous_path(prev_path: np.ndarray, line: GoalLine) -> np.ndarray | N
         return None
     i0 = int(np.argmin(np.hypot(prev[:, 0], prev[:, 1])))
     rest = prev[i0:]
+    # the closest point is typically the previous cycle's p^0, now just *behind* the robot
+    # (x < 0, off the grid, which covers x >= 0 only): drop such leading points, so that the
+    # pruned path starts at the robot and stays on the grid (otherwise pi_prev* is never
+    # evaluated and the hysteresis never acts)
+    behind = rest[:, 0] < 0.0
+    if behind.any() and not behind.all():
+        rest = rest[int(np.argmin(behind)):]
     along = rest @ line.direction
     beyond = np.flatnonzero(along > float(line.center @ line.direction) + 1e-9)
     if len(beyond):
@@ -203,6 +224,62 @@ def as_forecast(forecast: np.ndarray, tau: int) -> np.ndarray:
     if f.ndim != 3 or f.shape[0] < tau:
         raise ValueError(f"forecast must be (tau={tau}, H, W) or (N_s, tau, H, W), got {np.shape(forecast)}")
     return f[:tau]
+
+
+def dilate_forecast(forecast: np.ndarray, radius: float, resolution: float) -> np.ndarray:
+    """Grey dilation (max filter) of each forecast layer by the disc footprint of ``radius``.
+
+    J_risk reads o~_k at single path points; a LiDAR-style forecast marks only the thin arc
+    of each pedestrian's visible surface, which a 0.1 m path mostly slips between. Reading
+    the maximum over the robot's footprint (plus a margin) makes the risk of a path the
+    occupancy the robot would *touch* there, as Nav2's footprint costs do.
+    """
+    from forte_gym.planning.collision import disk_footprint
+
+    fp = disk_footprint(radius, resolution)
+    from scipy import ndimage
+
+    return ndimage.grey_dilation(np.asarray(forecast, dtype=np.float64), footprint=fp[None])
+
+
+def shortcut_cells(cells: np.ndarray, free: np.ndarray, step: float = 0.5) -> np.ndarray:
+    """String-pull an 8-connected grid path: greedy line-of-sight shortcuts on ``free``.
+
+    The 8-connected metric has many equally short paths and Dijkstra returns one that runs
+    straight first and turns diagonally late; the any-angle shortest path (what a robot would
+    follow) heads for the goal from the start. From each kept cell the farthest later cell in
+    free line of sight (segment sampled every ``step`` cells) is kept, and the result is
+    re-rasterised at half-cell spacing, so consecutive cells stay 8-neighbours. Returns
+    (n, 2) int cells, first and last cells unchanged.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if len(cells) <= 2:
+        return cells
+    size = free.shape[0]
+    keep = [0]
+    i = 0
+    n = len(cells)
+    while i < n - 1:
+        js = np.arange(i + 1, n)
+        d = cells[js] - cells[i]
+        m = int(np.ceil(np.abs(d).max() / step)) + 1
+        t = np.linspace(0.0, 1.0, m)
+        pts = cells[i][None, None, :] + t[None, :, None] * d[:, None, :]  # (J, m, 2)
+        ij = np.clip(np.rint(pts).astype(np.int64), 0, size - 1)
+        vis = free[ij[..., 0], ij[..., 1]].all(axis=1)
+        vis[0] = True  # the next cell is always reachable
+        j = int(js[np.flatnonzero(vis).max()])
+        keep.append(j)
+        i = j
+    out = [cells[keep[0]]]
+    for a, b in zip(keep[:-1], keep[1:]):
+        d = cells[b] - cells[a]
+        m = max(int(np.ceil(np.abs(d).max() * 2)), 1)
+        seg = np.rint(cells[a][None] + np.linspace(0.0, 1.0, m + 1)[1:, None] * d[None]).astype(np.int64)
+        out.extend(seg)
+    out = np.asarray(out)
+    dup = np.concatenate([[False], (np.diff(out, axis=0) == 0).all(axis=1)])
+    return out[~dup]
 
 
 def _cells_to_path(cells: np.ndarray, grid: GridSpec) -> np.ndarray:
@@ -252,6 +329,8 @@ class TSRPlanner:
         tm: dict[str, float] = {}
         t0 = time.perf_counter()
         fc = as_forecast(forecast, p.tau)
+        if p.risk_inflation > 0:
+            fc = dilate_forecast(fc, p.risk_inflation, g.resolution)
         occupied = np.asarray(o_t) >= p.occupancy_threshold
         blocked, clearance = inflate_obstacles(occupied, p.robot_radius, g.resolution)
         si, sj = g.robot_cell
@@ -297,6 +376,8 @@ class TSRPlanner:
                 cells = extract_path(pred, start, int(fg), g.size)
                 if cells is None:
                     continue
+                if p.shortcut_paths:
+                    cells = shortcut_cells(cells, free)
                 path = _cells_to_path(cells, g)
                 candidates.append(Candidate(gidx, cells, path, _path_length(path), -1, False))
             tm["search"] = time.perf_counter() - t0 - sum(tm.values())
@@ -316,6 +397,16 @@ class TSRPlanner:
                 labels, reps = group_by_topology(sep[:n, :n], order)
                 for c, lab in zip(candidates, labels):
                     c.topology_class = int(lab)
+                if p.representative == "min_risk":
+                    # every member is scored; each class is represented by its least risky
+                    # member (ties: the shortest), not merely by its shortest one
+                    for c in candidates:
+                        c.J_risk, c.J_arr, c.J_dir, c.arrival_index = self._risk(c.path, fc, v_t)
+                    rank = np.empty(n, dtype=np.int64)
+                    rank[order] = np.arange(n)
+                    for cls in range(len(reps)):
+                        members = [i for i in range(n) if labels[i] == cls]
+                        reps[cls] = min(members, key=lambda i: (candidates[i].J_risk, rank[i]))
                 for r in reps:
                     candidates[r].is_representative = True
                 if prev_cells is not None:
@@ -324,9 +415,10 @@ class TSRPlanner:
                             prev_class = cls
                             break
                 tm["topology"] = time.perf_counter() - t0 - sum(tm.values())
-                for r in reps:
-                    c = candidates[r]
-                    c.J_risk, c.J_arr, c.J_dir, c.arrival_index = self._risk(c.path, fc, v_t)
+                if p.representative != "min_risk":
+                    for r in reps:
+                        c = candidates[r]
+                        c.J_risk, c.J_arr, c.J_dir, c.arrival_index = self._risk(c.path, fc, v_t)
                 tm["risk"] = time.perf_counter() - t0 - sum(tm.values())
 
         reps_idx = [i for i, c in enumerate(candidates) if c.is_representative]
