@@ -8,7 +8,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# torch's OpenMP threads spin while waiting by default; on a 2-core machine shared with any
+# other process that turns a 45 ms LDM forecast into seconds. Passive waiting costs nothing
+# measurable when the machine is quiet. Set before torch is imported; a user's value wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
