@@ -11,10 +11,12 @@ import importlib
 import os
 import sys
 
-# torch's OpenMP threads spin while waiting by default; on a 2-core machine shared with any
-# other process that turns a 45 ms LDM forecast into seconds. Passive waiting costs nothing
-# measurable when the machine is quiet. Set before torch is imported; a user's value wins.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# torch's OpenMP threads spin-wait for a long time by default; on a 2-core machine shared with
+# any other busy process that turns a 45 ms LDM forecast into seconds. A shorter spin keeps the
+# quiet-machine latency (measured 43.5 vs 42.7 ms median, N_s = 8, 2 threads) and bounds the
+# contended case (two such processes: about 0.27 s instead of > 2 s); OMP_WAIT_POLICY=PASSIVE
+# would cost 72 ms when quiet. Set before torch is imported; a user's value wins.
+os.environ.setdefault("GOMP_SPINCOUNT", "20000")
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {

@@ -8,7 +8,7 @@ import pytest
 
 # Keep torch light in tests: 2 cores on CI.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as forte_gym/cli.py
+os.environ.setdefault("GOMP_SPINCOUNT", "20000")  # as forte_gym/cli.py
 
 
 @pytest.fixture
