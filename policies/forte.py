@@ -100,6 +100,9 @@ class ForteConfig:
         the w/o-TSR ablation) or "straight" (the straight line robot -> goal)
     local_planner: "dwa" or "teb"
     n_samples: N_s, stochastic forecast samples averaged per cycle
+    local_costmap: DWA checks static collisions and clearance on a robot-centred grid of the
+        current scan (``forte_gym.planning.dwa.LOCAL_GRID``, the LiDAR's full 270 deg) instead
+        of the forward OGM o_t, like Nav2's local costmap; the forecast stays forward
     tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys)
     predictor_kwargs: extra kwargs of the predictor factory
     seed: seed of the per-index torch generators (forecast sampling)
@@ -109,6 +112,7 @@ class ForteConfig:
     guidance: str = "tsr"
     local_planner: str = "dwa"
     n_samples: int = 8
+    local_costmap: bool = True
     tau: int = 10  # forecast layers
     dt: float = 0.1  # s, control period
     tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
@@ -303,7 +307,11 @@ class FortePolicy:
         forecast = None
         if fc_probs is not None:
             forecast = transform_grids(fc_probs, fc_frames, pose, g)
-        o_t = scans_to_ogm(np.asarray(scan, dtype=np.float32)[None], g)[0]
+        scan = np.asarray(scan, dtype=np.float32)
+        o_t = scans_to_ogm(scan[None], g)[0]
+        local_map = None
+        if cfg.local_planner == "dwa" and cfg.local_costmap:
+            local_map = scans_to_ogm(scan[None], st.local.params.local_grid)[0]
         t2 = time.perf_counter()
         tm["transform"] = t2 - t1
 
@@ -324,7 +332,7 @@ class FortePolicy:
 
         # local planner
         if cfg.local_planner == "dwa":
-            res = st.local.plan(o_t, forecast, path, v_t, w_t)
+            res = st.local.plan(o_t, forecast, path, v_t, w_t, local_map=local_map)
         else:
             delta = None if st.prev_pose is None else se2_relative(st.prev_pose, pose)
             res = st.local.plan(o_t, forecast, path, v_t, w_t, delta_pose=delta)

@@ -240,3 +240,59 @@ def test_dwa_extrapolated_forecast_sees_a_crosser_past_the_horizon():
     fast_straight = lambda r: (np.abs(r.samples[:, 1]) < 1e-9) & (r.samples[:, 0] > 0.45)  # noqa: E731
     assert held.admissible[fast_straight(held)].any()
     assert not ext.admissible[fast_straight(ext)].any()
+
+
+def test_dwa_local_costmap_sees_beside_the_robot():
+    """A pedestrian at the robot's left, reaching behind it (x < 0, outside the forward OGM;
+    here o_t is left empty as if it saw nothing): without the local map DWA follows a path
+    bending left straight into it; with the robot-centred local map it keeps the disc clear."""
+    from forte_gym.planning.dwa import LOCAL_GRID
+
+    cx, cy, rr = -0.05, 0.5, 0.25
+    lc = LOCAL_GRID.cell_centers()
+    local = (np.hypot(lc[..., 0] - cx, lc[..., 1] - cy) < rr).astype(np.float64)
+    path_left = np.column_stack([np.linspace(0.0, 0.5, 21), np.linspace(0.0, 2.0, 21)])
+    p = DWAParams(n_steps=20)
+    blind = DWAPlanner(p).plan(np.zeros((64, 64)), None, path_left, 0.3, 0.8)
+    seen = DWAPlanner(p).plan(np.zeros((64, 64)), None, path_left, 0.3, 0.8, local_map=local)
+
+    def gap(traj):  # surface distance robot centre -> disc
+        return np.hypot(traj[:, 0] - cx, traj[:, 1] - cy).min() - rr
+
+    assert gap(blind.best_trajectory) < 0.18  # the robot disc would overlap the pedestrian
+    assert seen.status == "ok" and seen.admissible.sum() < blind.admissible.sum()
+    assert gap(seen.best_trajectory) >= 0.18
+    for t in seen.trajectories[seen.admissible]:
+        assert gap(t[1:]) >= 0.18 - 0.05 - 1e-9  # the grid rule: radius + half a cell
+
+
+def test_dwa_path_distance_matches_projection():
+    from forte_gym.planning.dwa import path_distance, project_on_path
+
+    rng = np.random.default_rng(0)
+    path = np.cumsum(rng.normal(0.1, 0.05, (15, 2)), axis=0)
+    pts = rng.uniform(-1, 2, (200, 2))
+    assert np.allclose(path_distance(pts, path), project_on_path(pts, path)[0])
+    assert path_distance(np.array([[1.0, 1.0]]), np.array([[0.0, 0.0], [2.0, 0.0]]))[0] == pytest.approx(1.0)
+
+
+def test_dwa_least_penetration_fallback():
+    """A pedestrian-sized occupancy comes head-on, offset 0.3 m to the left, fast enough that
+    every rollout (braking included) meets the inflated forecast: status static_only. The
+    default fallback picks the rollout of least worst-case overlap (it veers right, away
+    from the occupancy); "latest_hit" keeps the rollouts hit last and follows the path."""
+    f = np.zeros((TAU, 64, 64))
+    c = G.cell_centers()
+    for k in range(1, TAU + 1):
+        f[k - 1][np.hypot(c[..., 0] - (1.3 - 0.15 * k), c[..., 1] - 0.3) < 0.2] = 1
+    occ = np.zeros((64, 64))
+    base = dict(v_min=0.0, n_steps=TAU)
+    least = DWAPlanner(DWAParams(**base)).plan(occ, f, straight_path(), 0.5, 0.0)
+    latest = DWAPlanner(DWAParams(**base, fallback="latest_hit")).plan(occ, f, straight_path(), 0.5, 0.0)
+    assert least.status == "static_only" and latest.status == "static_only"
+    pen = least.cost_terms["penetration"]
+    assert pen[least.best_index] == pytest.approx(pen[least.admissible].min())
+    assert pen[least.best_index] < pen[latest.best_index]
+    assert least.omega < 0.0  # away from the occupancy on the left
+    with pytest.raises(ValueError):
+        DWAParams(fallback="nope")

@@ -5,6 +5,11 @@ with a few pedestrian blobs (0.25 m radius) walking toward and away from the rob
 across; o_t is the binary grid at time t and the forecast the blobs' true positions over
 the next tau steps (an oracle forecast, so every cycle exercises the time-indexed checks).
 The robot stays at the grid origin while the crowd moves, so every cycle is a new scene.
+
+Two settings per planner: the module defaults (``TSRParams()``, ``DWAParams()``) and the
+FORTE configuration the policy runs (``policies.forte.FORTE_TSR`` / ``FORTE_DWA``: 2 s DWA
+rollouts with forecast extrapolation, and the robot-centred local costmap); the bars apply
+to the latter.
 """
 from __future__ import annotations
 
@@ -58,19 +63,29 @@ def _stats(ts: list[float]) -> str:
 def run(args: argparse.Namespace) -> int:
     from forte_gym.planning import (
         AStarReferencePlanner,
+        DWAParams,
         DWAPlanner,
         TEBPlanner,
+        TSRParams,
         TSRPlanner,
     )
+    from forte_gym.planning.dwa import LOCAL_GRID
+    from policies.forte import FORTE_DWA, FORTE_TSR
 
     n = max(args.cycles, 100)
     scenes = corridor_scene(np.random.default_rng(args.seed), n_cycles=n + args.warmup)
     goal = np.array([8.0, 0.0])
     tsr, ref, dwa, teb = TSRPlanner(), AStarReferencePlanner(), DWAPlanner(), TEBPlanner()
-    times: dict[str, list[float]] = {k: [] for k in ("tsr", "tsr_no_prev", "astar_ref", "dwa", "teb")}
+    tsr_f = TSRPlanner(TSRParams.from_kwargs(**FORTE_TSR))
+    dwa_f = DWAPlanner(DWAParams.from_kwargs(**FORTE_DWA))
+    # the local costmap of the same scene: the corridor walls on the robot-centred grid
+    lc = LOCAL_GRID.cell_centers()
+    local_map = ((np.abs(lc[..., 1]) > 1.5) & (np.abs(lc[..., 1]) < 1.7)).astype(np.float64)
+    times: dict[str, list[float]] = {k: [] for k in ("tsr", "tsr_no_prev", "astar_ref", "dwa", "teb",
+                                                     "tsr_forte", "dwa_forte")}
     modes: dict[str, int] = {}
     teb_nfev = []
-    prev, v = None, 0.3
+    prev, prev_f, v = None, None, 0.3
     for c, (o, fc) in enumerate(scenes):
         timed = c >= args.warmup
         t = time.perf_counter()
@@ -84,9 +99,13 @@ def run(args: argparse.Namespace) -> int:
         t4 = time.perf_counter()
         e = teb.plan(o, fc, r.path, v, 0.0, delta_pose=np.zeros(3))
         t5 = time.perf_counter()
-        prev = r.path
+        rf = tsr_f.plan(o, fc, v, goal, prev_f)
+        t6 = time.perf_counter()
+        dwa_f.plan(o, fc, rf.path, v, 0.0, local_map=local_map)
+        t7 = time.perf_counter()
+        prev, prev_f = r.path, rf.path
         if timed:
-            for k, dt_ in zip(times, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+            for k, dt_ in zip(times, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6)):
                 times[k].append(dt_)
             modes[r.status] = modes.get(r.status, 0) + 1
             teb_nfev.append(e.nfev)
@@ -97,12 +116,13 @@ def run(args: argparse.Namespace) -> int:
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
-    bars = {"tsr": 5.0, "tsr_no_prev": 5.0, "dwa": 10.0, "teb": 30.0}
+    bars = {"tsr": 5.0, "tsr_no_prev": 5.0, "dwa": 10.0, "teb": 30.0, "tsr_forte": 5.0, "dwa_forte": 10.0}
     labels = {"tsr": "TSR (with hysteresis)", "tsr_no_prev": "TSR (no previous path)",
-              "astar_ref": "A* reference (w/o TSR)", "dwa": "DWA", "teb": "TEB-like"}
+              "astar_ref": "A* reference (w/o TSR)", "dwa": "DWA (module defaults)", "teb": "TEB-like",
+              "tsr_forte": "TSR (FORTE_TSR)", "dwa_forte": "DWA (FORTE_DWA + local map)"}
     for k, ts in times.items():
         bar = bars.get(k)
         verdict = "" if bar is None else (f"  bar {bar:.0f} ms: " + ("PASS" if np.median(ts) * 1e3 <= bar else "FAIL"))
-        print(f"  {labels[k]:24s} {_stats(ts)}{verdict}")
+        print(f"  {labels[k]:28s} {_stats(ts)}{verdict}")
     print(f"  TSR selection modes: {modes}; TEB function evaluations median {np.median(teb_nfev):.0f}")
     return 0

@@ -40,6 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override the predictor of every method that uses one (e.g. oracle, copy-last, ldm)")
     parser.add_argument("--overrides", default="{}",
                         help='JSON dict of ForteConfig overrides for every method, e.g. \'{"tsr": {"d_g": 2.0}}\'')
+    parser.add_argument("--env-kwargs", default="{}",
+                        help='JSON dict of env config overrides, e.g. \'{"ped_speed_range": [0.5, 0.9]}\'')
     parser.add_argument("--max-steps", type=int, default=None, help="cap on env steps per episode (default: the env's)")
     parser.add_argument("--workers", type=int, default=1, help="processes over episodes")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch.set_num_threads per worker")
@@ -67,7 +69,7 @@ def method_overrides(method: str, predictor: str | None, overrides: dict[str, An
 
 
 def run_episode(method: str, env_id: str, seed: int, kw: dict[str, Any], max_steps: int | None,
-                torch_threads: int = 1) -> dict[str, Any]:
+                torch_threads: int = 1, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     """One episode of ``method`` on ``env_id`` with ``reset(seed=seed)``; returns a CSV row."""
     import gymnasium as gym
     import torch
@@ -76,7 +78,9 @@ def run_episode(method: str, env_id: str, seed: int, kw: dict[str, Any], max_ste
     from policies import make_policy
 
     torch.set_num_threads(torch_threads)
-    make_kw = {} if max_steps is None else {"max_episode_steps": max_steps}
+    make_kw = dict(env_kwargs or {})
+    if max_steps is not None:
+        make_kw["max_episode_steps"] = max_steps
     env = gym.make(env_id, **make_kw)
     policy = make_policy(method, **kw)
     policy.attach_env(env)
@@ -172,6 +176,7 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         raise SystemExit(f"unknown method(s) {unknown}; available: {sorted(POLICIES)}")
     overrides = json.loads(args.overrides)
+    env_kwargs = json.loads(args.env_kwargs)
     kws = {m: method_overrides(m, args.predictor, overrides) for m in methods}
     resolved = {}
     for m in methods:  # build once here: validates every override before any episode runs
@@ -181,11 +186,12 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     config = {"command": "eval-nav", "methods": methods, "envs": envs, "seeds": seeds,
-              "predictor": args.predictor, "max_steps": args.max_steps, "workers": args.workers,
+              "predictor": args.predictor, "env_kwargs": env_kwargs, "max_steps": args.max_steps, "workers": args.workers,
               "torch_threads": args.torch_threads, "resolved": resolved}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     # seed-major order: a run stopped early still holds comparable seeds for every method
-    tasks = [(m, e, s, kws[m], args.max_steps, args.torch_threads) for s in seeds for e in envs for m in methods]
+    tasks = [(m, e, s, kws[m], args.max_steps, args.torch_threads, env_kwargs)
+             for s in seeds for e in envs for m in methods]
     rows: list[dict[str, Any]] = []
     csv_path = out / "episodes.csv"
     with csv_path.open("w", newline="") as fh:

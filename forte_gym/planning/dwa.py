@@ -34,9 +34,23 @@ the command is the window's lowest v and the rollout keeps decelerating at ``acc
 admissible choice even when every constant-speed arc would run into the forecast
 (``braking_rollouts``, on by default).
 
+Static layer: by default the o_t checks (collision and clearance) use o_t itself, the
+forward 64 x 64 grid. When the caller passes ``local_map``, a robot-*centred* occupancy grid
+of the same current scan on ``params.local_grid`` (6.4 m x 6.4 m around the robot, like
+Nav2's rolling-window local costmap; see :data:`LOCAL_GRID`), the checks use it instead, so
+a rollout that turns toward a pedestrian beside the robot (outside the forward grid, still
+inside the LiDAR's 270 deg) is rejected; the forecast checks stay on the forward grid.
+
 Recovery, in order: when no rollout survives the forecast check, the forecast check is
-relaxed to "latest first collision": among the rollouts free on o_t, those whose first
-forecast hit comes latest are kept (status ``"static_only"``); when none survives o_t either, the robot decelerates as hard as
+relaxed (status ``"static_only"``) to the rollout free on o_t that violates the forecast
+least: ``fallback="least_penetration"`` (default) takes the smallest worst penetration depth
+max_k max(0, r_f - c_k) of rollout pose k into the inflated forecast layer k (r_f the
+forecast inflation radius, c_k the distance to the nearest occupied cell of layer k), ties
+going to the later first hit and then to the usual cost: the robot steps out of the
+predicted occupancy's way (a smaller overlap) rather than driving on or stopping in it (a
+summed depth would instead favour rushing through quickly);
+``fallback="latest_hit"`` keeps those whose first forecast hit comes latest and ranks them by
+the usual cost. When none survives o_t either, the robot decelerates as hard as
 allowed and turns in place toward the path (status ``"recovery"``, ``best_index = -1``).
 A guidance path that is a single point (TSR ``no_path``) gives status ``"no_path"`` and a
 braking command.
@@ -50,11 +64,14 @@ import numpy as np
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
-from forte_gym.planning.collision import inflate_layers, lookup
+from forte_gym.planning.collision import lookup
 from forte_gym.planning.grid_search import obstacle_clearance
 
 __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "dynamic_window", "rollout_arcs", "project_on_path",
-           "extrapolate_layers"]
+           "extrapolate_layers", "LOCAL_GRID"]
+
+LOCAL_GRID = GridSpec(size=64, resolution=0.1, x_min=-3.2, y_min=-3.2)
+"""The robot-centred local costmap window: x, y in [-3.2, 3.2) m (same cells as the OGM)."""
 
 
 @dataclass(frozen=True)
@@ -90,11 +107,15 @@ class DWAParams:
     clearance_max: float = 0.5  # m, clearance beyond which the clearance cost is 0
     path_horizon: float = 2.0  # m, only this much of the guidance path is followed
     braking_rollouts: bool = True  # also check decelerate-to-v_min rollouts (one per omega sample)
+    fallback: str = "least_penetration"  # static_only choice: "least_penetration" | "latest_hit"
     grid: GridSpec = DEFAULT_GRID
+    local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
     def __post_init__(self) -> None:
         if not (self.v_max > self.v_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
             raise ValueError("DWAParams: need v_max > v_min, omega_max, acc_v, acc_omega > 0")
+        if self.fallback not in ("least_penetration", "latest_hit"):
+            raise ValueError(f"DWAParams: fallback must be 'least_penetration' or 'latest_hit', got {self.fallback!r}")
         if self.n_v < 1 or self.n_omega < 1 or self.n_steps < 1 or not self.dt > 0 or not self.sim_dt > 0:
             raise ValueError("DWAParams: n_v, n_omega, n_steps >= 1 and dt, sim_dt > 0")
 
@@ -221,6 +242,20 @@ def project_on_path(pts: np.ndarray, path: np.ndarray) -> tuple[np.ndarray, np.n
     return d[m, k], s, yaw
 
 
+def path_distance(pts: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance (M,) of points (M, 2) to a polyline (L+1, 2); the distance part of
+    :func:`project_on_path` without the arc length, about twice as fast."""
+    a = path[:-1]
+    ab = path[1:] - a
+    ll = np.maximum((ab**2).sum(1), 1e-12)
+    ax = pts[:, 0:1] - a[None, :, 0]  # (M, L)
+    ay = pts[:, 1:2] - a[None, :, 1]
+    t = np.clip((ax * ab[:, 0] + ay * ab[:, 1]) / ll, 0.0, 1.0)
+    dx = ax - t * ab[:, 0]
+    dy = ay - t * ab[:, 1]
+    return np.sqrt((dx * dx + dy * dy).min(axis=1))
+
+
 def _truncate(path: np.ndarray, horizon: float) -> np.ndarray:
     seg = np.hypot(*np.diff(path, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -244,9 +279,12 @@ class DWAPlanner:
         path_robot_frame: np.ndarray,
         v_t: float,
         omega_t: float,
+        local_map: np.ndarray | None = None,
     ) -> DWAResult:
         """One DWA cycle: ``o_t`` (H, W), ``forecast`` (tau, H, W) / (N_s, tau, H, W) / None,
-        guidance path (n, 2) m in the robot frame, current (v_t m/s, omega_t rad/s)."""
+        guidance path (n, 2) m in the robot frame, current (v_t m/s, omega_t rad/s), and
+        optionally the robot-centred ``local_map`` (on ``params.local_grid``) of the same scan,
+        which then replaces o_t in the static collision and clearance checks."""
         p, g = self.params, self.params.grid
         v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
         vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
@@ -266,12 +304,14 @@ class DWAPlanner:
             traj = np.concatenate([traj, rollout_profile(bv, bw, p.sim_dt)], axis=0)
         pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
 
-        occupied = np.asarray(o_t) >= p.occupancy_threshold
-        clearance = obstacle_clearance(occupied, g.resolution)
-        c_pts = lookup(clearance, pts, g, outside=np.inf)
-        ok_static = (c_pts >= p.robot_radius + 0.5 * g.resolution).all(axis=1)
+        static, sg = (o_t, g) if local_map is None else (local_map, p.local_grid)
+        occupied = np.asarray(static) >= p.occupancy_threshold
+        clearance = obstacle_clearance(occupied, sg.resolution)
+        c_pts = lookup(clearance, pts, sg, outside=np.inf)
+        ok_static = (c_pts >= p.robot_radius + 0.5 * sg.resolution).all(axis=1)
         admissible, status = ok_static, "ok"
         term_fclear = np.zeros(len(samples))
+        penetration = first_hit = None  # (S,) worst forecast penetration depth (m), first hit step
         if p.use_forecast and forecast is not None:
             f = np.asarray(forecast, dtype=np.float64)
             if f.ndim == 4:
@@ -288,25 +328,31 @@ class DWAPlanner:
                     occ_f[-1 - p.extrapolate_lag], occ_f[-1], p.extrapolate_lag, n - n_layers,
                     p.extrapolate_max_shift / g.resolution)])
                 layer = np.arange(n)
-            blocked = inflate_layers(occ_f, p.robot_radius + p.forecast_margin, g.resolution)
+            # distance (m) of every cell to the nearest occupied cell of each forecast layer;
+            # "blocked" (the disc footprint of radius r_f, as in inflate_layers) is c < r_f
+            dyn = np.stack([obstacle_clearance(lay, g.resolution) for lay in occ_f])
+            r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
             cells = g.point_to_cell(pts[:, :n])
             inb = g.in_bounds(cells)
             ci = np.clip(cells, 0, g.size - 1)
-            hit = blocked[layer[None, :], ci[..., 0], ci[..., 1]] & inb
+            c_dyn = np.where(inb, dyn[layer[None, :], ci[..., 0], ci[..., 1]], np.inf)  # (S, n)
+            hit = c_dyn < r_f
+            ok_dyn = ok_static & ~hit.any(axis=1)
             if p.w_forecast_clearance > 0:
-                # clearance (m, beyond the robot radius) of rollout pose k to forecast layer k
-                dyn = np.stack([obstacle_clearance(lay, g.resolution) for lay in occ_f])
-                c_dyn = np.where(inb, dyn[layer[None, :], ci[..., 0], ci[..., 1]], np.inf)
                 c_dyn_min = (c_dyn.min(axis=1) - p.robot_radius).clip(0.0, p.forecast_clearance_max)
                 term_fclear = 1.0 - c_dyn_min / p.forecast_clearance_max
-            ok_dyn = ok_static & ~hit.any(axis=1)
+            # worst penetration depth into the inflated layers and first hit (static_only fallback)
+            penetration = np.clip(r_f - c_dyn, 0.0, None).max(axis=1)
+            first_hit = np.where(hit.any(axis=1), hit.argmax(axis=1), n)
             if ok_dyn.any():
                 admissible = ok_dyn
             elif ok_static.any():
-                # least bad: among rollouts free on o_t, those whose first forecast hit is latest
-                first = np.where(hit.any(axis=1), hit.argmax(axis=1), n)
-                admissible = ok_static & (first == first[ok_static].max())
                 status = "static_only"
+                if p.fallback == "latest_hit":
+                    # among rollouts free on o_t, those whose first forecast hit is latest
+                    admissible = ok_static & (first_hit == first_hit[ok_static].max())
+                else:
+                    admissible = ok_static
             else:
                 status = "static_only"
 
@@ -318,8 +364,7 @@ class DWAPlanner:
             return DWAResult(v_cmd, w_cmd, "no_path", samples, traj, admissible, np.full(S, np.inf))
         path = _truncate(path, p.path_horizon)
         length = float(np.hypot(*np.diff(path, axis=0).T).sum())
-        d, _, _ = project_on_path(pts.reshape(-1, 2), path)
-        term_path = d.reshape(S, -1).mean(axis=1)
+        term_path = path_distance(pts.reshape(-1, 2), path).reshape(S, -1).mean(axis=1)
         d_end, s_end, yaw_t = project_on_path(pts[:, -1], path)
         term_heading = np.abs(wrap_angle(traj[:, -1, 2] - yaw_t)) / np.pi
         term_progress = (length - s_end) / max(length, 1e-6)
@@ -337,6 +382,11 @@ class DWAPlanner:
             w_cmd = float(np.clip(np.sign(yaw_goal) * p.omega_max, w_lo, w_hi))
             return DWAResult(float(v_lo), w_cmd, "recovery", samples, traj, admissible,
                              np.full(S, np.inf), terms, -1)
+        if status == "static_only" and penetration is not None and p.fallback == "least_penetration":
+            terms["penetration"] = penetration
+            # lexicographic: worst depth (m, in 1 mm steps), then later first hit, then cost
+            late = 1.0 - first_hit / max(len(layer), 1)
+            cost = np.round(penetration, 3) + 1e-4 * late + 1e-6 * np.minimum(cost, 10.0)
         costs = np.where(admissible, cost, np.inf)
         best = int(np.argmin(costs))
         return DWAResult(float(samples[best, 0]), float(samples[best, 1]), status, samples, traj,
