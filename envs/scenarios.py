@@ -243,19 +243,23 @@ class Scenario5(Scenario):
 
 
 class Scenario6(Scenario):
-    """A timing-sensitive doorway (12 m x 8 m hall split by a wall with a 1.2 m door at x = 6 m).
+    """A timing-sensitive doorway (13 m x 8 m hall split by a wall with a 1.2 m door at x = 6 m).
 
-    The robot must cross the door to reach a goal 9 m away. 6 pedestrians waiting in the
-    far room (hidden by the wall) stream through the door toward the robot's side one after
-    the other, reaching the door at t = 6 + 1.7 k s (+-0.5 s); just past the door (0.4 m) they
-    turn to the sides of the near room (alternating +y / -y), walking along the wall to a stop
-    at x in [wall - 1.6, wall - 0.6] m, |y| in [2.5, 3.4] m. A robot that waits about 1 m or
-    more short of the door until the stream has passed (about 16 s) gets through; one that
-    enters the doorway early meets the stream head-on.
+    The robot must cross the door to reach a goal 9 m away. 6 pedestrians queue in the far
+    room along the door's axis (x = 7.6 + 0.9 k m, alternately 0.2-0.5 m left and right of
+    it, so the robot sees them through the door; they leave in queue order) and stream through it toward the robot's side one after the other,
+    reaching the door at t = 6 + 1.7 k s (+-0.5 s); just past the door (0.4 m) they turn to
+    the sides of the near room (alternating +y / -y), walking along the wall to a stop at
+    x in [wall - 1.6, wall - 0.6] m, |y| in [2.5, 3.4] m. The last one is through the door at
+    about 17-18.5 s. A robot that waits 1.5 m short of the door until t = 20 s and then drives
+    straight through succeeds in 19 of seeds 0-19; one that drives straight on at once
+    collides in all 20 (``tests/test_env_episodes.py`` checks both on a few seeds).
 
-    (Changed from the first version, where the stream fanned out diagonally to x in [1, 3] m,
-    i.e. straight back over the robot's start: then no waiting spot existed in the near room
-    and waiting did not succeed either, which is not what this scenario is meant to test.)
+    (Changed twice. The first version fanned the stream out diagonally over the robot's
+    start, so no waiting spot existed. The second hid the queue anywhere in the far room,
+    behind the wall, so a pedestrian became visible only on stepping into the door, about
+    1 m and 1 s from a robot waiting 1 m short of it: no method with a 1 s forecast and no
+    reverse gear could react, and FORTE with the oracle forecast succeeded 0/6.)
     """
 
     name = "scenario6_doorway"
@@ -267,7 +271,9 @@ class Scenario6(Scenario):
     time_limit = 80.0
     wall_x = 6.0
     wall_thickness = 0.2
-    hall = (0.0, -4.0, 12.0, 4.0)
+    hall = (0.0, -4.0, 13.0, 4.0)
+    queue_x0 = 7.6  # m, first place in the queue
+    queue_gap = 0.9  # m, spacing of the queue along x (places alternate left / right of the axis)
 
     def build_world(self, p):
         x0, y0, x1, y1 = self.hall
@@ -278,17 +284,21 @@ class Scenario6(Scenario):
         return StaticWorld(segs, bounds=self.hall)
 
     def sample_pedestrians(self, rng, p):
-        taken: list[tuple[float, float, float]] = []
-        peds = []
+        peds, last_departure = [], -np.inf
+        x_max = self.hall[2] - 0.4
         for k in range(p.n_pedestrians):
             r, v = _radius(rng, p), _speed(rng, p)
-            x, y = sample_free_point(rng, (8.0, 11.4), (-3.3, 3.3), r, taken)
+            x = min(self.queue_x0 + self.queue_gap * k + float(rng.uniform(-0.1, 0.1)), x_max)
             side = 1.0 if k % 2 == 0 else -1.0
+            y = -side * float(rng.uniform(0.2, 0.5))
             before, after = (self.wall_x + 1.0, 0.0), (self.wall_x - 0.4, 0.0)
             end = (self.wall_x - float(rng.uniform(0.6, 1.6)), side * float(rng.uniform(2.5, 3.4)))
             t_door = 6.0 + 1.7 * k + float(rng.uniform(-0.5, 0.5))
             path = float(np.hypot(x - before[0], y - before[1])) + 1.0
-            peds.append(PedestrianSpec((x, y), (before, after, end), v, r, _timed_departure(t_door, path, v), "once"))
+            # leave in queue order, so nobody walks into a person still standing ahead
+            depart = max(_timed_departure(t_door, path, v), last_departure + 0.6)
+            last_departure = depart
+            peds.append(PedestrianSpec((x, y), (before, after, end), v, r, depart, "once"))
         return peds
 
 

@@ -268,3 +268,27 @@ def test_render_scenarios_and_bench_commands(tmp_path, capsys):
     assert (tmp_path / "ForteScenario1-v0.png").exists()
     assert main(["bench-env", "--steps", "50", "--repeats", "1", "--ids", "ForteCorridor-v0"]) == 0
     assert "ForteCorridor-v0" in capsys.readouterr().out
+
+
+def _scripted_doorway(seed: int, wait_x: float, wait_until: float) -> str:
+    """Drive along y = 0 at 0.5 m/s, standing still at x >= wait_x until t = wait_until."""
+    env = gym.make("ForteScenario6-v0")
+    env.reset(seed=seed)
+    u = env.unwrapped
+    while True:
+        x, y, th = u.robot.pose
+        if x > wait_x - 0.05 and u.sim_time < wait_until:
+            a = np.zeros(2, np.float32)
+        else:
+            a = np.array([0.5, np.clip(-2.0 * y - 1.5 * th, -1.5, 1.5)], np.float32)
+        _, _, te, tr, info = env.step(a)
+        if te or tr:
+            return info["outcome"]
+
+
+def test_doorway_rewards_waiting_and_punishes_rushing():
+    """Scenario 6's design claim: waiting 1.5 m short of the door until the stream has
+    passed gets through, driving straight on meets the stream head-on."""
+    seeds = range(4)
+    assert [_scripted_doorway(s, 4.5, 20.0) for s in seeds] == ["success"] * 4
+    assert all(_scripted_doorway(s, 4.5, 0.0).startswith("collision") for s in seeds)

@@ -336,3 +336,19 @@ def test_min_risk_representative_picks_the_safe_member_of_a_class():
     assert len(shortest.representatives) == len(safe.representatives) == 1
     assert shortest.J_risk > safe.J_risk
     assert abs(safe.path[-1, 1]) > 0.35
+
+
+def test_final_approach_ends_at_the_goal():
+    """Goal within d_g: the chosen path ends at the goal itself (not at a laterally offset
+    local goal on the goal line); a goal beyond d_g leaves the path ending on the line."""
+    from forte_gym.planning.tsr import TSRParams, TSRPlanner
+
+    o = np.zeros((64, 64))
+    fc = np.zeros((10, 64, 64))
+    fc[:, 12:20, 28:37] = 1.0  # a blob on the straight line pushes paths off to one side
+    near = TSRPlanner(TSRParams(d_g=2.5)).plan(o, fc, 0.4, np.array([2.0, 0.0]))
+    assert np.hypot(*(near.path[-1] - [2.0, 0.0])) < 1e-9
+    off = TSRPlanner(TSRParams(d_g=2.5, finish_at_goal=False)).plan(o, fc, 0.4, np.array([2.0, 0.0]))
+    assert np.hypot(*(off.path[-1] - [2.0, 0.0])) > 0.1  # the offset local goal of the same choice
+    far = TSRPlanner(TSRParams(d_g=2.5)).plan(o, fc, 0.4, np.array([5.0, 0.0]))
+    assert abs(far.path[-1][0] - 2.5) < 0.15

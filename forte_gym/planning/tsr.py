@@ -85,6 +85,7 @@ class TSRParams:
     n_local_goals: int = 12  # local goals over all segments (proportional to length)
     min_goals_per_segment: int = 1  # so that a narrow gap still yields a candidate
     max_goal_bearing: float = 1.3962634  # rad (80 deg); goals beyond it are clamped to it
+    finish_at_goal: bool = True  # goal within d_g: continue the chosen path along the line to it
     robot_radius: float = 0.18  # m, inflation of o_t for feasibility
     occupancy_threshold: float = 0.5  # o_t cells >= this are occupied
     path_clearance_weight: float = 1.0  # -, Nav2-style extra edge cost near obstacles (0: pure length)
@@ -433,6 +434,8 @@ class TSRPlanner:
             path, risk, chosen_class = candidates[chosen].path, float(candidates[chosen].J_risk), candidates[chosen].topology_class
         else:
             path, risk, status = self._fallback(graph, start, line, g)
+        if p.finish_at_goal and status != "no_path":
+            path = self._finish_at_goal(path, goal_robot_frame, line, p)
         tm["total"] = time.perf_counter() - t0
         return TSRResult(
             path=path, status=status, J_risk=risk, goal_line=line, local_goals=goals,
@@ -440,6 +443,24 @@ class TSRPlanner:
             prev_J_risk=float(prev_risk), prev_class=prev_class, blocked=blocked,
             sampled_occupied=sampled, timings=tm,
         )
+
+    @staticmethod
+    def _finish_at_goal(path: np.ndarray, goal: np.ndarray, line: GoalLine, p: TSRParams) -> np.ndarray:
+        """Final approach: when the goal line passes through the goal (|goal| <= d_g, bearing
+        not clamped), a path ending at a local goal on the same free segment as the goal is
+        continued along the line to the goal itself; otherwise a laterally offset local goal
+        would be the end of every path and the robot would pass the goal outside its
+        tolerance."""
+        goal = np.asarray(goal, dtype=np.float64)[:2]
+        if line.bearing_clamped or len(path) < 2 or float(np.hypot(*goal)) > p.lookahead + 1e-9:
+            return path
+        s_end = float(np.dot(path[-1] - line.center, line.normal))
+        i_end = int(np.argmin(np.abs(line.offsets - s_end)))
+        i_goal = int(np.argmin(np.abs(line.offsets)))
+        lo, hi = sorted((i_end, i_goal))
+        if not line.free[lo : hi + 1].all() or float(np.hypot(*(path[-1] - line.center))) < 0.5 * p.goal_line_step:
+            return path
+        return np.vstack([path, line.center[None]])
 
     @staticmethod
     def _fallback(graph, start: int, line: GoalLine, g: GridSpec) -> tuple[np.ndarray, float, str]:
