@@ -66,6 +66,15 @@ FORTE_DWA: dict[str, Any] = {"forecast_margin": 0.1, "w_forecast_clearance": 0.5
                              "forecast_hold": True, "forecast_extrapolate": True}
 
 
+# Risk-aware speed (our extension of the paper's pipeline): TSR scores the chosen path's risk
+# J_risk but the paper's DWA drives at whatever speed its own cost prefers, so in the doorway
+# (Scenario 6) the robot drove up to the door while the stream came through and was caught
+# there. With r = clip((J_risk - eta) / span, 0, 1) DWA prefers slower rollouts on a risky path.
+# Oracle forecast, seeds 0-7 (runs/eval_nav/expA, expR10, expR5): span None / 10 / 5 gave
+# S1 4/3/2, S2 4/2/1, S3 3/3/3, S6 1/7/8 successes of 8 (slowing hurts the head-on corridor).
+DEFAULT_RISK_SPEED_SPAN = 10.0
+
+
 def resolve_default_predictor() -> str:
     """"ldm" when its shipped weights exist (and it is importable), else "copy-last" (warned)."""
     try:
@@ -100,6 +109,10 @@ class ForteConfig:
         the w/o-TSR ablation) or "straight" (the straight line robot -> goal)
     local_planner: "dwa" or "teb"
     n_samples: N_s, stochastic forecast samples averaged per cycle
+    risk_speed_span: with TSR guidance and DWA, the chosen path's J_risk above eta scales
+        DWA's preference for slow rollouts by r = clip((J_risk - eta) / span, 0, 1)
+        (``DWAPlanner.plan(risk_speed=r)``); None: off (the paper's pipeline). This is our
+        extension, not in the paper: see DEFAULT_RISK_SPEED_SPAN
     local_costmap: DWA checks static collisions and clearance on a robot-centred grid of the
         current scan (``forte_gym.planning.dwa.LOCAL_GRID``, the LiDAR's full 270 deg) instead
         of the forward OGM o_t, like Nav2's local costmap; the forecast stays forward
@@ -113,6 +126,7 @@ class ForteConfig:
     local_planner: str = "dwa"
     n_samples: int = 8
     local_costmap: bool = True
+    risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
     tau: int = 10  # forecast layers
     dt: float = 0.1  # s, control period
     tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
@@ -332,7 +346,12 @@ class FortePolicy:
 
         # local planner
         if cfg.local_planner == "dwa":
-            res = st.local.plan(o_t, forecast, path, v_t, w_t, local_map=local_map)
+            r = 0.0
+            if cfg.risk_speed_span is not None and guid is not None and cfg.guidance == "tsr":
+                J = float(getattr(guid, "J_risk", np.nan))
+                if np.isfinite(J):
+                    r = float(np.clip((J - st.guidance.params.eta) / cfg.risk_speed_span, 0.0, 1.0))
+            res = st.local.plan(o_t, forecast, path, v_t, w_t, local_map=local_map, risk_speed=r)
         else:
             delta = None if st.prev_pose is None else se2_relative(st.prev_pose, pose)
             res = st.local.plan(o_t, forecast, path, v_t, w_t, delta_pose=delta)

@@ -296,3 +296,13 @@ def test_dwa_least_penetration_fallback():
     assert least.omega < 0.0  # away from the occupancy on the left
     with pytest.raises(ValueError):
         DWAParams(fallback="nope")
+
+
+def test_dwa_risk_speed_prefers_slow_rollouts():
+    """risk_speed = 0 drives at full speed on a free path; risk_speed = 1 makes slow
+    rollouts cheaper (the robot approaches a risky guidance path cautiously)."""
+    occ = np.zeros((64, 64))
+    fast = DWAPlanner(DWAParams(n_steps=20)).plan(occ, None, straight_path(), 0.5, 0.0)
+    slow = DWAPlanner(DWAParams(n_steps=20)).plan(occ, None, straight_path(), 0.5, 0.0, risk_speed=1.0)
+    assert fast.v == pytest.approx(0.5) and slow.v < fast.v
+    assert slow.cost_terms["risk_speed"][slow.best_index] == pytest.approx(slow.v / 0.5)

@@ -106,6 +106,7 @@ class DWAParams:
     w_speed: float = 0.2
     clearance_max: float = 0.5  # m, clearance beyond which the clearance cost is 0
     path_horizon: float = 2.0  # m, only this much of the guidance path is followed
+    w_risk_speed: float = 1.5  # weight of the risk-scaled speed cost (see ``plan(risk_speed=...)``)
     braking_rollouts: bool = True  # also check decelerate-to-v_min rollouts (one per omega sample)
     fallback: str = "least_penetration"  # static_only choice: "least_penetration" | "latest_hit"
     grid: GridSpec = DEFAULT_GRID
@@ -280,11 +281,18 @@ class DWAPlanner:
         v_t: float,
         omega_t: float,
         local_map: np.ndarray | None = None,
+        risk_speed: float = 0.0,
     ) -> DWAResult:
         """One DWA cycle: ``o_t`` (H, W), ``forecast`` (tau, H, W) / (N_s, tau, H, W) / None,
         guidance path (n, 2) m in the robot frame, current (v_t m/s, omega_t rad/s), and
         optionally the robot-centred ``local_map`` (on ``params.local_grid``) of the same scan,
-        which then replaces o_t in the static collision and clearance checks."""
+        which then replaces o_t in the static collision and clearance checks.
+
+        ``risk_speed`` in [0, 1] (0: off) adds the cost ``w_risk_speed * risk_speed * v / v_max``:
+        when the guidance path is risky (the policy derives it from TSR's J_risk) slower
+        rollouts are preferred, so the robot approaches a predicted conflict cautiously or
+        waits short of it instead of driving up to it; admissibility is unchanged, so an
+        evasive rollout still wins when slowing would collide."""
         p, g = self.params, self.params.grid
         v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
         vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
@@ -371,11 +379,13 @@ class DWAPlanner:
         c_min = np.minimum(c_pts.min(axis=1) - p.robot_radius, p.clearance_max).clip(0.0)
         term_clear = 1.0 - c_min / p.clearance_max
         term_speed = (p.v_max - samples[:, 0]) / p.v_max
+        term_risk_speed = float(np.clip(risk_speed, 0.0, 1.0)) * samples[:, 0] / p.v_max
         cost = (p.w_path * term_path + p.w_heading * term_heading + p.w_progress * term_progress
                 + p.w_clearance * term_clear + p.w_speed * term_speed
-                + p.w_forecast_clearance * term_fclear)
+                + p.w_forecast_clearance * term_fclear + p.w_risk_speed * term_risk_speed)
         terms = {"path": term_path, "heading": term_heading, "progress": term_progress,
-                 "clearance": term_clear, "speed": term_speed, "forecast_clearance": term_fclear}
+                 "clearance": term_clear, "speed": term_speed, "forecast_clearance": term_fclear,
+                 "risk_speed": term_risk_speed}
         if not admissible.any():
             # recovery: brake as hard as allowed and turn in place toward the path
             yaw_goal = float(np.arctan2(*(path[min(len(path) - 1, 3)] - path[0])[::-1]))
