@@ -247,7 +247,8 @@ class Scenario6(Scenario):
 
     The robot must cross the door to reach a goal 9 m away. 6 pedestrians queue in the far
     room along the door's axis (x = 7.6 + 0.9 k m, alternately 0.2-0.5 m left and right of
-    it, so the robot sees them through the door; they leave in queue order) and stream through it toward the robot's side one after the other,
+    it, so the robot sees them through the door; waiting people spread out somewhat under the
+    social force before their turn, and they leave in queue order) and stream through it toward the robot's side one after the other,
     reaching the door at t = 6 + 1.7 k s (+-0.5 s); just past the door (0.4 m) they turn to
     the sides of the near room (alternating +y / -y), walking along the wall to a stop at
     x in [wall - 1.6, wall - 0.6] m, |y| in [2.5, 3.4] m. The last one is through the door at

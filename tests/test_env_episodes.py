@@ -292,3 +292,17 @@ def test_doorway_rewards_waiting_and_punishes_rushing():
     seeds = range(4)
     assert [_scripted_doorway(s, 4.5, 20.0) for s in seeds] == ["success"] * 4
     assert all(_scripted_doorway(s, 4.5, 0.0).startswith("collision") for s in seeds)
+
+
+def test_forecast_closed_loop_command_known_answers(capsys):
+    """The oracle scores 1 on every figure; copy-last predicts no new occupancy."""
+    from forte_gym.cli import main
+
+    assert main(["forecast-closed-loop", "--predictors", "oracle,copy-last", "--envs", "ForteScenario5-v0",
+                 "--seeds", "1", "--steps", "40", "--every", "5", "--thresholds", "0.5",
+                 "--torch-threads", "1"]) == 0
+    rows = {ln.split()[0]: ln.split() for ln in capsys.readouterr().out.splitlines()
+            if ln.startswith(("oracle", "copy-last"))}
+    o, c = rows["oracle"], rows["copy-last"]  # name thr IoU(k=1 / 5 / 10) recall(...) precision(...)
+    assert [o[i] for i in (2, 4, 6, 9, 11, 14, 16)] == ["1.000"] * 7
+    assert float(c[9]) < 0.05 and float(c[11]) < 0.05 and float(c[6]) < 1.0

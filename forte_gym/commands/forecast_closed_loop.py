@@ -1,0 +1,111 @@
+"""``forte-gym forecast-closed-loop``: forecast quality along simulated drives, against the oracle.
+
+The offline prediction benchmark (``predict-bench``) scores whole grids, where walls dominate.
+This command asks what a planner needs: does the forecast show *where occupancy will be that
+is not there now*? A robot drives with the data-collection controller
+(``forte_gym.sim.controllers.GoalSeekingController``) through the given envs; every
+``--every`` steps each predictor forecasts from the same history and the privileged oracle gives
+the true future occupancy; both are brought into the current robot frame
+(``transform_grids``) and thresholded. Per layer k it reports
+
+* ``IoU``: intersection over union of all occupied cells;
+* ``new recall``: the fraction of truly occupied cells at t+k that are not occupied now (o_t,
+  dilated by one cell) which the forecast marks, i.e. predicted *motion*;
+* ``new precision``: the fraction of forecast cells outside o_t that are truly occupied.
+
+copy-last has new recall 0 by construction; the oracle has 1 everywhere.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+
+import numpy as np
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--predictors", default="ldm,copy-last", help="comma-separated predictor names")
+    parser.add_argument("--envs", default="ForteScenario1-v0,ForteScenario2-v0,ForteScenario5-v0")
+    parser.add_argument("--seeds", type=int, default=2, help="episodes per env (seeds 0..N-1)")
+    parser.add_argument("--steps", type=int, default=120, help="max env steps per episode")
+    parser.add_argument("--every", type=int, default=2, help="forecast every this many steps")
+    parser.add_argument("--thresholds", default="0.5,0.2", help="comma-separated occupancy thresholds")
+    parser.add_argument("--n-samples", type=int, default=8, help="N_s")
+    parser.add_argument("--torch-threads", type=int, default=2)
+
+
+def run(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+    import torch
+    from scipy import ndimage
+
+    import forte_gym  # noqa: F401  (registers the envs)
+    from forte_gym.mapping.grid import DEFAULT_GRID as g
+    from forte_gym.mapping.history import HistoryBuffer
+    from forte_gym.mapping.ogm import scans_to_ogm
+    from forte_gym.mapping.transform import transform_grids
+    from forte_gym.prediction.base import make_predictor
+    from forte_gym.sim.controllers import GoalSeekingController
+    from policies.forte import _make_predictor
+
+    torch.set_num_threads(args.torch_threads)
+    names = [p.strip() for p in args.predictors.split(",") if p.strip()]
+    ths = [float(t) for t in args.thresholds.split(",")]
+    preds = {n: _make_predictor(n, {} if n == "ldm" else {"tau": 10}) for n in names}
+    tau = 10
+    acc = {(n, t): np.zeros((4, tau)) for n in names for t in ths}  # inter, union, new_hit, new_pred
+    new_true = np.zeros(tau)
+    gen = torch.Generator().manual_seed(0)
+    n_fc = 0
+    for env_id in [e.strip() for e in args.envs.split(",") if e.strip()]:
+        for seed in range(args.seeds):
+            env = gym.make(env_id)
+            oracle = make_predictor("oracle", tau=tau)
+            oracle.attach_env(env)
+            for pr in preds.values():  # an "oracle" among the predictors is scored too (all 1)
+                if hasattr(pr, "attach_env"):
+                    pr.attach_env(env)
+            obs, _ = env.reset(seed=seed)
+            hb, ctl = HistoryBuffer(tau, 0.1), GoalSeekingController()
+            for step in range(args.steps):
+                hb.push(obs["scan"], obs["pose"], obs["velocity"])
+                if step >= tau and step % args.every == 0:
+                    h, pose = hb.as_history(), np.asarray(obs["pose"], dtype=np.float64)
+                    fo = oracle.forecast(h, n_samples=1)
+                    truth = transform_grids(fo.probs, fo.frames, pose, g) >= 0.5
+                    now = ndimage.binary_dilation(scans_to_ogm(obs["scan"][None], g)[0] >= 0.5)
+                    new = truth & ~now[None]
+                    new_true += new.sum((1, 2))
+                    n_fc += 1
+                    for n, pr in preds.items():
+                        fc = pr.forecast(h, n_samples=args.n_samples, generator=gen)
+                        prob = transform_grids(fc.probs, fc.frames, pose, g)
+                        for t in ths:
+                            p = prob >= t
+                            a = acc[(n, t)]
+                            a[0] += (p & truth).sum((1, 2))
+                            a[1] += (p | truth).sum((1, 2))
+                            a[2] += (p & new).sum((1, 2))
+                            a[3] += (p & ~now[None]).sum((1, 2))
+                obs, _, te, tr, _ = env.step(np.asarray(ctl.predict(obs)[0], dtype=np.float32))
+                if te or tr:
+                    break
+            env.close()
+    print(f"forte-gym forecast-closed-loop: {n_fc} forecasts, envs {args.envs}, seeds 0-{args.seeds - 1}, "
+          f"N_s={args.n_samples}, torch threads {args.torch_threads}, {platform.machine()} {os.cpu_count()} CPUs")
+    ks = [0, 4, 9]
+    print(f"{'predictor':10s} {'thr':>4s}  {'IoU k=1/5/10':22s} {'new recall k=1/5/10':24s} {'new precision k=1/5/10':24s}")
+    for n in names:
+        for t in ths:
+            a = acc[(n, t)]
+            iou = a[0] / np.maximum(a[1], 1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rec = a[2] / new_true  # nan where nothing new appeared
+                prec = a[2] / a[3]  # nan where nothing was forecast outside o_t
+
+            def fmt(x):
+                return " / ".join(f"{x[k]:.3f}" for k in ks)
+
+            print(f"{n:10s} {t:4.2f}  {fmt(iou):22s} {fmt(rec):24s} {fmt(prec):24s}")
+    return 0
