@@ -213,6 +213,7 @@ class Scenario5(Scenario):
     """
 
     name = "scenario5_bidirectional_flow"
+    receding_factor = 0.6  # receding walkers' speed as a fraction of speed_range
     robot_start = (0.0, 0.0, 0.0)
     goal = (17.5, 0.0)
     n_pedestrians = 12
@@ -235,7 +236,7 @@ class Scenario5(Scenario):
                 wps = ((-0.7, float(rng.uniform(-lane, lane))),)
                 peds.append(PedestrianSpec((x, y), wps, v, r, float(rng.uniform(0.0, 15.0)), "once"))
             else:
-                v = 0.6 * float(rng.uniform(*p.speed_range))
+                v = self.receding_factor * float(rng.uniform(*p.speed_range))
                 x, y = sample_free_point(rng, (2.0, 14.0), (-lane, lane), r, taken)
                 wps = ((20.0, float(rng.uniform(-lane, lane))), (-0.7, float(rng.uniform(-lane, lane))))
                 peds.append(PedestrianSpec((x, y), wps, v, r, float(rng.uniform(0.0, 3.0)), "once"))
