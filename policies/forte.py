@@ -113,7 +113,7 @@ class ForteConfig:
         DWA's preference for slow rollouts by r = clip((J_risk - eta) / span, 0, 1)
         (``DWAPlanner.plan(risk_speed=r)``); None: off (the paper's pipeline). This is our
         extension, not in the paper: see DEFAULT_RISK_SPEED_SPAN
-    local_costmap: DWA checks static collisions and clearance on a robot-centred grid of the
+    local_costmap: DWA (and TEB) check static collisions and clearance on a robot-centred grid of the
         current scan (``forte_gym.planning.dwa.LOCAL_GRID``, the LiDAR's full 270 deg) instead
         of the forward OGM o_t, like Nav2's local costmap; the forecast stays forward
     tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys)
@@ -324,7 +324,7 @@ class FortePolicy:
         scan = np.asarray(scan, dtype=np.float32)
         o_t = scans_to_ogm(scan[None], g)[0]
         local_map = None
-        if cfg.local_planner == "dwa" and cfg.local_costmap:
+        if cfg.local_costmap:
             local_map = scans_to_ogm(scan[None], st.local.params.local_grid)[0]
         t2 = time.perf_counter()
         tm["transform"] = t2 - t1
@@ -354,7 +354,7 @@ class FortePolicy:
             res = st.local.plan(o_t, forecast, path, v_t, w_t, local_map=local_map, risk_speed=r)
         else:
             delta = None if st.prev_pose is None else se2_relative(st.prev_pose, pose)
-            res = st.local.plan(o_t, forecast, path, v_t, w_t, delta_pose=delta)
+            res = st.local.plan(o_t, forecast, path, v_t, w_t, delta_pose=delta, local_map=local_map)
         t4 = time.perf_counter()
         tm["local_planner"] = t4 - t3
         tm["total"] = t4 - t0

@@ -306,3 +306,19 @@ def test_dwa_risk_speed_prefers_slow_rollouts():
     slow = DWAPlanner(DWAParams(n_steps=20)).plan(occ, None, straight_path(), 0.5, 0.0, risk_speed=1.0)
     assert fast.v == pytest.approx(0.5) and slow.v < fast.v
     assert slow.cost_terms["risk_speed"][slow.best_index] == pytest.approx(slow.v / 0.5)
+
+
+def test_teb_local_costmap_sees_beside_the_robot():
+    """A guidance path bending left through a pedestrian at the robot's left (mostly outside
+    the forward OGM; o_t empty): blind, TEB drives on ("ok"); with the local map it reports
+    the band infeasible and brakes."""
+    from forte_gym.planning.dwa import LOCAL_GRID
+
+    cx, cy, rr = 0.1, 0.45, 0.25
+    lc = LOCAL_GRID.cell_centers()
+    local = (np.hypot(lc[..., 0] - cx, lc[..., 1] - cy) < rr).astype(np.float64)
+    path = np.column_stack([np.linspace(0.0, 0.3, 21), np.linspace(0.0, 2.0, 21)])
+    blind = TEBPlanner().plan(np.zeros((64, 64)), None, path, 0.2, 0.5)
+    seen = TEBPlanner().plan(np.zeros((64, 64)), None, path, 0.2, 0.5, local_map=local)
+    assert blind.status == "ok" and seen.status == "infeasible"
+    assert seen.v <= blind.v and seen.v == pytest.approx(0.1)  # decelerating at acc_v

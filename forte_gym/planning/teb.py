@@ -77,6 +77,7 @@ class TEBParams:
     reinit_distance: float = 0.3  # m, path-end jump that discards the warm start
     n_check: int = 5  # poses checked against o_t before the command is issued
     grid: GridSpec = DEFAULT_GRID
+    local_grid: GridSpec = GridSpec(size=64, resolution=0.1, x_min=-3.2, y_min=-3.2)  # = dwa.LOCAL_GRID
 
     def __post_init__(self) -> None:
         if self.n_poses < 3:
@@ -235,9 +236,12 @@ class TEBPlanner:
         v_t: float,
         omega_t: float,
         delta_pose: np.ndarray | None = None,
+        local_map: np.ndarray | None = None,
     ) -> TEBResult:
         """One cycle. ``delta_pose`` (3,) is the current robot pose in the previous cycle's
-        robot frame (odometry); None assumes the last command was executed for ``dt``."""
+        robot frame (odometry); None assumes the last command was executed for ``dt``.
+        ``local_map`` (on ``params.local_grid``, robot-centred, as in DWA) replaces o_t in the
+        static clearance term and the final feasibility check when given."""
         p, g = self.params, self.params.grid
         t0 = time.perf_counter()
         n = p.n_poses
@@ -252,9 +256,10 @@ class TEBPlanner:
         warm = self._warm(path, delta_pose)
         st = warm if warm is not None else init_band_from_path(path, p)
 
-        occupied = np.asarray(o_t) >= p.occupancy_threshold
+        sgrid = g if local_map is None else p.local_grid  # grid of the static layer
+        occupied = np.asarray(o_t if local_map is None else local_map) >= p.occupancy_threshold
         d_min = p.robot_radius + p.min_obstacle_dist
-        clear = np.minimum(obstacle_clearance(occupied, g.resolution), 2.0 * d_min)
+        clear = np.minimum(obstacle_clearance(occupied, sgrid.resolution), 2.0 * d_min)
         dyn = None
         if p.use_forecast and forecast is not None:
             f = np.asarray(forecast, dtype=np.float64)
@@ -283,7 +288,7 @@ class TEBPlanner:
         n_res = r_t0 + m
         cache: dict[str, object] = {}
 
-        def field_grad(f: np.ndarray, xy: np.ndarray, k: np.ndarray | None):
+        def field_grad(f: np.ndarray, xy: np.ndarray, k: np.ndarray | None, g: GridSpec = g):
             u = (xy[:, 0] - g.x_min) / g.resolution - 0.5
             ww = (xy[:, 1] - g.y_min) / g.resolution - 0.5
             inside_u = (u > 0.0) & (u < g.size - 1.000001)
@@ -332,7 +337,7 @@ class TEBPlanner:
             r_gh = sw["w_goal_heading"] * wrap_angle(th[-1] - ref_yaw[-1])
             put(2 * m, 3 * (m - 1) + 2, sw["w_goal_heading"])
             # clearance on o_t and on the time-matched forecast layer
-            dval, gx, gy = field_grad(clear, xy, None)
+            dval, gx, gy = field_grad(clear, xy, None, sgrid)
             act = (d_min - dval > 0).astype(np.float64)
             r_obs = sw["w_obstacle"] * np.maximum(0.0, d_min - dval)
             put(r_obs0 + seg_i, 3 * seg_i, -sw["w_obstacle"] * act * gx)
@@ -452,11 +457,11 @@ class TEBPlanner:
         self.state = TEBState(poses.copy(), dts.copy(), path[-1].copy())
         status = "ok"
         chk = poses[1: 1 + p.n_check, :2]
-        cells = g.point_to_cell(chk)
-        inb = g.in_bounds(cells)
-        ci = np.clip(cells, 0, g.size - 1)
-        c_at = np.where(inb, obstacle_clearance(occupied, g.resolution)[ci[:, 0], ci[:, 1]], np.inf)
-        if np.any(c_at < p.robot_radius + 0.5 * g.resolution):
+        cells = sgrid.point_to_cell(chk)
+        inb = sgrid.in_bounds(cells)
+        ci = np.clip(cells, 0, sgrid.size - 1)
+        c_at = np.where(inb, obstacle_clearance(occupied, sgrid.resolution)[ci[:, 0], ci[:, 1]], np.inf)
+        if np.any(c_at < p.robot_radius + 0.5 * sgrid.resolution):
             status = "infeasible"
             v, w = self._window(0.0, 0.0, v_t, omega_t)
             self.state = None
