@@ -396,7 +396,7 @@ class DWAPlanner:
             terms["penetration"] = penetration
             # lexicographic: worst depth (m, in 1 mm steps), then later first hit, then cost
             late = 1.0 - first_hit / max(len(layer), 1)
-            cost = np.round(penetration, 3) + 1e-4 * late + 1e-6 * np.minimum(cost, 10.0)
+            cost = np.round(penetration, 3) + 1e-4 * late + 1e-7 * np.minimum(cost, 10.0)
         costs = np.where(admissible, cost, np.inf)
         best = int(np.argmin(costs))
         return DWAResult(float(samples[best, 0]), float(samples[best, 1]), status, samples, traj,
