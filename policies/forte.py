@@ -104,7 +104,7 @@ class ForteConfig:
     """One FORTE configuration (a named variant is one of these; see ``policies.make_policy``).
 
     predictor: "default" (ldm if its weights exist, else copy-last), "ldm", "copy-last",
-        "oracle" or "none" (no forecast: planners see o_t only)
+        "oracle", "cv-flow" or "none" (no forecast: planners see o_t only)
     guidance: "tsr" (the TSR planner), "astar" (A* to the goal on the flattened forecast,
         the w/o-TSR ablation) or "straight" (the straight line robot -> goal)
     local_planner: "dwa" or "teb"

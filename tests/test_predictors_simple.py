@@ -172,3 +172,44 @@ def test_env_frames_agree_with_the_mapping_conventions():
         assert iou(gt, nxt) > 0.95
     finally:
         env.close()
+
+
+def test_flow_forecast_continues_motion_and_keeps_static():
+    """A 1 x 2 arc (as a LiDAR sees a pedestrian walking toward it) moving +1 row per step,
+    and a static wall: layer k holds the arc k rows further on, the wall everywhere; an arc
+    jumping farther than max_shift is left where it is."""
+    from forte_gym.prediction.simple import flow_forecast
+
+    T, H = 10, 64
+    past = np.zeros((T, H, H), np.float32)
+    static = np.zeros((H, H), np.float32)
+    static[:, 50] = 1
+    for t in range(T):
+        past[t, 10 + t, 20:22] = 1  # row 10+t at time t
+        past[t, :, 50] = 1
+    fc = flow_forecast(past, static, tau=5, lag=3, max_shift_cells=4.0)
+    assert fc.shape == (5, H, H) and fc.dtype == np.float32
+    for k in range(1, 6):
+        rows = np.flatnonzero(fc[k - 1][:, 20:22].any(axis=1))
+        assert rows.tolist() == [10 + 9 + k]
+        assert fc[k - 1][:, 50].all()
+    fast = flow_forecast(past, static, tau=2, lag=3, max_shift_cells=2.0)  # 3 cells > 2: static
+    assert np.flatnonzero(fast[1][:, 20:22].any(axis=1)).tolist() == [19]
+
+
+def test_cv_flow_predictor_is_registered_and_deterministic():
+    import gymnasium as gym
+
+    import forte_gym  # noqa: F401
+    from forte_gym.mapping.history import HistoryBuffer
+
+    env = gym.make("ForteScenario5-v0")
+    obs, _ = env.reset(seed=0)
+    hist = HistoryBuffer(10, 0.1)
+    for _ in range(12):
+        hist.push(obs["scan"], obs["pose"], obs["velocity"])
+        obs, *_ = env.step(np.array([0.3, 0.0], np.float32))
+    p = make_predictor("cv-flow")
+    a, b = p.forecast(hist.as_history()), p.forecast(hist.as_history())
+    assert a.probs.shape == (10, 64, 64) and np.array_equal(a.probs, b.probs)
+    assert np.allclose(a.frames, a.frames[0])

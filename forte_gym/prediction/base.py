@@ -77,6 +77,7 @@ PREDICTOR_REGISTRY: dict[str, str] = {
     # Filled in as predictors land (copy-last, oracle, ldm, scope, scope++, so-scope).
     "copy-last": "forte_gym.prediction.simple:CopyLastPredictor",
     "oracle": "forte_gym.prediction.simple:OraclePredictor",
+    "cv-flow": "forte_gym.prediction.simple:ConstantVelocityFlowPredictor",
     "ldm": "forte_gym.prediction.ldm.predictor:make_ldm_predictor",
 }
 

@@ -1,4 +1,5 @@
-"""Simple predictors behind the Predictor interface: copy-last and the privileged oracle."""
+"""Simple predictors behind the Predictor interface: copy-last, constant-velocity occupancy
+flow (cv-flow) and the privileged oracle."""
 from __future__ import annotations
 
 from typing import Any
@@ -29,6 +30,56 @@ class CopyLastPredictor:
         last = align_scans(np.asarray(history.scans)[-1:], np.asarray(history.poses)[-1:], frame, self.grid)[0]
         probs = np.broadcast_to(last, (self.tau, *last.shape)).copy()
         return Forecast(probs=probs, frames=np.tile(frame, (self.tau, 1)), n_samples=1)
+
+
+def flow_forecast(past_ogm: np.ndarray, static: np.ndarray, tau: int, lag: int, max_shift_cells: float) -> np.ndarray:
+    """Constant-velocity occupancy flow on aligned OGMs: (T, H, W) past (oldest first, the
+    last at time t) and an (H, W) static mask -> (tau, H, W) float32 future layers t+1..t+tau.
+
+    Occupied cells of the last OGM outside ``static`` are dynamic; each is matched to the
+    nearest dynamic cell ``lag`` steps earlier and its displacement, when at most
+    ``max_shift_cells``, is continued: layer k holds it shifted by k / lag times that
+    displacement (:func:`forte_gym.planning.dwa.extrapolate_layers`). Static cells persist.
+    Nearest-cell matching reads motion across a LiDAR arc (a pedestrian walking toward or away
+    from the robot) well and underestimates motion along the arc (a crosser seen side-on).
+    """
+    from forte_gym.planning.dwa import extrapolate_layers
+
+    past = np.asarray(past_ogm) >= 0.5
+    st = np.asarray(static) >= 0.5
+    lag = int(min(lag, len(past) - 1))
+    out = np.broadcast_to(past[-1] & st, (tau, *st.shape)).copy()
+    if lag >= 1:
+        out |= extrapolate_layers(past[-1 - lag] & ~st, past[-1] & ~st, lag, tau, max_shift_cells)
+    else:
+        out |= past[-1][None]
+    return out.astype(np.float32)
+
+
+class ConstantVelocityFlowPredictor:
+    """Occupancy moves on at the velocity it had: a no-learning baseline that predicts motion.
+
+    From the FORTE inputs (past scans aligned to F^_{t+1}, Bayesian static map; see
+    ``forte_gym.mapping.pipeline.prepare_forte_inputs``), every non-static occupied cell keeps
+    the cell-wise velocity read over the last ``lag`` steps (:func:`flow_forecast`); no
+    objects are detected or tracked. ``max_speed`` (m/s) caps a plausible displacement, so a
+    cell newly seen far from any earlier one stays put. Deterministic; ``n_samples`` ignored.
+    """
+
+    name = "cv-flow"
+
+    def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, lag: int = 3, max_speed: float = 1.6,
+                 **_: Any) -> None:
+        self.tau, self.grid, self.lag, self.max_speed = int(tau), grid, int(lag), float(max_speed)
+
+    def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
+        from forte_gym.mapping.pipeline import prepare_forte_inputs
+
+        inp = prepare_forte_inputs(history, self.grid)
+        max_cells = self.max_speed * self.lag * history.dt / self.grid.resolution
+        probs = flow_forecast(inp.past_ogm, inp.static_binary, self.tau, self.lag, max_cells)
+        return Forecast(probs=probs, frames=np.tile(np.asarray(inp.frame, dtype=np.float64), (self.tau, 1)),
+                        n_samples=1)
 
 
 class OraclePredictor:
