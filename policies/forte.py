@@ -26,7 +26,7 @@ from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.geometry import inverse_transform_points, se2_relative, transform_points
 from forte_gym.mapping.grid import DEFAULT_GRID
 from forte_gym.mapping.history import HistoryBuffer
-from forte_gym.mapping.ogm import scans_to_ogm
+from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 from forte_gym.mapping.transform import transform_grids
 from forte_gym.planning import (
     AStarParams,
@@ -70,7 +70,8 @@ FORTE_DWA: dict[str, Any] = {"forecast_margin": 0.1, "w_forecast_clearance": 0.5
 # J_risk but the paper's DWA drives at whatever speed its own cost prefers, so in the doorway
 # (Scenario 6) the robot drove up to the door while the stream came through and was caught
 # there. With r = clip((J_risk - eta) / span, 0, 1) DWA prefers slower rollouts on a risky path.
-# Oracle forecast, seeds 0-7 (runs/eval_nav/expA, expR10, expR5): span None / 10 / 5 gave
+# Oracle forecast, seeds 0-7 (`forte-gym eval-nav --methods forte-dwa --envs ForteScenario{1,2,3,6}-v0
+# --seeds 8 --predictor oracle --overrides '{"risk_speed_span": S}'`): span None / 10 / 5 gave
 # S1 4/3/2, S2 4/2/1, S3 3/3/3, S6 1/7/8 successes of 8 (slowing hurts the head-on corridor).
 DEFAULT_RISK_SPEED_SPAN = 10.0
 
@@ -321,11 +322,9 @@ class FortePolicy:
         forecast = None
         if fc_probs is not None:
             forecast = transform_grids(fc_probs, fc_frames, pose, g)
-        scan = np.asarray(scan, dtype=np.float32)
-        o_t = scans_to_ogm(scan[None], g)[0]
-        local_map = None
-        if cfg.local_costmap:
-            local_map = scans_to_ogm(scan[None], st.local.params.local_grid)[0]
+        pts = scan_to_points(np.asarray(scan, dtype=np.float32))  # endpoints once, for both grids
+        o_t = points_to_ogm(pts, g)
+        local_map = points_to_ogm(pts, st.local.params.local_grid) if cfg.local_costmap else None
         t2 = time.perf_counter()
         tm["transform"] = t2 - t1
 
@@ -347,7 +346,7 @@ class FortePolicy:
         # local planner
         if cfg.local_planner == "dwa":
             r = 0.0
-            if cfg.risk_speed_span is not None and guid is not None and cfg.guidance == "tsr":
+            if cfg.risk_speed_span is not None and cfg.guidance == "tsr":
                 J = float(getattr(guid, "J_risk", np.nan))
                 if np.isfinite(J):
                     r = float(np.clip((J - st.guidance.params.eta) / cfg.risk_speed_span, 0.0, 1.0))

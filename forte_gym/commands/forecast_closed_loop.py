@@ -47,12 +47,11 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.mapping.transform import transform_grids
     from forte_gym.prediction.base import make_predictor
     from forte_gym.sim.controllers import GoalSeekingController
-    from policies.forte import _make_predictor
 
     torch.set_num_threads(args.torch_threads)
     names = [p.strip() for p in args.predictors.split(",") if p.strip()]
     ths = [float(t) for t in args.thresholds.split(",")]
-    preds = {n: _make_predictor(n, {} if n == "ldm" else {"tau": 10}) for n in names}
+    preds = {n: make_predictor(n, **({} if n == "ldm" else {"tau": 10})) for n in names}
     tau = 10
     acc = {(n, t): np.zeros((4, tau)) for n in names for t in ths}  # inter, union, new_hit, new_pred
     new_true = np.zeros(tau)

@@ -60,3 +60,6 @@ class GridSpec:
 
 
 DEFAULT_GRID = GridSpec()
+
+LOCAL_GRID = GridSpec(size=64, resolution=0.1, x_min=-3.2, y_min=-3.2)
+"""The robot-centred local costmap window of the local planners: x, y in [-3.2, 3.2) m."""

@@ -63,15 +63,13 @@ import numpy as np
 
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
-from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
 from forte_gym.planning.grid_search import obstacle_clearance
 
 __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "dynamic_window", "rollout_arcs", "project_on_path",
            "extrapolate_layers", "LOCAL_GRID"]
 
-LOCAL_GRID = GridSpec(size=64, resolution=0.1, x_min=-3.2, y_min=-3.2)
-"""The robot-centred local costmap window: x, y in [-3.2, 3.2) m (same cells as the OGM)."""
 
 
 @dataclass(frozen=True)

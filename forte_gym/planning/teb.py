@@ -36,7 +36,7 @@ from scipy.sparse import csr_matrix, lil_matrix
 
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import constant_velocity_pose, se2_inverse, transform_points, wrap_angle
-from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.grid_search import obstacle_clearance
 
 __all__ = ["TEBParams", "TEBState", "TEBResult", "TEBPlanner", "init_band_from_path", "teb_sparsity"]
@@ -77,7 +77,7 @@ class TEBParams:
     reinit_distance: float = 0.3  # m, path-end jump that discards the warm start
     n_check: int = 5  # poses checked against o_t before the command is issued
     grid: GridSpec = DEFAULT_GRID
-    local_grid: GridSpec = GridSpec(size=64, resolution=0.1, x_min=-3.2, y_min=-3.2)  # = dwa.LOCAL_GRID
+    local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
     def __post_init__(self) -> None:
         if self.n_poses < 3:
