@@ -255,13 +255,15 @@ class Scenario6(Scenario):
     x in [wall - 1.6, wall - 0.6] m, |y| in [2.5, 3.4] m. The last one is through the door at
     about 17-18.5 s. A robot that waits 1.5 m short of the door until t = 20 s and then drives
     straight through succeeds in 19 of seeds 0-19; one that drives straight on at once
-    collides in all 20 (``tests/test_env_episodes.py`` checks both on a few seeds).
+    collides in all 20 (``_scripted_doorway`` in ``tests/test_env_episodes.py`` run over seeds
+    0-19; the test checks both on seeds 0-3).
 
     (Changed twice. The first version fanned the stream out diagonally over the robot's
     start, so no waiting spot existed. The second hid the queue anywhere in the far room,
     behind the wall, so a pedestrian became visible only on stepping into the door, about
     1 m and 1 s from a robot waiting 1 m short of it: no method with a 1 s forecast and no
-    reverse gear could react, and FORTE with the oracle forecast succeeded 0/6.)
+    reverse gear could react: FORTE with the oracle forecast succeeded 0/6 with pedestrians at
+    0.5-0.9 m/s and 3/20 at the default speeds.)
     """
 
     name = "scenario6_doorway"
