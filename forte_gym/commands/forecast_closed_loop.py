@@ -33,6 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--thresholds", default="0.5,0.2", help="comma-separated occupancy thresholds")
     parser.add_argument("--n-samples", type=int, default=8, help="N_s")
     parser.add_argument("--torch-threads", type=int, default=2)
+    parser.add_argument("--predictor-kwargs", default="{}", help='JSON {"name": {kwargs}} passed to make_predictor, '
+                        'e.g. \'{"ldm": {"weights": "runs/ldm/ldm_ogm.safetensors"}}\'')
+    parser.add_argument("--out", default=None, help="also write every k's figures to this JSON file")
+    parser.add_argument("--figure", default=None,
+                        help="also draw the forecast with the most newly occupied cells at k=5 (rows: truth and each "
+                             "predictor; columns k = 1, 5, 10) to this PNG")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,12 +57,16 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.torch_threads)
     names = [p.strip() for p in args.predictors.split(",") if p.strip()]
     ths = [float(t) for t in args.thresholds.split(",")]
-    preds = {n: make_predictor(n, **({} if n == "ldm" else {"tau": 10})) for n in names}
+    import json
+
+    pk = json.loads(args.predictor_kwargs)
+    preds = {n: make_predictor(n, **({} if n == "ldm" else {"tau": 10}), **pk.get(n, {})) for n in names}
     tau = 10
     acc = {(n, t): np.zeros((4, tau)) for n in names for t in ths}  # inter, union, new_hit, new_pred
     new_true = np.zeros(tau)
     gen = torch.Generator().manual_seed(0)
     n_fc = 0
+    best: dict = {"new": -1}  # the forecast drawn by --figure
     for env_id in [e.strip() for e in args.envs.split(",") if e.strip()]:
         for seed in range(args.seeds):
             env = gym.make(env_id)
@@ -77,9 +87,11 @@ def run(args: argparse.Namespace) -> int:
                     new = truth & ~now[None]
                     new_true += new.sum((1, 2))
                     n_fc += 1
+                    probs_here = {}
                     for n, pr in preds.items():
                         fc = pr.forecast(h, n_samples=args.n_samples, generator=gen)
                         prob = transform_grids(fc.probs, fc.frames, pose, g)
+                        probs_here[n] = prob
                         for t in ths:
                             p = prob >= t
                             a = acc[(n, t)]
@@ -87,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
                             a[1] += (p | truth).sum((1, 2))
                             a[2] += (p & new).sum((1, 2))
                             a[3] += (p & ~now[None]).sum((1, 2))
+                    if args.figure and new[4].sum() > best["new"]:
+                        best = {"new": int(new[4].sum()), "truth": truth, "now": now, "probs": probs_here,
+                                "where": f"{env_id} seed {seed} step {step}"}
                 obs, _, te, tr, _ = env.step(np.asarray(ctl.predict(obs)[0], dtype=np.float32))
                 if te or tr:
                     break
@@ -94,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"forte-gym forecast-closed-loop: {n_fc} forecasts, envs {args.envs}, seeds 0-{args.seeds - 1}, "
           f"N_s={args.n_samples}, torch threads {args.torch_threads}, {platform.machine()} {os.cpu_count()} CPUs")
     ks = [0, 4, 9]
+    table = {}
     print(f"{'predictor':10s} {'thr':>4s}  {'IoU k=1/5/10':22s} {'new recall k=1/5/10':24s} {'new precision k=1/5/10':24s}")
     for n in names:
         for t in ths:
@@ -103,8 +119,52 @@ def run(args: argparse.Namespace) -> int:
                 rec = a[2] / new_true  # nan where nothing new appeared
                 prec = a[2] / a[3]  # nan where nothing was forecast outside o_t
 
+            table[f"{n}@{t:g}"] = {"iou": iou.tolist(), "new_recall": rec.tolist(), "new_precision": prec.tolist()}
+
             def fmt(x):
                 return " / ".join(f"{x[k]:.3f}" for k in ks)
 
             print(f"{n:10s} {t:4.2f}  {fmt(iou):22s} {fmt(rec):24s} {fmt(prec):24s}")
+    if args.figure and best["new"] >= 0:
+        plot_forecasts(args.figure, best, names)
+        print(f"wrote {args.figure} ({best['where']})")
+    if args.out:
+        from pathlib import Path
+
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps({"forecasts": n_fc, "envs": args.envs, "seeds": args.seeds,
+                                              "n_samples": args.n_samples, "results": table}, indent=1))
     return 0
+
+
+def plot_forecasts(path: str, best: dict, names: list[str], ks: tuple[int, ...] = (1, 5, 10)) -> None:
+    """Rows: the true future and each predictor; columns: k. o_t in grey, the occupancy at t+k
+    (truth) or its forecast probability (predictors) in colour; robot at the bottom centre,
+    x (forward) up."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [("truth (oracle)", best["truth"].astype(float))] + [(n, best["probs"][n]) for n in names if n != "oracle"]
+    fig, axes = plt.subplots(len(rows), len(ks), figsize=(2.3 * len(ks), 2.3 * len(rows)), squeeze=False)
+    now = best["now"].astype(float)[:, ::-1]  # columns j grow with y (left): flip so left is left
+    for r, (label, grids) in enumerate(rows):
+        for c, k in enumerate(ks):
+            ax = axes[r, c]
+            ax.imshow(now, origin="lower", cmap="Greys", vmin=0, vmax=2.5)
+            ax.imshow(np.ma.masked_less(grids[k - 1][:, ::-1], 0.05), origin="lower", cmap="viridis", vmin=0, vmax=1, alpha=0.9)
+            ax.plot(31.5, 0, marker="^", color="red", ms=7)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(f"k = {k} ({0.1 * k:.1f} s)", fontsize=9)
+            if c == 0:
+                ax.set_ylabel(label, fontsize=9)
+    fig.suptitle(f"forecasts in the robot frame, {best['where']} (grey: o_t)", fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -43,6 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=0, help="torch threads (0 = leave torch's default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the per-window torch.Generator")
     p.add_argument("--nmi-bins", type=int, default=100)
+    p.add_argument("--motion-thresholds", default="0.5,0.2",
+                   help="comma-separated forecast thresholds of the motion metrics (change IoU, new recall/precision)")
     p.add_argument("--predictor-kwargs", default="{}", help='JSON {"method": {kwargs}} passed to make_predictor')
 
 
@@ -88,6 +90,23 @@ def ground_truth(ds: Any, i: int, frames: np.ndarray) -> np.ndarray:
     return points_to_ogm(transform_points(rel, scan_to_points(scans)), ds.grid)
 
 
+def last_ogm(ds: Any, i: int, frames: np.ndarray) -> np.ndarray:
+    """o_t (the last past scan) in each of the forecast's frames (tau, H, W): what a forecast
+    that predicts no motion would show; cached when all frames are F^_{t+1}."""
+    from forte_gym.geometry import se2_relative, transform_points
+    from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
+
+    f1 = np.asarray(ds.frames[i], dtype=np.float64)
+    frames = np.asarray(frames, dtype=np.float64).reshape(-1, 3)
+    if np.allclose(frames, f1[None], atol=1e-6):
+        last = ds[i]["past_ogm"].numpy()[-1]
+        return np.repeat(last[None], len(frames), axis=0)
+    h = ds.history(i)
+    pts = scan_to_points(np.asarray(h.scans[-1])[None])[0]
+    rel = se2_relative(frames, np.repeat(np.asarray(h.poses[-1], dtype=np.float64)[None], len(frames), 0))
+    return points_to_ogm(transform_points(rel, np.repeat(pts[None], len(frames), 0)), ds.grid)
+
+
 _WORKER: dict[str, Any] = {}
 
 
@@ -112,27 +131,33 @@ def _forecast(pred: Any, ds: Any, i: int, n_samples: int, seed: int) -> tuple[np
     return np.asarray(fc.probs, dtype=np.float32), np.asarray(fc.frames), time.perf_counter() - t0
 
 
-def _metrics_chunk(job: tuple) -> np.ndarray:
-    """Worker: (n, 3, tau) IoU/SSIM/NMI of one method on a chunk of windows."""
+def _metrics_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Worker: (n, 3, tau) IoU/SSIM/NMI of one method on a chunk of windows, and the summed
+    motion counts (n_thresholds, 5, tau) (``forte_gym.metrics.prediction.motion_counts``)."""
     import torch
 
-    from forte_gym.metrics.prediction import METRICS, per_step_metrics
+    from forte_gym.metrics.prediction import METRICS, motion_counts, per_step_metrics
 
-    ds, name, kwargs, windows, n_samples, seed, threshold, bins, threads = job
+    ds, name, kwargs, windows, n_samples, seed, threshold, bins, threads, motion_ths = job
     if threads > 0:
         torch.set_num_threads(threads)
     pred = _predictor(name, kwargs)
     out = np.empty((len(windows), len(METRICS), ds.tau))
+    counts = np.zeros((len(motion_ths), 5, ds.tau))
     for r, i in enumerate(windows):
         i = int(i)
         if pred is None:  # on a dataset the oracle is the ground truth itself
             probs = gt = ds[i]["future_ogm"].numpy()
+            frames = np.repeat(np.asarray(ds.frames[i], dtype=np.float64)[None], ds.tau, 0)
         else:
             probs, frames, _ = _forecast(pred, ds, i, n_samples, seed)
             gt = ground_truth(ds, i, frames)
         m = per_step_metrics(probs, gt, threshold, bins)
         out[r] = [m[k] for k in METRICS]
-    return out
+        last = last_ogm(ds, i, frames)
+        for j, t in enumerate(motion_ths):
+            counts[j] += motion_counts(probs, gt, last, t)
+    return out, counts
 
 
 def evaluate(ds: Any, methods: list[str], windows: np.ndarray, args: argparse.Namespace,
@@ -141,9 +166,10 @@ def evaluate(ds: Any, methods: list[str], windows: np.ndarray, args: argparse.Na
     in ``args.workers`` processes; per-window results are gathered in window order."""
     from tqdm import tqdm
 
-    from forte_gym.metrics.prediction import METRICS
+    from forte_gym.metrics.prediction import METRICS, motion_scores
 
     pk = json.loads(args.predictor_kwargs)
+    motion_ths = tuple(float(t) for t in str(getattr(args, "motion_thresholds", "0.5,0.2")).split(",") if t.strip())
     results: dict[str, Any] = {}
     workers = max(1, int(args.workers))
     chunks = [windows[k : k + 64] for k in range(0, len(windows), 64)]
@@ -162,13 +188,17 @@ def evaluate(ds: Any, methods: list[str], windows: np.ndarray, args: argparse.Na
                 for i in tqdm(lat_windows, desc=f"{name} latency", unit="call", leave=False):
                     lat.append(_forecast(pred, ds, int(i), args.n_samples, args.seed)[2])
             jobs = [(ds, name, pk.get(name, {}), c, args.n_samples, args.seed, args.threshold, args.nmi_bins,
-                     args.threads if pool is None else 1) for c in chunks]
+                     args.threads if pool is None else 1, motion_ths) for c in chunks]
             it = pool.imap(_metrics_chunk, jobs) if pool is not None else map(_metrics_chunk, jobs)
-            per = np.concatenate(list(tqdm(it, total=len(jobs), desc=f"{name} metrics", unit="chunk", leave=False)))
+            parts = list(tqdm(it, total=len(jobs), desc=f"{name} metrics", unit="chunk", leave=False))
+            per = np.concatenate([p[0] for p in parts])
+            counts = np.sum([p[1] for p in parts], axis=0)
             res: dict[str, Any] = {}
             for k, m in enumerate(METRICS):
                 v = per[:, k]
                 res[m] = dict(mean=v.mean(0).tolist(), std=v.std(0).tolist(), overall=float(v.mean()))
+            res["motion"] = {f"{t:g}": {k: [None if np.isnan(x) else float(x) for x in v]
+                                         for k, v in motion_scores(counts[j]).items()} for j, t in enumerate(motion_ths)}
             res["n_windows"] = int(len(per))
             if lat:
                 ms = np.asarray(lat) * 1e3
@@ -203,6 +233,18 @@ def write_markdown(path: Path, results: dict[str, Any], cfg: dict[str, Any], mac
         for name, r in results.items():
             lines.append(f"| {name} | " + " | ".join(f"{v:.4f}" for v in r[m]["mean"]) + f" | {r[m]['overall']:.4f} |")
         lines.append("")
+    motion = next(iter(results.values())).get("motion", {})
+    for t in motion:
+        for m, title in (("change_iou", "Change IoU (cells whose occupancy differs between t and t+k)"),
+                         ("new_recall", "New-cell recall (cells occupied at t+k, free at t, that the forecast marks)"),
+                         ("new_precision", "New-cell precision (forecast cells free at t that are occupied at t+k)")):
+            lines += [f"## {title}, forecast threshold {t}", "", head, sep]
+            for name, r in results.items():
+                v = r["motion"][t][m]
+                vals = [np.nan if x is None else x for x in v]
+                lines.append(f"| {name} | " + " | ".join("-" if np.isnan(x) else f"{x:.4f}" for x in vals)
+                             + f" | {np.nanmean(vals) if not np.all(np.isnan(vals)) else float('nan'):.4f} |")
+            lines.append("")
     lines += ["## Inference latency per forecast", "", "| method | median (ms) | p90 (ms) | calls | note |", "|---|---|---|---|---|"]
     for name, r in results.items():
         la = r["latency_ms"]
@@ -219,7 +261,9 @@ def plot_fig4(path: Path, results: dict[str, Any], cfg: dict[str, Any]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
+    motion = next(iter(results.values())).get("motion", {})
+    mt = next(iter(motion), None)
+    fig, axes = plt.subplots(1, 5 if mt else 4, figsize=(20 if mt else 16, 3.6))
     for ax, (m, title) in zip(axes[:3], (("iou", "(a) IoU"), ("ssim", "(b) SSIM"), ("nmi", "(c) NMI"))):
         for name, r in results.items():
             y = np.asarray(r[m]["mean"])
@@ -228,6 +272,14 @@ def plot_fig4(path: Path, results: dict[str, Any], cfg: dict[str, Any]) -> None:
         ax.set_xlabel("future step k (x 0.1 s)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
+    if mt:
+        ax = axes[4]
+        for name, r in results.items():
+            y = np.array([np.nan if v is None else v for v in r["motion"][mt]["change_iou"]], dtype=float)
+            ax.plot(np.arange(1, len(y) + 1), y, marker="o", ms=3, label=name)
+        ax.set_title(f"(e) change IoU (threshold {mt})")
+        ax.set_xlabel("future step k (x 0.1 s)")
+        ax.grid(alpha=0.3)
     names = [n for n, r in results.items() if r["latency_ms"]]
     ax = axes[3]
     if names:

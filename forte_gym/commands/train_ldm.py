@@ -32,12 +32,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default=d.device, help="auto | cpu | cuda | cuda:N")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
     p.add_argument("--ae-minutes", type=float, default=d.ae_minutes, help="wall-clock budget of the autoencoder stage")
+    p.add_argument("--prior-minutes", type=float, default=d.prior_minutes,
+                   help="wall-clock budget of the motion prior (with --residual prior)")
+    p.add_argument("--residual", choices=("none", "last", "prior"), default=None,
+                   help="what the denoiser generates: the future latents (none, the paper) or their residual over "
+                        "the last OGM's latent (last) or over the motion prior's forecast (prior); new runs only")
+    p.add_argument("--init-autoencoder", default="",
+                   help="take E/D and latent statistics from these LDM weights (e.g. forte_gym/assets/ldm_ogm.safetensors) "
+                        "and skip the autoencoder stage; new runs only")
+    p.add_argument("--session-minutes", type=float, default=0.0,
+                   help="pause after this many minutes of this invocation (checkpointed; the same command continues)")
+    p.add_argument("--resume-from", default="",
+                   help="a committed training state folder (e.g. forte_gym/assets/ldm_train_state) copied into a new "
+                        "--out; with a larger --ldm-minutes the finished denoiser continues training")
     p.add_argument("--ldm-minutes", type=float, default=d.ldm_minutes, help="wall-clock budget of the denoiser stage")
     p.add_argument("--distill-minutes", type=float, default=d.distill_minutes,
                    help="total budget of progressive distillation (0 = skip)")
     p.add_argument("--distill-rounds", type=int, default=d.distill_rounds, help="each round halves the DDIM steps")
     p.add_argument("--teacher-steps", type=int, default=d.teacher_steps, help="DDIM steps of the first distillation teacher")
     p.add_argument("--ae-max-steps", type=int, default=0)
+    p.add_argument("--prior-max-steps", type=int, default=0)
     p.add_argument("--ldm-max-steps", type=int, default=0)
     p.add_argument("--ae-batch", type=int, default=d.ae_batch, help="frames per autoencoder step")
     p.add_argument("--ldm-batch", type=int, default=d.ldm_batch, help="windows per denoiser step")
@@ -52,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ckpt-every", type=float, default=d.ckpt_every_s, help="seconds between checkpoints")
     p.add_argument("--sample-steps", type=int, default=None, help="default DDIM steps written to the config")
     p.add_argument("--model-config", default=None, help="JSON file of LDMConfig overrides (new runs only)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no tqdm progress bars (logs and prints only)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,21 +83,45 @@ def run(args: argparse.Namespace) -> int:
     model_cfg = LDMConfig()
     if args.model_config:
         model_cfg = ldm_config_from_dict({**model_cfg.to_dict(), **json.loads(Path(args.model_config).read_text())})
+    if args.residual:
+        model_cfg = dataclasses.replace(model_cfg, diffusion=dataclasses.replace(model_cfg.diffusion, residual=args.residual))
     if args.sample_steps:
         model_cfg = dataclasses.replace(model_cfg, diffusion=dataclasses.replace(model_cfg.diffusion, sample_steps=args.sample_steps))
     cfg = TrainConfig(
         out=args.out, seed=args.seed, device=args.device, ae_minutes=args.ae_minutes, ldm_minutes=args.ldm_minutes,
+        session_minutes=args.session_minutes, prior_minutes=args.prior_minutes, prior_max_steps=args.prior_max_steps, init_autoencoder=args.init_autoencoder,
         distill_minutes=args.distill_minutes, distill_rounds=args.distill_rounds, teacher_steps=args.teacher_steps,
         ae_max_steps=args.ae_max_steps, ldm_max_steps=args.ldm_max_steps, ae_batch=args.ae_batch,
         ldm_batch=args.ldm_batch, ae_lr=args.ae_lr, ldm_lr=args.ldm_lr, ema_decay=args.ema_decay, bf16=args.bf16,
         mirror_aug=not args.no_mirror, val_windows=args.val_windows, val_every_s=args.val_every,
         ckpt_every_s=args.ckpt_every, progress=not args.no_progress,
     )
+    if args.resume_from:
+        copy_train_state(Path(args.resume_from), Path(args.out))
     print(f"[train-ldm] loading {args.data} (train, val)", flush=True)
     train_ds = open_dataset(args.data, "train", stride=args.window_stride)
     val_ds = open_dataset(args.data, "val")
     print(f"[train-ldm] {len(train_ds)} train windows, {len(val_ds)} val windows; out {cfg.out}", flush=True)
     command = "forte-gym train-ldm " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "forte-gym train-ldm"
     path = Trainer(cfg, model_cfg, train_ds, val_ds, command=command).run()
+    if path is None:
+        print(f"[train-ldm] paused (--session-minutes); run the same command again to continue {cfg.out}", flush=True)
+        return 0
     print(f"[train-ldm] done: {path} (+ {path.with_suffix('.json').name})", flush=True)
     return 0
+
+
+def copy_train_state(src: Path, out: Path) -> None:
+    """Copy a committed training state (state.json, checkpoints, logs) into a new run folder."""
+    import shutil
+
+    if not (src / "state.json").is_file():
+        raise SystemExit(f"--resume-from {src}: no state.json there (expected a train-ldm run folder)")
+    if (out / "state.json").is_file():
+        print(f"[train-ldm] {out} already has a training state; --resume-from {src} ignored", flush=True)
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    for f in src.iterdir():
+        if f.is_file():
+            shutil.copy2(f, out / f.name)
+    print(f"[train-ldm] training state copied from {src} into {out}", flush=True)

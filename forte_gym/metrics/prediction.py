@@ -88,3 +88,43 @@ class MetricAccumulator:
             var = np.maximum(self._sq[m] / self.count - mean**2, 0.0)
             out[m] = dict(mean=mean.tolist(), std=np.sqrt(var).tolist(), overall=float(mean.mean()))
         return out
+
+
+# ------------------------------------------------------------------------------------------
+# motion-sensitive metrics (beyond the paper's figure): whole-grid IoU/SSIM/NMI are dominated by
+# walls and by people standing still, so a forecast that copies o_t scores well on them. These
+# score only the cells whose occupancy *changes* between t and t+k.
+
+MOTION_METRICS = ("change_iou", "new_recall", "new_precision")
+
+
+def motion_counts(pred: np.ndarray, target: np.ndarray, last: np.ndarray, threshold: float = 0.5) -> np.ndarray:
+    """Counts over the last two axes, (..., H, W) -> (5, ...): [changed-cell intersection,
+    changed-cell union, new hits, new truth, new forecast].
+
+    ``last`` is o_t in the forecast's frame. A cell *changes* when its true occupancy at t+k
+    differs from o_t; it is *new* when occupied at t+k and free in o_t. Summing the counts over
+    windows and dividing (:func:`motion_scores`) gives dataset-level ratios.
+    """
+    p = np.asarray(pred) > threshold
+    g = np.asarray(target) > 0.5
+    o = np.asarray(last) > 0.5
+    changed = g ^ o
+    new = g & ~o
+    ax = (-2, -1)
+    return np.stack([
+        (p & g & changed).sum(ax), ((p | g) & changed).sum(ax),
+        (p & new).sum(ax), new.sum(ax), (p & ~o).sum(ax),
+    ]).astype(np.float64)
+
+
+def motion_scores(counts: np.ndarray) -> dict[str, np.ndarray]:
+    """Ratios of summed :func:`motion_counts` (5, tau): change IoU, new recall, new precision
+    (NaN where the denominator is 0: nothing changed, or nothing new was forecast)."""
+    c = np.asarray(counts, np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "change_iou": np.where(c[1] > 0, c[0] / c[1], np.nan),
+            "new_recall": np.where(c[3] > 0, c[2] / c[3], np.nan),
+            "new_precision": np.where(c[4] > 0, c[2] / c[4], np.nan),
+        }

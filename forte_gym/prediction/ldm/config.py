@@ -73,6 +73,34 @@ class DiffusionConfig:
     eta: float = 0.0  # DDIM stochasticity (0 = deterministic given the initial noise)
     latent_scale: float = 1.0  # z_diffusion = (z - latent_shift) * latent_scale (set after AE training)
     latent_shift: float = 0.0
+    # What the denoiser generates (an addition to the paper, whose LDM diffuses the future latents
+    # themselves, "none"): the residual x0 = (z_{t+k} - b_k) * residual_scale over a per-step base
+    # b_k, in the spirit of residual video diffusion (Yang, Srivastava & Mandt 2023). "last": b_k is
+    # the latent of the last aligned past OGM; "prior": b_k is the latent of the motion prior's
+    # deterministic forecast (``PriorConfig``). With a base, b_k also conditions the U-Net per step.
+    residual: str = "none"
+    residual_scale: float = 1.0  # 1 / std of (z_{t+k} - b_k) over training windows (set before the denoiser stage)
+
+    def __post_init__(self) -> None:
+        if self.residual not in RESIDUAL_BASES:
+            raise ConfigError(f"diffusion.residual must be one of {RESIDUAL_BASES}, got {self.residual!r}")
+        if not self.residual_scale > 0:
+            raise ConfigError(f"diffusion.residual_scale must be > 0, got {self.residual_scale}")
+
+
+RESIDUAL_BASES = ("none", "last", "prior")
+
+
+@dataclass(frozen=True)
+class PriorConfig:
+    """The motion prior (used when ``diffusion.residual == "prior"``): a small deterministic
+    forecaster of all tau future OGMs at once (strided encoder, ConvLSTM over the aligned past at
+    latent resolution, decoder with full-resolution skips of the last OGM and m_t), trained before
+    the denoiser with BCE that weights the cells that become occupied ``new_weight`` times."""
+
+    channels: int = 32  # encoder / decoder width
+    hidden_channels: int = 32  # ConvLSTM hidden channels (at latent resolution, 16x16)
+    new_weight: float = 3.0  # BCE weight of cells occupied at t+k but free at t
 
 
 @dataclass(frozen=True)
@@ -84,6 +112,7 @@ class LDMConfig:
     condition: ConditionConfig = field(default_factory=ConditionConfig)
     unet: UNetConfig = field(default_factory=UNetConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    prior: PriorConfig = field(default_factory=PriorConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return to_dict(self)
@@ -94,6 +123,7 @@ _SUB = {
     "condition": ConditionConfig,
     "unet": UNetConfig,
     "diffusion": DiffusionConfig,
+    "prior": PriorConfig,
 }
 
 

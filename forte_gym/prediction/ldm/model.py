@@ -4,6 +4,11 @@ Shapes (tau = 10, latents (z, h, w) = (4, 16, 16) by default):
   past_ogm (B, tau, 64, 64) aligned to F^_{t+1}; static_map (B, 64, 64) in [0, 1];
   future_ogm (B, tau, 64, 64) in {0, 1} (training target);
   samples (B, N_s, tau, 64, 64) occupancy probabilities from ``sample``.
+
+What the denoiser generates is ``cfg.diffusion.residual``: the future latents themselves
+("none", the paper), or their residual over a per-step base b_k ("last": the latent of the last
+aligned past OGM; "prior": the latent of the motion prior's deterministic forecast, ``prior.py``),
+scaled to unit variance by ``residual_scale``; b_k then also conditions the U-Net step by step.
 """
 from __future__ import annotations
 
@@ -14,6 +19,7 @@ from torch import nn
 from .autoencoder import OGMAutoencoder
 from .conditioning import Conditioner
 from .config import LDMConfig
+from .prior import MotionPrior
 from .sampler import DDIMSampler
 from .schedule import alpha_sigma, q_sample, v_target
 
@@ -36,9 +42,12 @@ class LatentDiffusionOGM(nn.Module):
         # local import keeps unet.py free of the config graph
         from .unet import LatentSequenceUNet
 
+        residual = cfg.diffusion.residual
+        self.prior = MotionPrior(cfg.prior, cfg.tau) if residual == "prior" else None
         self.unet = LatentSequenceUNet(
             cfg.unet, ae.z_channels, self.conditioner.out_channels, cfg.tau, cfg.diffusion.num_train_timesteps,
             cond_latent_channels=ae.z_channels * self.n_cond_latents,
+            frame_cond_channels=ae.z_channels if residual != "none" else 0,
         )
 
     @property
@@ -46,9 +55,12 @@ class LatentDiffusionOGM(nn.Module):
         c = self.cfg.condition
         return c.latent_frames + int(c.latent_static)
 
-    def condition(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """c_t = [h_t, m_t] (B, Cc, 8, 8), and the E latents of the last past OGMs and of m_t
-        (B, z * n, 16, 16) (None when the config asks for none)."""
+    def condition(
+        self, past_ogm: torch.Tensor, static_map: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """c_t = [h_t, m_t] (B, Cc, 8, 8); the E latents of the last past OGMs and of m_t
+        (B, z * n, 16, 16) (None when the config asks for none); and the residual base b_k
+        (B * tau, z, 16, 16) (None unless ``diffusion.residual`` names one)."""
         feats = self.conditioner(past_ogm, static_map)
         c = self.cfg.condition
         imgs = []
@@ -56,15 +68,48 @@ class LatentDiffusionOGM(nn.Module):
             imgs.append(past_ogm[:, -c.latent_frames :])
         if c.latent_static:
             imgs.append(static_map[:, None])
+        base = self.residual_base(past_ogm, static_map)
         if not imgs:
-            return feats, None
+            return feats, None, base
         x = torch.cat(imgs, 1)
         b, n, h, w = x.shape
         with torch.no_grad():
             z = self.autoencoder.encode(x.reshape(b * n, 1, h, w)).mode()
         d = self.cfg.diffusion
         z = ((z - d.latent_shift) * d.latent_scale).reshape(b, n * z.shape[1], *z.shape[2:])
-        return feats, z
+        return feats, z, base
+
+    # ----- residual parameterization (DiffusionConfig.residual) ---------------------------
+    @torch.no_grad()
+    def prior_forecast(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor:
+        """The motion prior's deterministic forecast (B, tau, 64, 64) in [0, 1]."""
+        if self.prior is None:
+            raise ValueError("this model has no motion prior (diffusion.residual != 'prior')")
+        return torch.sigmoid(self.prior(past_ogm, static_map).float())
+
+    @torch.no_grad()
+    def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
+        """b_k (B * tau, z, 16, 16) in scaled latent units: E of the last aligned past OGM
+        (``"last"``) or of the prior's forecast (``"prior"``); None for ``"none"``."""
+        residual, tau = self.cfg.diffusion.residual, self.cfg.tau
+        if residual == "none":
+            return None
+        if residual == "last":
+            z = self.encode_latents(past_ogm[:, -1:])
+            return z.repeat_interleave(tau, dim=0)
+        return self.encode_latents(self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype))
+
+    def diffusion_target(self, z_future: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
+        """x0 of the diffusion: the future latents, or (z_{t+k} - b_k) * residual_scale."""
+        if base is None:
+            return z_future
+        return (z_future - base) * self.cfg.diffusion.residual_scale
+
+    def latents_from_target(self, x0: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
+        """Inverse of :meth:`diffusion_target`: x0 -> future latents z_{t+k}."""
+        if base is None:
+            return x0
+        return base + x0 / self.cfg.diffusion.residual_scale
 
     # ----- latents -------------------------------------------------------------------------
     @property
@@ -94,10 +139,16 @@ class LatentDiffusionOGM(nn.Module):
         generator: torch.Generator | None = None,
         z0: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """v-prediction MSE at t ~ U(0, T), one t per sequence (shared by its tau steps)."""
+        """v-prediction MSE at t ~ U(0, T), one t per sequence (shared by its tau steps).
+
+        ``z0``: the future latents ``encode_latents(future_ogm)`` when already computed; with a
+        residual base the diffusion target is their residual over it (:meth:`diffusion_target`).
+        """
         if z0 is None:
             with torch.no_grad():
                 z0 = self.encode_latents(future_ogm)
+        cond = self.condition(past_ogm, static_map)
+        z0 = self.diffusion_target(z0, cond[2])
         b = past_ogm.shape[0]
         dev = z0.device
         tau = self.cfg.tau
@@ -107,7 +158,6 @@ class LatentDiffusionOGM(nn.Module):
         a, s = alpha_sigma(t.cpu(), T, self.cfg.diffusion.cosine_s)
         a, s = a.to(dev).repeat_interleave(tau), s.to(dev).repeat_interleave(tau)
         x_t = q_sample(z0, eps, a, s)
-        cond = self.condition(past_ogm, static_map)
         v_pred = self.unet(x_t, t, cond)
         return F.mse_loss(v_pred.float(), v_target(z0, eps, a, s))
 
@@ -128,6 +178,9 @@ class LatentDiffusionOGM(nn.Module):
     ) -> torch.Tensor:
         """DDIM from x_T ~ N(0, I): (B, tau, 64, 64) history -> latents (B * N_s * tau, z, 16, 16).
 
+        With a residual base the sampler generates the residual, and the base b_k is added back
+        (:meth:`latents_from_target`) before the latents are returned.
+
         The initial noise is drawn on the CPU from ``generator`` (so a seed gives the same
         bits on any device); N_s samples of all B histories go through the U-Net in one batch;
         c_t and its projections are computed once and reused at every step. The network runs
@@ -141,12 +194,18 @@ class LatentDiffusionOGM(nn.Module):
         sampler.set_timesteps(num_steps or d.sample_steps)
         n = b * n_samples * self.cfg.tau
         x = torch.randn((n, *self.latent_shape), generator=generator).to(dev)
-        cond_feats = self.unet.prepare_condition(self.condition(past_ogm.to(dt), static_map.to(dt)))
+        cond = self.condition(past_ogm.to(dt), static_map.to(dt))
+        cond_feats = self.unet.prepare_condition(cond)
         for t in sampler.timesteps:
             tb = torch.full((b * n_samples,), float(t), device=dev)
             v = self.unet(x.to(dt), tb, cond_feats)
             x = sampler.step(v.float(), t, x, generator=generator).prev_sample
-        return x
+        base = cond[2]
+        if base is not None:  # (B * tau) -> (B * N_s * tau), samples of one history contiguous
+            tau = self.cfg.tau
+            base = base.float().reshape(b, 1, tau, *self.latent_shape).expand(b, n_samples, tau, *self.latent_shape)
+            base = base.reshape(n, *self.latent_shape)
+        return self.latents_from_target(x, base)
 
     @torch.no_grad()
     def sample(
@@ -173,6 +232,7 @@ class LatentDiffusionOGM(nn.Module):
             "encoder": count(self.autoencoder.encoder),
             "decoder": count(self.autoencoder.decoder),
             "conditioner": count(self.conditioner),
+            "prior": count(self.prior) if self.prior is not None else 0,
             "unet": count(self.unet),
             "total": count(self),
         }

@@ -27,6 +27,8 @@ class LDMPredictor:
     eta: DDIM eta (None: the config's, 0 = deterministic given the initial noise)
     dtype: "float32" or "bfloat16" (the network only; bf16 is faster on CPUs with AMX)
     keep_samples: also return the N_s individual sample forecasts
+    aggregate: how the N_s samples become ``Forecast.probs``: "mean" (the paper), "max" (per-cell
+        maximum over the samples) or "q<percent>" (per-cell quantile, e.g. "q75")
     """
 
     name = "ldm"
@@ -40,6 +42,7 @@ class LDMPredictor:
         dtype: str = "float32",
         keep_samples: bool = False,
         model: LatentDiffusionOGM | None = None,
+        aggregate: str = "mean",
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -53,6 +56,8 @@ class LDMPredictor:
         self.num_steps = num_steps
         self.eta = eta
         self.keep_samples = keep_samples
+        self.aggregate = aggregate
+        self._quantile = parse_aggregate(aggregate)
 
     @property
     def tau(self) -> int:
@@ -70,7 +75,13 @@ class LDMPredictor:
         past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
         static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
         samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta)[0]
-        return samples.mean(0).cpu().numpy(), samples.cpu().numpy()
+        if self._quantile is None:
+            agg = samples.mean(0)
+        elif self._quantile >= 1.0:
+            agg = samples.amax(0)
+        else:
+            agg = torch.quantile(samples, self._quantile, dim=0)
+        return agg.cpu().numpy(), samples.cpu().numpy()
 
     def forecast(
         self, history: History, n_samples: int = 8, generator: torch.Generator | None = None
@@ -94,6 +105,22 @@ class LDMPredictor:
                 "num_steps": self.num_steps or self.model.cfg.diffusion.sample_steps,
             },
         )
+
+
+def parse_aggregate(aggregate: str) -> float | None:
+    """"mean" -> None, "max" -> 1.0, "q75" -> 0.75; anything else is a ValueError."""
+    if aggregate == "mean":
+        return None
+    if aggregate == "max":
+        return 1.0
+    if aggregate.startswith("q"):
+        try:
+            q = float(aggregate[1:]) / 100.0
+        except ValueError:
+            q = -1.0
+        if 0.0 < q <= 1.0:
+            return q
+    raise ValueError(f"aggregate must be 'mean', 'max' or 'q<percent>' (e.g. 'q75'), got {aggregate!r}")
 
 
 def make_ldm_predictor(**kwargs) -> LDMPredictor:

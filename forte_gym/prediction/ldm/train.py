@@ -1,4 +1,5 @@
-"""Training of the LDM predictor: the autoencoder, then the denoiser, then (optionally)
+"""Training of the LDM predictor: the autoencoder, then (with a residual parameterization)
+the motion prior and the residual statistics, then the denoiser, then (optionally)
 progressive distillation of the sampler (Salimans & Ho 2022).
 
 Every stage runs for a wall-clock budget (or a step cap), logs CSV rows, checkpoints its full
@@ -29,7 +30,7 @@ from .data import get_batch, lr_at, mirror_batch
 from .model import LatentDiffusionOGM
 from .schedule import alpha_sigma, q_sample, v_target, x0_from_v
 
-STAGES = ("ae", "ldm", "distill", "done")
+STAGES = ("ae", "prior", "ldm", "distill", "done")
 
 
 @dataclass(frozen=True)
@@ -40,15 +41,26 @@ class TrainConfig:
     seed: int = 0
     device: str = "auto"  # "auto" = cuda when available, else cpu
     ae_minutes: float = 10.0  # wall-clock budget of the autoencoder stage
+    prior_minutes: float = 10.0  # wall-clock budget of the motion prior (diffusion.residual == "prior")
     ldm_minutes: float = 30.0  # wall-clock budget of the denoiser stage
     distill_minutes: float = 0.0  # total wall clock of all distillation rounds (0 = skip)
     ae_max_steps: int = 0  # 0 = no step cap (budget only)
+    prior_max_steps: int = 0
     ldm_max_steps: int = 0
     distill_max_steps: int = 0  # per round
     ae_batch: int = 64  # frames per AE step
     ldm_batch: int = 32  # windows per denoiser step
     ae_lr: float = 1e-3
+    prior_lr: float = 1e-3
     ldm_lr: float = 1e-3
+    # take E/D and the latent statistics from these LDM weights and skip the autoencoder stage
+    # (new runs only; e.g. the shipped weights, whose autoencoder keeps 99.9 % of occupied cells)
+    init_autoencoder: str = ""
+    # stop this invocation after so many minutes (or steps) of training, checkpointing the stage
+    # where it stands; run the same command again to continue (0 = no limit). The stage budgets
+    # stay those of the whole run, so a paused run ends exactly where an uninterrupted one would.
+    session_minutes: float = 0.0
+    session_max_steps: int = 0
     distill_lr: float = 2e-4
     warmup_steps: int = 200
     weight_decay: float = 0.0
@@ -106,8 +118,9 @@ class EMA:
     @torch.no_grad()
     def update(self, module: nn.Module, step: int) -> None:
         d = min(self.decay, (1 + step) / (10 + step))  # short warm-up of the decay
-        for e, p in zip(self.module.state_dict().values(), module.state_dict().values()):
-            if e.is_floating_point():
+        frozen = {n for n, p in module.named_parameters() if not p.requires_grad}
+        for (name, e), p in zip(self.module.state_dict().items(), module.state_dict().values()):
+            if e.is_floating_point() and name not in frozen:  # frozen weights are copied, never rounded
                 e.mul_(d).add_(p.detach(), alpha=1 - d)
             else:
                 e.copy_(p)
@@ -199,13 +212,18 @@ def reconstruction_iou(model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, 
 
 
 @torch.no_grad()
-def forecast_iou(
+def forecast_scores(
     model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, device: torch.device, n_samples: int = 4,
-    num_steps: int | None = None, seed: int = 0, batch: int = 16, threshold: float = 0.5,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step dataset IoU of the sample-mean forecast and of copy-last on ``indices``."""
+    num_steps: int | None = None, seed: int = 0, batch: int = 16, thresholds: tuple[float, ...] = (0.5, 0.2),
+) -> dict[str, np.ndarray]:
+    """Validation scores of the sample-mean forecast on ``indices``, per step: dataset IoU at
+    thresholds[0] (``iou``) and of copy-last (``copy_iou``), and the motion scores
+    (``forte_gym.metrics.prediction.motion_scores``) at each threshold (``new_recall@0.2`` ...)."""
+    from forte_gym.metrics.prediction import motion_counts, motion_scores
+
     tau = model.cfg.tau
     acc = np.zeros((2, 2, tau))  # (model|copy, inter|union, step)
+    mc = {t: np.zeros((5, tau)) for t in thresholds}
     g = torch.Generator().manual_seed(seed)
     model.eval()
     for lo in range(0, len(indices), batch):
@@ -213,11 +231,26 @@ def forecast_iou(
         past, static, fut = (b[k].to(device) for k in ("past_ogm", "static_map", "future_ogm"))
         probs = model.sample(past, static, n_samples, num_steps, g).mean(1)
         tgt = fut > 0.5
-        for j, pred in enumerate((probs > threshold, (past[:, -1:] > 0.5).expand_as(tgt))):
+        for j, pred in enumerate((probs > thresholds[0], (past[:, -1:] > 0.5).expand_as(tgt))):
             acc[j, 0] += (pred & tgt).sum(dim=(0, 2, 3)).cpu().numpy()
             acc[j, 1] += (pred | tgt).sum(dim=(0, 2, 3)).cpu().numpy()
+        p_np, f_np, last = probs.cpu().numpy(), fut.cpu().numpy(), past[:, -1:].cpu().numpy()
+        for t in thresholds:
+            mc[t] += motion_counts(p_np, f_np, last, t).sum(1)
     iou = acc[:, 0] / np.maximum(acc[:, 1], 1)
-    return iou[0], iou[1]
+    out = {"iou": iou[0], "copy_iou": iou[1]}
+    for t in thresholds:
+        out.update({f"{k}@{t:g}": v for k, v in motion_scores(mc[t]).items()})
+    return out
+
+
+def forecast_iou(
+    model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, device: torch.device, n_samples: int = 4,
+    num_steps: int | None = None, seed: int = 0, batch: int = 16, threshold: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step dataset IoU of the sample-mean forecast and of copy-last on ``indices``."""
+    r = forecast_scores(model, ds, indices, device, n_samples, num_steps, seed, batch, (threshold,))
+    return r["iou"], r["copy_iou"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -242,9 +275,14 @@ class Trainer:
             self.state = {"stage": "ae", "model_config": model_cfg.to_dict(), "wall_s": {}, "command": self.command}
         self.model_cfg = model_cfg
         self.model = LatentDiffusionOGM(model_cfg).to(self.device)
+        if self.state["stage"] == "ae" and cfg.init_autoencoder:
+            self._init_autoencoder(Path(cfg.init_autoencoder))
         rs = np.random.default_rng(cfg.seed + 12345)
         nv = min(cfg.val_windows, len(val_ds))
         self.val_idx = np.sort(rs.choice(len(val_ds), nv, replace=False)) if nv else np.zeros(0, np.int64)
+        self.paused = False
+        self._session_start = time.perf_counter()
+        self._session_steps = 0
 
     # -- bookkeeping -----------------------------------------------------------------------
     def _save_state(self) -> None:
@@ -269,13 +307,76 @@ class Trainer:
             model.load_state_dict(tensors)
         self.model = model
 
-    def run(self) -> Path:
+    def _init_autoencoder(self, path: Path) -> None:
+        """Take E/D and the latent statistics from ``path`` (LDM weights) instead of training them."""
+        self.model_cfg = self.model_cfg  # the run's own config; only E/D and latent stats come from path
+        src_cfg, src_meta = read_config(path)
+        self.model = LatentDiffusionOGM(self.model_cfg).to(self.device)
+        self._copy_parts(path, src_cfg, ("autoencoder",))
+        rec = src_meta.get("ae_val_reconstruction_iou")
+        self.state["ae_val_reconstruction_iou"] = rec
+        self.state["ae_from"] = {"weights": str(path), "wall_s": src_meta.get("wall_s", {}).get("ae"),
+                                 "steps": src_meta.get("steps", {}).get("ae")}
+        self.state["wall_s"]["ae"] = 0.0
+        save_model(self.model, self.out / "ae.safetensors", {"stage": "ae", "from": str(path), "val_reconstruction_iou": rec})
+        self.state["stage"] = "prior"
+        self._save_state()
+        print(f"[ae] autoencoder and latent statistics taken from {path}", flush=True)
+
+    def _copy_parts(self, path: Path, src_cfg: LDMConfig, parts: tuple[str, ...]) -> None:
+        """Load the named sub-modules of ``self.model`` from ``path`` and the latent statistics
+        (and, with "prior", the residual scale) into ``self.model_cfg``."""
+        d = dict(latent_shift=src_cfg.diffusion.latent_shift, latent_scale=src_cfg.diffusion.latent_scale)
+        if "prior" in parts:
+            d["residual_scale"] = src_cfg.diffusion.residual_scale
+        self.model_cfg = dataclasses.replace(self.model_cfg, autoencoder=src_cfg.autoencoder,
+                                             diffusion=dataclasses.replace(self.model_cfg.diffusion, **d))
+        model = LatentDiffusionOGM(self.model_cfg).to(self.device)
+        tensors = load_tensors(path)
+        for part in parts:
+            module = getattr(model, part)
+            if module is not None:
+                module.load_state_dict({k[len(part) + 1:]: v for k, v in tensors.items() if k.startswith(part + ".")})
+        self.model = model
+
+    def _extend_finished_denoiser(self) -> None:
+        """A finished run started again with a larger denoiser budget continues the denoiser
+        from its checkpoint (the cosine LR schedule is that of the new, longer budget)."""
+        cfg, st = self.cfg, self.state
+        if st["stage"] != "done" or "ldm" not in st.get("wall_s", {}):
+            return
+        more_time = cfg.ldm_max_steps <= 0 and cfg.ldm_minutes * 60 > st["wall_s"]["ldm"] + 1.0
+        more_steps = cfg.ldm_max_steps > st.get("steps", {}).get("ldm", 0)
+        if (more_time or more_steps) and (self.out / "ldm_train.safetensors").is_file():
+            print(f"[ldm] continuing the finished denoiser ({st['wall_s']['ldm'] / 60:.1f} min, "
+                  f"{st['steps']['ldm']} steps done)", flush=True)
+            st["stage"] = "ldm"
+            st.pop("distill", None)
+            self._save_state()
+
+    def run(self) -> Path | None:
+        """Run the remaining stages; returns the exported weights, or None when the session
+        limit paused the run (run again to continue)."""
         t0 = time.perf_counter()
+        self._extend_finished_denoiser()
         if self.state["stage"] == "ae":
             self.train_autoencoder()
-        if self.state["stage"] == "ldm":
+        if self.paused:
+            return None
+        if self.state["stage"] == "prior":
             self._load_weights("ae.safetensors", autoencoder_only=True)
+            self.train_prior()
+        if self.paused:
+            return None
+        if self.state["stage"] == "ldm":
+            if (self.out / "prior.safetensors").is_file():
+                path = self.out / "prior.safetensors"
+                self._copy_parts(path, read_config(path)[0], ("autoencoder", "prior"))
+            else:  # a run folder from before the prior stage existed
+                self._load_weights("ae.safetensors", autoencoder_only=True)
             self.train_denoiser()
+        if self.paused:
+            return None
         if self.state["stage"] == "distill":
             self._load_weights("ldm_teacher.safetensors")
             self.distill()
@@ -307,7 +408,12 @@ class Trainer:
         start = time.perf_counter() - elapsed
         module.train()
         while elapsed < budget_s and (max_steps <= 0 or step < max_steps):
-            cur_lr = lr_at(step, elapsed / budget_s, lr, cfg.warmup_steps)
+            if self._session_over():
+                self.paused = True
+                break
+            # with a step cap the schedule follows the steps, so a resumed run is bit-for-bit
+            frac = step / max_steps if max_steps > 0 else elapsed / budget_s
+            cur_lr = lr_at(step, frac, lr, cfg.warmup_steps)
             for grp in opt.param_groups:
                 grp["lr"] = cur_lr
             loss, stats = loss_fn(np_rng, gen)
@@ -317,6 +423,7 @@ class Trainer:
             opt.step()
             ema.update(module, step)
             step += 1
+            self._session_steps += 1
             now = time.perf_counter()
             new_elapsed = now - start
             bar.update(round(min(new_elapsed, budget_s)) - bar.n)
@@ -335,9 +442,21 @@ class Trainer:
         bar.close()
         save_train_state(ckpt, module, ema, opt, gen, np_rng, {"step": step, "elapsed_s": elapsed, **(extra_info or {})}, self.model_cfg)
         log.close()
+        if self.paused:
+            self.state.setdefault("paused_at", {})[stage] = {"step": step, "elapsed_s": elapsed}
+            self._save_state()
+            print(f"[{stage}] session limit reached at step {step} ({elapsed:.0f}s of {budget_s:.0f}s); "
+                  "run the same command again to continue", flush=True)
+            return ema
         self.state["wall_s"][stage] = elapsed
         self.state.setdefault("steps", {})[stage] = step
         return ema
+
+    def _session_over(self) -> bool:
+        cfg = self.cfg
+        if cfg.session_max_steps > 0 and self._session_steps >= cfg.session_max_steps:
+            return True
+        return cfg.session_minutes > 0 and time.perf_counter() - self._session_start > cfg.session_minutes * 60
 
     def _batch(self, np_rng: np.random.Generator, n: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
         idx = np.sort(np_rng.integers(0, len(self.train_ds), n))
@@ -364,6 +483,8 @@ class Trainer:
 
         ema = self._train_loop("ae", list(ae.parameters()), ae, loss_fn, cfg.ae_minutes * 60, cfg.ae_max_steps,
                                cfg.ae_lr, ["loss", "grad_norm", "rec", "kl", "iou"])
+        if self.paused:
+            return
         self.model.autoencoder.load_state_dict(ema.module.state_dict())
         self.model.eval()
         # latent statistics -> diffusion latent_shift / latent_scale (unit variance latents)
@@ -384,23 +505,66 @@ class Trainer:
         print(f"[ae] val reconstruction IoU {rec_iou:.4f}; latent shift {shift:.4f} scale {scale:.4f}", flush=True)
         self.state["ae_val_reconstruction_iou"] = rec_iou
         save_model(self.model, self.out / "ae.safetensors", {"stage": "ae", "val_reconstruction_iou": rec_iou})
+        self.state["stage"] = "prior"
+        self._save_state()
+
+    # -- stage 2: motion prior and residual statistics -------------------------------------
+    def train_prior(self) -> None:
+        """Train the motion prior (``diffusion.residual == "prior"``), then set
+        ``diffusion.residual_scale`` so that the denoiser's residual target has unit variance."""
+        cfg, model = self.cfg, self.model
+        residual = self.model_cfg.diffusion.residual
+        self._freeze_ae(model)
+        if residual == "prior":
+            prior = model.prior
+
+            def loss_fn(np_rng, gen):
+                b = self._batch(np_rng, cfg.ldm_batch, gen)
+                with _autocast(self.device, cfg.bf16):
+                    return prior.loss(b["past_ogm"], b["static_map"], b["future_ogm"])
+
+            ema = self._train_loop("prior", list(prior.parameters()), prior, loss_fn, cfg.prior_minutes * 60,
+                                   cfg.prior_max_steps, cfg.prior_lr, ["loss", "grad_norm", "new_recall"])
+            if self.paused:
+                return
+            prior.load_state_dict(ema.module.state_dict())
+            model.eval()
+        if residual != "none":
+            scale = residual_scale(model, self.train_ds, cfg.seed)
+            self.model_cfg = dataclasses.replace(
+                self.model_cfg, diffusion=dataclasses.replace(self.model_cfg.diffusion, residual_scale=scale))
+            model.cfg = self.model_cfg
+            print(f"[prior] residual base {residual!r}: residual scale {scale:.4f}", flush=True)
+        save_model(model, self.out / "prior.safetensors", {"stage": "prior"})
         self.state["stage"] = "ldm"
         self._save_state()
 
-    # -- stage 2: denoiser -----------------------------------------------------------------
+    # -- stage 3: denoiser -----------------------------------------------------------------
     def _val_callback(self, tag: str):
+        tau = self.model_cfg.tau
+        motion = [f"{m}@{t}_{k}" for t in ("0.5", "0.2") for m in ("new_recall", "new_precision", "change_iou") for k in (1, 5, 10)]
         log = CSVLog(self.out / "val_log.csv", ["stage", "step", "elapsed_s", "num_steps", "iou_mean", "iou_6_10",
-                                                "copy_last_6_10", *[f"iou_{k + 1}" for k in range(self.model_cfg.tau)]])
+                                                "copy_last_6_10", *[f"iou_{k + 1}" for k in range(tau)], *motion])
         n_val = min(64, len(self.val_idx))
 
         def on_val(net: LatentDiffusionOGM, step: int, elapsed: float, num_steps: int | None = None) -> float:
             if n_val == 0:
                 return float("nan")
-            iou, copy_iou = forecast_iou(net, self.val_ds, self.val_idx[:n_val], self.device, 4, num_steps)
+            r = forecast_scores(net, self.val_ds, self.val_idx[:n_val], self.device, 4, num_steps)
+            iou, copy_iou = r["iou"], r["copy_iou"]
             row = {"stage": tag, "step": step, "elapsed_s": elapsed, "num_steps": num_steps or net.cfg.diffusion.sample_steps,
                    "iou_mean": float(iou.mean()), "iou_6_10": float(iou[5:].mean()), "copy_last_6_10": float(copy_iou[5:].mean())}
             row.update({f"iou_{k + 1}": float(v) for k, v in enumerate(iou)})
+            for name in motion:
+                key, k = name.rsplit("_", 1)
+                metric, t = key.split("@")
+                if int(k) <= tau:
+                    row[name] = float(r[f"{metric}@{t}"][int(k) - 1])
             log.write(row)
+            print(f"[{tag}] val step {step}: IoU 6-10 {row['iou_6_10']:.3f} (copy-last {row['copy_last_6_10']:.3f}); "
+                  f"new recall@0.2 k=1/5/10 " + " / ".join(f"{row.get(f'new_recall@0.2_{k}', float('nan')):.3f}" for k in (1, 5, 10))
+                  + "; new precision@0.2 " + " / ".join(f"{row.get(f'new_precision@0.2_{k}', float('nan')):.3f}" for k in (1, 5, 10)),
+                  flush=True)
             return float(iou[5:].mean())
 
         return on_val
@@ -413,6 +577,10 @@ class Trainer:
     def train_denoiser(self) -> None:
         cfg, model = self.cfg, self.model
         self._freeze_ae(model)
+        if model.prior is not None:  # trained in its own stage; the denoiser learns what it misses
+            for p in model.prior.parameters():
+                p.requires_grad_(False)
+            model.prior.eval()
         params = list(model.conditioner.parameters()) + list(model.unet.parameters())
 
         def loss_fn(np_rng, gen):
@@ -426,6 +594,8 @@ class Trainer:
         on_val = self._val_callback("ldm")
         ema = self._train_loop("ldm", params, model, loss_fn, cfg.ldm_minutes * 60, cfg.ldm_max_steps,
                                cfg.ldm_lr, ["loss", "grad_norm"], on_val=lambda m, s, e: on_val(m, s, e))
+        if self.paused:
+            return
         final = ema.module.eval()
         score = on_val(final, self.state["steps"]["ldm"], self.state["wall_s"]["ldm"])
         self.state["ldm_val_iou_6_10"] = score
@@ -435,7 +605,7 @@ class Trainer:
         self.state["stage"] = "distill" if cfg.distill_minutes > 0 and cfg.distill_rounds > 0 else "done"
         self._save_state()
 
-    # -- stage 3: progressive distillation -------------------------------------------------
+    # -- stage 4: progressive distillation -------------------------------------------------
     def distill(self) -> None:
         """Progressive distillation (Salimans & Ho 2022, Alg. 2): each round trains a student to
         match two DDIM steps of its teacher in one, halving the sampler steps."""
@@ -465,6 +635,9 @@ class Trainer:
             self.model = student
             ema = self._train_loop(stage, params, student, loss_fn, budget, cfg.distill_max_steps, cfg.distill_lr,
                                    ["loss", "grad_norm"], extra_info={"teacher_steps": n_teacher})
+            if self.paused:
+                self.model = teacher
+                return
             d = dataclasses.replace(self.model_cfg.diffusion, sample_steps=n_teacher // 2)
             self.model_cfg = dataclasses.replace(self.model_cfg, diffusion=d)
             final = ema.module.eval()
@@ -486,6 +659,12 @@ class Trainer:
             "train_windows": len(self.train_ds),
             "val_windows_used": int(len(self.val_idx)),
             "wall_s": dict(self.state["wall_s"]),
+            "ae_from": self.state.get("ae_from"),
+            # total training wall clock of these weights, every stage, including an autoencoder
+            # taken over with --init-autoencoder
+            "total_train_s": float(sum(self.state["wall_s"].values()) + ((self.state.get("ae_from") or {}).get("wall_s") or 0.0)),
+            "device": str(self.device),
+            "torch_threads": torch.get_num_threads(),
             "steps": dict(self.state.get("steps", {})),
             "ae_val_reconstruction_iou": self.state.get("ae_val_reconstruction_iou"),
             "ldm_val_iou_6_10": self.state.get("ldm_val_iou_6_10"),
@@ -493,6 +672,21 @@ class Trainer:
             "latent_shape": list(model.latent_shape),
             "seed": self.cfg.seed,
         }
+
+
+@torch.no_grad()
+def residual_scale(model: LatentDiffusionOGM, ds: Any, seed: int, n_windows: int = 256, batch: int = 32) -> float:
+    """1 / std of the residual z_{t+k} - b_k over ``n_windows`` training windows (unit-variance target)."""
+    rs = np.random.default_rng(seed + 7)
+    idx = np.sort(rs.choice(len(ds), min(n_windows, len(ds)), replace=False))
+    dev = next(model.parameters()).device
+    res = []
+    for lo in range(0, len(idx), batch):
+        b = get_batch(ds, idx[lo : lo + batch])
+        past, static, fut = (b[k].to(dev) for k in ("past_ogm", "static_map", "future_ogm"))
+        base = model.residual_base(past, static)
+        res.append((model.encode_latents(fut) - base).flatten().cpu())
+    return float(1.0 / torch.cat(res).std().clamp_min(1e-6))
 
 
 def distillation_loss(
@@ -516,6 +710,11 @@ def distillation_loss(
         return a.to(dev).repeat_interleave(tau), s.to(dev).repeat_interleave(tau)
 
     (a, s), (a1, s1), (a2, s2) = coef(t), coef(t1), coef(t2)
+    with torch.no_grad():
+        cond_teacher = teacher.condition(past, static)
+    base = cond_teacher[2] if isinstance(cond_teacher, tuple) and len(cond_teacher) > 2 else None
+    if base is not None:  # residual parameterization: distil on the residual target
+        z0 = teacher.diffusion_target(z0, base)
     eps = torch.randn(z0.shape, generator=gen).to(dev)
     z = q_sample(z0, eps, a, s)
 
@@ -523,7 +722,7 @@ def distillation_loss(
         return c.view(-1, 1, 1, 1)
 
     with torch.no_grad():
-        cond_t = teacher.unet.prepare_condition(teacher.condition(past, static))
+        cond_t = teacher.unet.prepare_condition(cond_teacher)
         x_hat = x0_from_v(z, teacher.unet(z, t.to(dev), cond_t).float(), a, s)
         z1 = bc(a1) * x_hat + bc(s1 / s) * (z - bc(a) * x_hat)
         x_hat1 = x0_from_v(z1, teacher.unet(z1, t1.to(dev), cond_t).float(), a1, s1)

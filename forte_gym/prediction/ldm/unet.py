@@ -32,10 +32,12 @@ from .temporal_shift import TemporalShift
 
 
 class PreparedCondition(NamedTuple):
-    """Condition projections at U-Net level 0 and level 1 (one per condition, not per sample)."""
+    """Condition projections at U-Net level 0 and level 1 (one per condition, not per sample),
+    and the projection of the per-step residual base b_k at level 0 (Bc * tau, c0, 8, 8), or None."""
 
     level0: torch.Tensor
     level1: torch.Tensor
+    frame0: torch.Tensor | None = None
 
 
 class ShiftResBlock(nn.Module):
@@ -65,7 +67,7 @@ class LatentSequenceUNet(nn.Module):
 
     def __init__(
         self, cfg: UNetConfig, z_channels: int, cond_channels: int, tau: int, num_train_timesteps: int,
-        cond_latent_channels: int = 0,
+        cond_latent_channels: int = 0, frame_cond_channels: int = 0,
     ) -> None:
         super().__init__()
         if len(cfg.channels) != 2:
@@ -88,6 +90,9 @@ class LatentSequenceUNet(nn.Module):
         # like x_t: equivalent to concatenating them to the U-Net input, but computed once
         self.cond_latent = nn.Conv2d(cond_latent_channels, c0, p, stride=p) if cond_latent_channels else None
         self.cond1 = nn.Conv2d(c0, c1, 4, stride=2, padding=1)
+        # per-step conditioning latents (the residual base b_k), patchified like x_t: equivalent
+        # to concatenating b_k to the U-Net input frame by frame, computed once per forecast
+        self.cond_frame = nn.Conv2d(frame_cond_channels, c0, p, stride=p) if frame_cond_channels else None
         # patch embedding: (z, S, S) -> (c0, S/p, S/p)
         self.conv_in = nn.Conv2d(z_channels, c0, p, stride=p)
         nb = cfg.blocks_per_level
@@ -105,20 +110,33 @@ class LatentSequenceUNet(nn.Module):
         nn.init.zeros_(self.conv_out.weight)
         nn.init.zeros_(self.conv_out.bias)
 
-    def prepare_condition(
-        self, cond: torch.Tensor | tuple[torch.Tensor, torch.Tensor | None]
-    ) -> PreparedCondition:
+    def prepare_condition(self, cond: torch.Tensor | tuple) -> PreparedCondition:
         """Project the condition to both U-Net resolutions; reuse the result across sampler steps.
 
-        ``cond``: c_t (Bc, Cc, 8, 8), or (c_t, latents (Bc, Cz, 16, 16) or None).
+        ``cond``: c_t (Bc, Cc, 8, 8), or (c_t, latents (Bc, Cz, 16, 16) or None), or
+        (c_t, latents or None, per-step base (Bc * tau, z, 16, 16) or None).
         """
-        feats, lat = cond if isinstance(cond, tuple) else (cond, None)
+        if not isinstance(cond, tuple):
+            cond = (cond,)
+        feats, lat, frame = (*cond, None, None)[:3]
         c0 = self.cond0(feats)
         if self.cond_latent is not None:
             if lat is None:
                 raise ValueError("this U-Net expects conditioning latents (c_t, latents)")
             c0 = c0 + self.cond_latent(lat)
-        return PreparedCondition(c0, self.cond1(c0))
+        f0 = None
+        if self.cond_frame is not None:
+            if frame is None:
+                raise ValueError("this U-Net expects a per-step residual base (c_t, latents, base)")
+            f0 = self.cond_frame(frame)
+        return PreparedCondition(c0, self.cond1(c0), f0)
+
+    def _expand_frames(self, f: torch.Tensor, n_batch: int) -> torch.Tensor:
+        """(Bc * tau, C, H, W) -> (n_batch * tau, C, H, W): each sample of a condition gets its b_k."""
+        bc = f.shape[0] // self.tau
+        rep = n_batch // bc
+        f = f.reshape(bc, 1, self.tau, *f.shape[1:]).expand(bc, rep, self.tau, *f.shape[1:])
+        return f.reshape(n_batch * self.tau, *f.shape[3:])
 
     def _expand(self, c: torch.Tensor, n_batch: int) -> torch.Tensor:
         bc = c.shape[0]
@@ -141,15 +159,17 @@ class LatentSequenceUNet(nn.Module):
         self,
         x: torch.Tensor,
         t: torch.Tensor,
-        cond: torch.Tensor | tuple[torch.Tensor, torch.Tensor | None] | PreparedCondition,
+        cond: torch.Tensor | tuple | PreparedCondition,
     ) -> torch.Tensor:
         bt = x.shape[0]
         if bt % self.tau:
             raise ValueError(f"x has {bt} frames, not a multiple of tau={self.tau}")
         n_batch = bt // self.tau
-        c0, c1 = cond if isinstance(cond, PreparedCondition) else self.prepare_condition(cond)
+        c0, c1, f0 = cond if isinstance(cond, PreparedCondition) else self.prepare_condition(cond)
         emb = self.embed(t, n_batch)
         h = self.conv_in(x) + self._expand(c0, n_batch)
+        if f0 is not None:
+            h = h + self._expand_frames(f0, n_batch)
         for blk in self.down0:
             h = blk(h, emb)
         s0 = h
