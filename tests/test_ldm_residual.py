@@ -50,27 +50,40 @@ def _blob_moved(shift: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_motion_metrics_of_a_blob_moved_by_three_cells():
-    """Known answer: a 4x4 blob moved 3 cells. The perfect forecast has change IoU and new
-    recall/precision 1; copy-last has 0 for all three."""
+    """Known answer: a 4x4 blob moved 3 cells (rows 20-23 -> 23-26). Away from o_t dilated by
+    one cell (rows 19-24) the truth holds rows 25-26: 8 new cells. The perfect forecast has
+    change IoU and new recall/precision 1; copy-last has change IoU 0 and recall 0."""
     last, future = _blob_moved(3)
-    perfect = motion_scores(motion_counts(future, future, last))
+    c = motion_counts(future, future, last)
+    assert c[3, 0] == 8
+    perfect = motion_scores(c)
     assert perfect["change_iou"][0] == 1.0 and perfect["new_recall"][0] == 1.0 and perfect["new_precision"][0] == 1.0
     copy = motion_scores(motion_counts(last, future, last))
     assert copy["change_iou"][0] == 0.0 and copy["new_recall"][0] == 0.0
-    assert np.isnan(copy["new_precision"][0])  # nothing new forecast: undefined, not 0 or 1
-    # 3 rows x 4 columns become occupied and 3 x 4 are vacated: copy-last's changed-cell union
-    # holds all 24 (it keeps the vacated ones), the perfect forecast's only the 12 new ones
-    assert motion_counts(future, future, last)[3, 0] == 12 and motion_counts(future, future, last)[1, 0] == 12
-    assert motion_counts(last, future, last)[1, 0] == 24
+    assert np.isnan(copy["new_precision"][0])  # nothing forecast away from o_t: undefined, not 0 or 1
+    # without the dilation every cell of rows 24-26 counts as new
+    assert motion_counts(future, future, last, dilation=0)[3, 0] == 12
+
+
+def test_motion_metrics_do_not_reward_blurring_o_t():
+    """A forecast that only dilates o_t by one cell predicts no motion: recall 0 (it would
+    score 1 / 3 of the 3-cell move without the dilation)."""
+    from scipy import ndimage
+
+    last, future = _blob_moved(3)
+    blur = ndimage.binary_dilation(last[0])[None].astype(float)
+    assert motion_scores(motion_counts(blur, future, last))["new_recall"][0] == 0.0
+    assert motion_scores(motion_counts(blur, future, last, dilation=0))["new_recall"][0] == pytest.approx(4 / 12)
 
 
 def test_motion_metrics_of_a_half_right_forecast():
-    """A forecast that moves the blob 1 cell when it moved 3 marks one new row of 4 cells, which
-    the truth also holds: recall 4 / 12, precision 4 / 4."""
+    """A forecast of the blob 5 cells on (rows 25-28) when it moved 3 (rows 23-26): it marks
+    rows 25-28 away from o_t (16 cells), of which rows 25-26 (8) are right."""
     last, future = _blob_moved(3)
-    _, fc = _blob_moved(1)
+    _, fc = _blob_moved(5)
     s = motion_scores(motion_counts(fc, future, last))
-    assert s["new_recall"][0] == pytest.approx(4 / 12) and s["new_precision"][0] == 1.0
+    assert s["new_recall"][0] == 1.0 and s["new_precision"][0] == pytest.approx(8 / 16)
+    assert s["change_iou"][0] == pytest.approx(8 / 16)
 
 
 # ----- residual parameterization ---------------------------------------------------------

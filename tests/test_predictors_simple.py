@@ -114,6 +114,14 @@ def test_predict_bench_writes_tables_and_figure(tmp_path):
     md = (out / "results.md").read_text()
     assert "IoU threshold 0.5" in md and "copy-last" in md and "N_s = 8" in md
     assert (out / "fig4.png").stat().st_size > 10_000
+    # motion metrics: copy-last marks nothing away from o_t (recall 0, change IoU 0); the
+    # dataset oracle is the truth (recall and precision 1 wherever something moved)
+    for t in ("0.5", "0.2"):
+        mc, mo = cl["motion"][t], r["oracle"]["motion"][t]
+        assert all(v in (0.0, None) for v in mc["new_recall"] + mc["change_iou"])
+        assert all(v in (1.0, None) for v in mo["new_recall"] + mo["new_precision"] + mo["change_iou"])
+        assert any(v == 1.0 for v in mo["new_recall"])
+    assert "New-cell recall" in md and "Change IoU" in md
 
 
 def test_bench_mapping_runs(capsys):

@@ -13,7 +13,8 @@ the true future occupancy; both are brought into the current robot frame
   dilated by one cell) which the forecast marks, i.e. predicted *motion*;
 * ``new precision``: the fraction of forecast cells outside o_t that are truly occupied.
 
-copy-last has new recall 0 by construction; the oracle has 1 everywhere.
+copy-last has new recall 0 by construction; the oracle has 1 everywhere. (The same definitions as
+``forte_gym.metrics.prediction.motion_counts`` with ``dilation=1``, which ``predict-bench`` reports.)
 """
 from __future__ import annotations
 
@@ -37,8 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'e.g. \'{"ldm": {"weights": "runs/ldm/ldm_ogm.safetensors"}}\'')
     parser.add_argument("--out", default=None, help="also write every k's figures to this JSON file")
     parser.add_argument("--figure", default=None,
-                        help="also draw the forecast with the most newly occupied cells at k=5 (rows: truth and each "
-                             "predictor; columns k = 1, 5, 10) to this PNG")
+                        help="also draw the forecast with the most newly occupied cells within 2 m ahead at k=5 "
+                             "(rows: truth and each predictor; columns k = 1, 5, 10) to this PNG")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,8 +100,9 @@ def run(args: argparse.Namespace) -> int:
                             a[1] += (p | truth).sum((1, 2))
                             a[2] += (p & new).sum((1, 2))
                             a[3] += (p & ~now[None]).sum((1, 2))
-                    if args.figure and new[4].sum() > best["new"]:
-                        best = {"new": int(new[4].sum()), "truth": truth, "now": now, "probs": probs_here,
+                    near = int(new[4, :20, 12:52].sum())  # moved-into cells within 2 m ahead, not far walls coming into view
+                    if args.figure and near > best["new"]:
+                        best = {"new": near, "truth": truth, "now": now, "probs": probs_here,
                                 "where": f"{env_id} seed {seed} step {step}"}
                 obs, _, te, tr, _ = env.step(np.asarray(ctl.predict(obs)[0], dtype=np.float32))
                 if te or tr:

@@ -235,9 +235,10 @@ def write_markdown(path: Path, results: dict[str, Any], cfg: dict[str, Any], mac
         lines.append("")
     motion = next(iter(results.values())).get("motion", {})
     for t in motion:
-        for m, title in (("change_iou", "Change IoU (cells whose occupancy differs between t and t+k)"),
-                         ("new_recall", "New-cell recall (cells occupied at t+k, free at t, that the forecast marks)"),
-                         ("new_precision", "New-cell precision (forecast cells free at t that are occupied at t+k)")):
+        # "away from o_t": farther than one cell from every cell occupied at t (metrics.prediction.motion_counts)
+        for m, title in (("change_iou", "Change IoU (IoU over the cells away from o_t)"),
+                         ("new_recall", "New-cell recall (cells occupied at t+k away from o_t that the forecast marks)"),
+                         ("new_precision", "New-cell precision (forecast cells away from o_t that are occupied at t+k)")):
             lines += [f"## {title}, forecast threshold {t}", "", head, sep]
             for name, r in results.items():
                 v = r["motion"][t][m]

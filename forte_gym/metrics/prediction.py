@@ -93,34 +93,50 @@ class MetricAccumulator:
 # ------------------------------------------------------------------------------------------
 # motion-sensitive metrics (beyond the paper's figure): whole-grid IoU/SSIM/NMI are dominated by
 # walls and by people standing still, so a forecast that copies o_t scores well on them. These
-# score only the cells whose occupancy *changes* between t and t+k.
+# score only the cells that become occupied *away from* o_t: a cell is "new" at t+k when it is
+# occupied then and farther than ``dilation`` cells (4-neighbourhood steps) from every cell
+# occupied in o_t. The dilation (1 by default, as in ``forte-gym forecast-closed-loop``) keeps
+# the sub-cell jitter of walls under ego-motion out of the count: without it, a forecast that
+# only blurs o_t by one cell scores a high "new-cell recall" without predicting any motion.
 
 MOTION_METRICS = ("change_iou", "new_recall", "new_precision")
 
 
-def motion_counts(pred: np.ndarray, target: np.ndarray, last: np.ndarray, threshold: float = 0.5) -> np.ndarray:
-    """Counts over the last two axes, (..., H, W) -> (5, ...): [changed-cell intersection,
-    changed-cell union, new hits, new truth, new forecast].
+def _dilate(o: np.ndarray, dilation: int) -> np.ndarray:
+    if dilation <= 0:
+        return o
+    from scipy import ndimage
 
-    ``last`` is o_t in the forecast's frame. A cell *changes* when its true occupancy at t+k
-    differs from o_t; it is *new* when occupied at t+k and free in o_t. Summing the counts over
-    windows and dividing (:func:`motion_scores`) gives dataset-level ratios.
+    structure = np.zeros((3,) * o.ndim, dtype=bool)
+    structure[(1,) * (o.ndim - 2)] = ndimage.generate_binary_structure(2, 1)  # per grid, 4-neighbourhood
+    return ndimage.binary_dilation(o, structure=structure, iterations=dilation)
+
+
+def motion_counts(
+    pred: np.ndarray, target: np.ndarray, last: np.ndarray, threshold: float = 0.5, dilation: int = 1
+) -> np.ndarray:
+    """Counts over the last two axes, (..., H, W) -> (5, ...): [moved intersection, moved union,
+    new hits, new truth, new forecast], all over the cells outside o_t dilated by ``dilation``.
+
+    ``last`` is o_t in the forecast's frame (broadcastable to ``target``). Summing the counts
+    over windows and dividing (:func:`motion_scores`) gives dataset-level ratios: the change
+    IoU (IoU of forecast and truth away from o_t), the new-cell recall and the new-cell precision.
     """
     p = np.asarray(pred) > threshold
     g = np.asarray(target) > 0.5
-    o = np.asarray(last) > 0.5
-    changed = g ^ o
-    new = g & ~o
+    o = np.broadcast_to(np.asarray(last) > 0.5, g.shape)
+    away = ~_dilate(np.ascontiguousarray(o), dilation)
+    new = g & away
+    pa = p & away
     ax = (-2, -1)
     return np.stack([
-        (p & g & changed).sum(ax), ((p | g) & changed).sum(ax),
-        (p & new).sum(ax), new.sum(ax), (p & ~o).sum(ax),
+        (pa & new).sum(ax), (pa | new).sum(ax), (pa & new).sum(ax), new.sum(ax), pa.sum(ax),
     ]).astype(np.float64)
 
 
 def motion_scores(counts: np.ndarray) -> dict[str, np.ndarray]:
     """Ratios of summed :func:`motion_counts` (5, tau): change IoU, new recall, new precision
-    (NaN where the denominator is 0: nothing changed, or nothing new was forecast)."""
+    (NaN where the denominator is 0: nothing moved, or nothing was forecast away from o_t)."""
     c = np.asarray(counts, np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
         return {

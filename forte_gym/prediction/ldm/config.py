@@ -101,6 +101,9 @@ class PriorConfig:
     channels: int = 32  # encoder / decoder width
     hidden_channels: int = 32  # ConvLSTM hidden channels (at latent resolution, 16x16)
     new_weight: float = 3.0  # BCE weight of cells occupied at t+k but free at t
+    # "free at t" means farther than this many cells (3x3 max-pool steps) from o_t; 0 counts the
+    # one-cell jitter of walls under ego-motion as new, 1 or more weights only real motion
+    new_dilation: int = 0
 
 
 @dataclass(frozen=True)

@@ -62,7 +62,7 @@ class MotionPrior(nn.Module):
     def loss(self, past_ogm: torch.Tensor, static_map: torch.Tensor, future_ogm: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
         """BCE over all cells, cells that become occupied (future 1, last past 0) weighted ``new_weight``."""
         logits = self(past_ogm, static_map).float()
-        weight = prior_loss_weight(past_ogm, future_ogm, self.cfg.new_weight)
+        weight = prior_loss_weight(past_ogm, future_ogm, self.cfg.new_weight, self.cfg.new_dilation)
         loss = F.binary_cross_entropy_with_logits(logits, future_ogm, weight=weight)
         with torch.no_grad():
             pred = logits > 0
@@ -71,8 +71,13 @@ class MotionPrior(nn.Module):
         return loss, {"new_recall": recall}
 
 
-def prior_loss_weight(past_ogm: torch.Tensor, future_ogm: torch.Tensor, new_weight: float) -> torch.Tensor:
+def prior_loss_weight(
+    past_ogm: torch.Tensor, future_ogm: torch.Tensor, new_weight: float, dilation: int = 0
+) -> torch.Tensor:
     """Per-cell BCE weight: ``new_weight`` where a cell is occupied at t+k and free in the last
-    past OGM (it became occupied: motion), 1 elsewhere."""
-    new = (future_ogm > 0.5) & (past_ogm[:, -1:] < 0.5)
+    past OGM dilated by ``dilation`` cells (it became occupied: motion), 1 elsewhere."""
+    last = past_ogm[:, -1:]
+    if dilation > 0:
+        last = F.max_pool2d(last, 2 * dilation + 1, stride=1, padding=dilation)
+    new = (future_ogm > 0.5) & (last < 0.5)
     return torch.where(new, torch.full_like(future_ogm, new_weight), torch.ones_like(future_ogm))
