@@ -134,7 +134,7 @@ def test_prior_loss_weight_marks_cells_that_become_occupied():
     assert float(w[0, 0, 20, 30]) == 1.0  # a cell occupied before and after: weight 1
 
 
-@pytest.mark.parametrize("residual", ["none", "last", "prior"])
+@pytest.mark.parametrize("residual", ["none", "last", "prior", "cvflow"])
 def test_sampling_shapes_and_round_trip(tmp_path, residual):
     torch.manual_seed(0)
     m = LatentDiffusionOGM(_with_residual(TINY, residual, 1.7)).eval()
@@ -255,3 +255,20 @@ def test_sample_aggregation_of_the_predictor(tmp_path):
     assert np.allclose(out["max"], samples.max(0)) and np.allclose(out["q50"], np.median(samples, 0), atol=1e-6)
     with pytest.raises(ValueError, match="aggregate"):
         LDMPredictor(model=m, aggregate="q0")
+
+
+def test_cvflow_base_is_the_cv_flow_forecast():
+    """Known answer: residual "cvflow" encodes exactly what the cv-flow predictor forecasts from
+    the same aligned inputs (a blob moving one cell per step keeps moving)."""
+    from forte_gym.prediction.ldm.model import cvflow_forecast
+    from forte_gym.prediction.simple import flow_forecast
+
+    past = torch.zeros(1, 10, 64, 64)
+    for k in range(10):
+        past[0, k, 10 + k : 12 + k, 30:32] = 1.0
+    static = torch.zeros(1, 64, 64)
+    base = cvflow_forecast(past, static, 10)
+    assert torch.equal(base[0], torch.as_tensor(flow_forecast(past[0].numpy(), static[0].numpy() > 0.5, 10, 3, 4.8)))
+    # the last blob (rows 19-20) has moved on by k = 5 (nearest-cell matching over 3 steps
+    # reads 2-3 cells: rows 22-25), none of it is left where it was
+    assert float(base[0, 4, 22:26, 30:32].sum()) >= 4 and float(base[0, 4, 19:21, 30:32].sum()) == 0.0

@@ -34,9 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ae-minutes", type=float, default=d.ae_minutes, help="wall-clock budget of the autoencoder stage")
     p.add_argument("--prior-minutes", type=float, default=d.prior_minutes,
                    help="wall-clock budget of the motion prior (with --residual prior)")
-    p.add_argument("--residual", choices=("none", "last", "prior"), default=None,
+    p.add_argument("--residual", choices=("none", "last", "prior", "cvflow"), default=None,
                    help="what the denoiser generates: the future latents (none, the paper) or their residual over "
-                        "the last OGM's latent (last) or over the motion prior's forecast (prior); new runs only")
+                        "the last OGM's latent (last), the motion prior's forecast (prior) or cv-flow's (cvflow); new runs only")
     p.add_argument("--init-autoencoder", default="",
                    help="take E/D and latent statistics from these LDM weights (e.g. forte_gym/assets/ldm_ogm.safetensors) "
                         "and skip the autoencoder stage; new runs only")

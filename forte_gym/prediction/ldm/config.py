@@ -77,7 +77,9 @@ class DiffusionConfig:
     # themselves, "none"): the residual x0 = (z_{t+k} - b_k) * residual_scale over a per-step base
     # b_k, in the spirit of residual video diffusion (Yang, Srivastava & Mandt 2023). "last": b_k is
     # the latent of the last aligned past OGM; "prior": b_k is the latent of the motion prior's
-    # deterministic forecast (``PriorConfig``). With a base, b_k also conditions the U-Net per step.
+    # deterministic forecast (``PriorConfig``); "cvflow": b_k is the latent of the no-learning
+    # constant-velocity occupancy flow (``forte_gym.prediction.simple.flow_forecast``, the cv-flow
+    # predictor's defaults). With a base, b_k also conditions the U-Net per step.
     residual: str = "none"
     residual_scale: float = 1.0  # 1 / std of (z_{t+k} - b_k) over training windows (set before the denoiser stage)
 
@@ -88,7 +90,7 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.residual_scale must be > 0, got {self.residual_scale}")
 
 
-RESIDUAL_BASES = ("none", "last", "prior")
+RESIDUAL_BASES = ("none", "last", "prior", "cvflow")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ scaled to unit variance by ``residual_scale``; b_k then also conditions the U-Ne
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -22,6 +23,22 @@ from .config import LDMConfig
 from .prior import MotionPrior
 from .sampler import DDIMSampler
 from .schedule import alpha_sigma, q_sample, v_target
+
+
+# the cv-flow predictor's defaults (ConstantVelocityFlowPredictor): lag 3 steps, 1.6 m/s at 0.1 s, 0.1 m cells
+CVFLOW_LAG = 3
+CVFLOW_MAX_SHIFT_CELLS = 1.6 * CVFLOW_LAG * 0.1 / 0.1
+STATIC_THRESHOLD = 0.5  # m_t > this is static (StaticMapParams.threshold)
+
+
+def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
+    """The cv-flow forecast (B, tau, 64, 64) of each window, on the CPU (numpy, no gradient)."""
+    from forte_gym.prediction.simple import flow_forecast
+
+    past = past_ogm.detach().float().cpu().numpy()
+    static = static_map.detach().float().cpu().numpy() > STATIC_THRESHOLD
+    out = [flow_forecast(p, s, tau, CVFLOW_LAG, CVFLOW_MAX_SHIFT_CELLS) for p, s in zip(past, static)]
+    return torch.as_tensor(np.stack(out))
 
 
 class LatentDiffusionOGM(nn.Module):
@@ -97,6 +114,8 @@ class LatentDiffusionOGM(nn.Module):
         if residual == "last":
             z = self.encode_latents(past_ogm[:, -1:])
             return z.repeat_interleave(tau, dim=0)
+        if residual == "cvflow":
+            return self.encode_latents(cvflow_forecast(past_ogm, static_map, tau).to(past_ogm.device, past_ogm.dtype))
         return self.encode_latents(self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype))
 
     def diffusion_target(self, z_future: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
