@@ -24,7 +24,6 @@ from .prior import MotionPrior
 from .sampler import DDIMSampler
 from .schedule import alpha_sigma, q_sample, v_target
 
-
 # the cv-flow predictor's defaults (ConstantVelocityFlowPredictor): lag 3 steps, 1.6 m/s at 0.1 s, 0.1 m cells
 CVFLOW_LAG = 3
 CVFLOW_MAX_SHIFT_CELLS = 1.6 * CVFLOW_LAG * 0.1 / 0.1
