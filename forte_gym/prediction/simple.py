@@ -72,12 +72,16 @@ class ConstantVelocityFlowPredictor:
                  **_: Any) -> None:
         self.tau, self.grid, self.lag, self.max_speed = int(tau), grid, int(lag), float(max_speed)
 
+    def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = 0.1) -> np.ndarray:
+        """Aligned (T, H, W) past OGMs + (H, W) static mask -> (tau, H, W) float32 forecast."""
+        max_cells = self.max_speed * self.lag * dt / self.grid.resolution
+        return flow_forecast(past_ogm, static_binary, self.tau, self.lag, max_cells)
+
     def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
         from forte_gym.mapping.pipeline import prepare_forte_inputs
 
         inp = prepare_forte_inputs(history, self.grid)
-        max_cells = self.max_speed * self.lag * history.dt / self.grid.resolution
-        probs = flow_forecast(inp.past_ogm, inp.static_binary, self.tau, self.lag, max_cells)
+        probs = self.forecast_from_inputs(inp.past_ogm, inp.static_binary, history.dt)
         return Forecast(probs=probs, frames=np.tile(np.asarray(inp.frame, dtype=np.float64), (self.tau, 1)),
                         n_samples=1)
 

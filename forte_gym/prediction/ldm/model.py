@@ -7,8 +7,8 @@ Shapes (tau = 10, latents (z, h, w) = (4, 16, 16) by default):
 
 What the denoiser generates is ``cfg.diffusion.residual``: the future latents themselves
 ("none", the paper), or their residual over a per-step base b_k ("last": the latent of the last
-aligned past OGM; "prior": the latent of the motion prior's deterministic forecast, ``prior.py``),
-scaled to unit variance by ``residual_scale``; b_k then also conditions the U-Net step by step.
+aligned past OGM; "prior": the latent of the motion prior's deterministic forecast, ``prior.py``;
+"cvflow": the latent of the cv-flow predictor's forecast), scaled to unit variance by ``residual_scale``; b_k then also conditions the U-Net step by step.
 """
 from __future__ import annotations
 
@@ -24,20 +24,17 @@ from .prior import MotionPrior
 from .sampler import DDIMSampler
 from .schedule import alpha_sigma, q_sample, v_target
 
-# the cv-flow predictor's defaults (ConstantVelocityFlowPredictor): lag 3 steps, 1.6 m/s at 0.1 s, 0.1 m cells
-CVFLOW_LAG = 3
-CVFLOW_MAX_SHIFT_CELLS = 1.6 * CVFLOW_LAG * 0.1 / 0.1
-STATIC_THRESHOLD = 0.5  # m_t > this is static (StaticMapParams.threshold)
-
 
 def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
-    """The cv-flow forecast (B, tau, 64, 64) of each window, on the CPU (numpy, no gradient)."""
-    from forte_gym.prediction.simple import flow_forecast
+    """The cv-flow predictor's forecast (B, tau, 64, 64) of each window (its defaults; m_t
+    thresholded as the static-map pipeline does), on the CPU (numpy, no gradient)."""
+    from forte_gym.mapping.static_map import StaticMapParams
+    from forte_gym.prediction.simple import ConstantVelocityFlowPredictor
 
+    cv = ConstantVelocityFlowPredictor(tau=tau)
     past = past_ogm.detach().float().cpu().numpy()
-    static = static_map.detach().float().cpu().numpy() > STATIC_THRESHOLD
-    out = [flow_forecast(p, s, tau, CVFLOW_LAG, CVFLOW_MAX_SHIFT_CELLS) for p, s in zip(past, static)]
-    return torch.as_tensor(np.stack(out))
+    static = static_map.detach().float().cpu().numpy() > StaticMapParams().threshold
+    return torch.as_tensor(np.stack([cv.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
 
 
 class LatentDiffusionOGM(nn.Module):
@@ -106,7 +103,8 @@ class LatentDiffusionOGM(nn.Module):
     @torch.no_grad()
     def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
         """b_k (B * tau, z, 16, 16) in scaled latent units: E of the last aligned past OGM
-        (``"last"``) or of the prior's forecast (``"prior"``); None for ``"none"``."""
+        (``"last"``), of the prior's forecast (``"prior"``) or of cv-flow's (``"cvflow"``);
+        None for ``"none"``."""
         residual, tau = self.cfg.diffusion.residual, self.cfg.tau
         if residual == "none":
             return None

@@ -309,9 +309,7 @@ class Trainer:
 
     def _init_autoencoder(self, path: Path) -> None:
         """Take E/D and the latent statistics from ``path`` (LDM weights) instead of training them."""
-        self.model_cfg = self.model_cfg  # the run's own config; only E/D and latent stats come from path
         src_cfg, src_meta = read_config(path)
-        self.model = LatentDiffusionOGM(self.model_cfg).to(self.device)
         self._copy_parts(path, src_cfg, ("autoencoder",))
         rec = src_meta.get("ae_val_reconstruction_iou")
         self.state["ae_val_reconstruction_iou"] = rec
