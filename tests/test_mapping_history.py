@@ -14,10 +14,11 @@ from forte_gym.mapping import (
     prepare_forte_inputs,
 )
 from forte_gym.prediction.base import History
+from forte_gym.spec import SensorSpec
 
 
 def test_history_buffer_pads_with_first_entry_and_rolls():
-    buf = HistoryBuffer(tau=4)
+    buf = HistoryBuffer(tau=4, sensor=SensorSpec(n_beams=5))
     with pytest.raises(RuntimeError):
         buf.as_history()
     for k in range(2):
@@ -36,8 +37,8 @@ def test_history_buffer_pads_with_first_entry_and_rolls():
     buf.push_obs({"scan": np.ones(5), "pose": np.array([1.0, 2.0, 0.5]), "velocity": np.array([0.2, 0.1])})
     np.testing.assert_array_equal(buf.as_history().poses, np.tile([1.0, 2.0, 0.5], (4, 1)))
     buf.reset()
-    with pytest.raises(ValueError):
-        buf.push(np.zeros(5), [0, 0, 0], [0, 0])
+    buf.push(np.zeros(5), [0, 0, 0], [0, 0])
+    with pytest.raises(ValueError, match="6 beams, the sensor 5"):
         buf.push(np.zeros(6), [0, 0, 0], [0, 0])
 
 

@@ -383,7 +383,7 @@ class OGMWindowDataset(Dataset):
 
     def history(self, i: int):
         """The past half of window i as a :class:`forte_gym.prediction.base.History` (float64 poses)."""
-        from forte_gym.prediction.base import History
+        from forte_gym.mapping.history import History
 
         s = int(self.starts[i])
         return History(

@@ -1,9 +1,43 @@
 """Fixed-length history of the last tau scans, poses and velocities (oldest first)."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from forte_gym.prediction.base import History
+from forte_gym.spec import CONTROL_DT, DEFAULT_SENSOR, SensorSpec
+
+
+@dataclass
+class History:
+    """The last tau observations, oldest first.
+
+    scans: (tau, n_beams) float32 ranges in m, beams at ``sensor.angles``
+    poses: (tau, 3) float64 odometry poses (x, y, yaw) in the world/odometry frame
+    velocities: (tau, 2) float64 measured (v, omega) in m/s, rad/s
+    dt: control period in s
+    sensor: the LiDAR that took the scans (beam angles, no-return range)
+    """
+
+    scans: np.ndarray
+    poses: np.ndarray
+    velocities: np.ndarray
+    dt: float = CONTROL_DT
+    sensor: SensorSpec = DEFAULT_SENSOR
+
+    def __post_init__(self) -> None:
+        if not (len(self.scans) == len(self.poses) == len(self.velocities)):
+            raise ValueError(
+                f"History lengths differ: scans {len(self.scans)}, poses {len(self.poses)}, "
+                f"velocities {len(self.velocities)}"
+            )
+        if np.shape(self.scans)[-1] != self.sensor.n_beams:
+            raise ValueError(f"History scans have {np.shape(self.scans)[-1]} beams, the sensor "
+                             f"{self.sensor.n_beams}")
+
+    @property
+    def tau(self) -> int:
+        return len(self.scans)
 
 
 class HistoryBuffer:
@@ -17,11 +51,12 @@ class HistoryBuffer:
     there seeing that scan -- the usual warm-start for a sliding window at episode start.
     """
 
-    def __init__(self, tau: int = 10, dt: float = 0.1) -> None:
+    def __init__(self, tau: int = 10, dt: float = CONTROL_DT, sensor: SensorSpec = DEFAULT_SENSOR) -> None:
         if tau < 1:
             raise ValueError("tau must be >= 1")
         self.tau = int(tau)
         self.dt = float(dt)
+        self.sensor = sensor
         self.reset()
 
     def reset(self) -> None:
@@ -31,8 +66,8 @@ class HistoryBuffer:
 
     def push(self, scan: np.ndarray, pose: np.ndarray, velocity: np.ndarray) -> None:
         scan = np.asarray(scan, dtype=np.float32).reshape(-1)
-        if self._scans and scan.shape != self._scans[0].shape:
-            raise ValueError(f"scan has {scan.size} beams, the buffer holds {self._scans[0].size}")
+        if scan.size != self.sensor.n_beams:
+            raise ValueError(f"scan has {scan.size} beams, the sensor {self.sensor.n_beams}")
         self._scans.append(scan.copy())
         self._poses.append(np.asarray(pose, dtype=np.float64).reshape(3).copy())
         self._vels.append(np.asarray(velocity, dtype=np.float64).reshape(2).copy())
@@ -64,4 +99,5 @@ class HistoryBuffer:
             poses=np.stack([self._poses[i] for i in idx]),
             velocities=np.stack([self._vels[i] for i in idx]),
             dt=self.dt,
+            sensor=self.sensor,
         )

@@ -23,7 +23,7 @@ from forte_gym.mapping.static_map import (
     StaticMapParams,
     static_map_from_aligned,
 )
-from forte_gym.prediction.base import History
+from forte_gym.mapping.history import History
 
 
 @dataclass

@@ -15,32 +15,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import torch
 
-
-@dataclass
-class History:
-    """The last tau observations, oldest first.
-
-    scans: (tau, n_beams) float32 ranges in m (beam angles linspace(-135 deg, 135 deg, n_beams))
-    poses: (tau, 3) float64 odometry poses (x, y, yaw) in the world/odometry frame
-    velocities: (tau, 2) float64 measured (v, omega) in m/s, rad/s
-    dt: control period in s
-    """
-
-    scans: np.ndarray
-    poses: np.ndarray
-    velocities: np.ndarray
-    dt: float = 0.1
-
-    def __post_init__(self) -> None:
-        if not (len(self.scans) == len(self.poses) == len(self.velocities)):
-            raise ValueError(
-                f"History lengths differ: scans {len(self.scans)}, poses {len(self.poses)}, "
-                f"velocities {len(self.velocities)}"
-            )
-
-    @property
-    def tau(self) -> int:
-        return len(self.scans)
+from forte_gym.mapping.history import History  # noqa: F401  (re-exported: the predictor input type)
 
 
 @dataclass
