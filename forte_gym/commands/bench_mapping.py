@@ -54,8 +54,8 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.data.synthetic import synthetic_episode
     from forte_gym.mapping import prepare_forte_inputs, prepare_scope_inputs, transform_grids
     from forte_gym.mapping.alignment import forte_prediction_frame
-    from forte_gym.mapping.static_map import bayesian_static_map
     from forte_gym.mapping.history import History
+    from forte_gym.mapping.static_map import bayesian_static_map
 
     torch.set_num_threads(args.threads)
     m = machine_info()

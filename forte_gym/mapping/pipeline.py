@@ -17,13 +17,13 @@ from forte_gym.mapping.alignment import (
     scope_prediction_frames,
 )
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.mapping.history import History
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 from forte_gym.mapping.static_map import (
     DEFAULT_STATIC_MAP,
     StaticMapParams,
     static_map_from_aligned,
 )
-from forte_gym.mapping.history import History
 
 
 @dataclass
