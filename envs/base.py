@@ -1,17 +1,16 @@
 """The FORTE crowd-navigation environment: an orchestrator over ``forte_gym.sim``.
 
-Scenario classes (``envs/corridor.py``, ``envs/scenarios.py``) only build the static world,
-the pedestrians' routes and the robot's start and goal; ``ForteEnv.step`` runs the fixed
+Its config is ``envs/config.py``, the scenario base ``envs/scenario.py``, the human window
+``envs/viewer.py``. Scenario classes (``envs/corridor.py``, ``envs/scenarios.py``) only
+build the static world, the pedestrians' routes and the robot's start and goal;
+``ForteEnv.step`` runs the fixed
 pipeline: validate action -> physics substeps (robot smoother + kinematics, social-force
 crowd, pymunk contact test) -> observe -> reward terms -> terminated/truncated -> info.
 """
 from __future__ import annotations
 
 import math
-import os
-import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -19,14 +18,16 @@ import numpy as np
 import pymunk
 from gymnasium import spaces
 
-from forte_gym.config import ConfigError, from_kwargs
+from envs.config import ForteEnvConfig
+from envs.scenario import Scenario, ScenarioParams
+from envs.viewer import HumanWindow
+from forte_gym.config import ConfigError
 from forte_gym.geometry import se2_compose, se2_relative
-from forte_gym.sim.config import LidarConfig, RobotConfig, SocialForceConfig
-from forte_gym.sim.crowd import Crowd, PedestrianSpec
+from forte_gym.sim.crowd import Crowd
 from forte_gym.sim.lidar import Lidar
 from forte_gym.sim.render import Overlay, TopDownRenderer
 from forte_gym.sim.robot import DiffDriveRobot
-from forte_gym.sim.world import StaticWorld
+from forte_gym.spec import CONTROL_DT, RobotSpec, SensorSpec
 
 # outcome strings (info["outcome"])
 SUCCESS = "success"
@@ -35,121 +36,7 @@ COLLISION_STATIC = "collision_static"
 TIMEOUT = "timeout"
 OUTCOMES = (SUCCESS, COLLISION_PEDESTRIAN, COLLISION_STATIC, TIMEOUT)
 
-DT = 0.1  # s, control period of one env step
-
-
-@dataclass(frozen=True)
-class ForteEnvConfig:
-    """Every knob of a Forte env, settable through ``gymnasium.make(id, **kwargs)``.
-
-    ``None`` means "the scenario's default". Unknown keys raise ``ConfigError``.
-
-    Time limit: the env truncates itself after ``time_limit`` seconds with outcome
-    ``"timeout"``; the registered ids also carry gymnasium's ``TimeLimit`` at the scenario
-    default. To lengthen an episode pass both, e.g.
-    ``gymnasium.make(id, time_limit=120.0, max_episode_steps=1200)`` (a wrapper truncation
-    before the env's own limit has ``info["outcome"] is None``).
-    """
-
-    # crowd
-    n_pedestrians: int | None = None  # count; scenario default if None
-    ped_speed_range: tuple[float, float] | None = None  # m/s, preferred speeds drawn uniformly
-    ped_radius_range: tuple[float, float] = (0.2, 0.3)  # m
-    pedestrians_see_robot: bool = False  # if True the social force also repels from the robot
-    social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
-    # geometry
-    corridor_width: float | None = None  # m, the scenario's main passage (corridor or doorway) width
-    time_limit: float | None = None  # s, truncation time (scenario default if None)
-    goal_tolerance: float = 0.3  # m, success when the robot centre is this close to the goal
-    # sensing
-    lidar_beams: int = 1080
-    lidar_fov_deg: float = 270.0  # deg
-    lidar_max_range: float = 20.0  # m
-    lidar_noise_std: float = 0.01  # m
-    odom_noise_std: float = 0.0  # fractional odometry drift: std of error per m (and per rad) moved
-    max_humans: int = 24  # rows of the `humans` observation
-    # robot
-    robot_radius: float = 0.18  # m
-    v_min: float = -0.2  # m/s
-    v_max: float = 0.5  # m/s
-    omega_max: float = 1.5  # rad/s
-    acc_v: float = 1.0  # m/s^2
-    acc_omega: float = 3.0  # rad/s^2
-    # simulation
-    physics_substeps: int = 2  # pymunk substeps per 0.1 s env step
-    # reward weights (reward = sum of weight * raw term)
-    reward_success: float = 10.0  # per success (raw term 1)
-    reward_collision: float = -10.0  # per collision (raw term 1)
-    reward_progress: float = 1.0  # per m of decrease in distance to goal (potential-based)
-    reward_discomfort: float = -2.0  # per m of intrusion into the comfort distance of a pedestrian
-    reward_time: float = -0.01  # per step
-    comfort_distance: float = 0.3  # m, surface-to-surface distance below which discomfort accrues
-
-    def __post_init__(self) -> None:
-        for name in ("ped_speed_range", "ped_radius_range"):
-            v = getattr(self, name)
-            if v is not None:
-                v = tuple(float(x) for x in v)
-                if len(v) != 2 or not (0 < v[0] <= v[1]):
-                    raise ConfigError(f"{name} must be (low, high) with 0 < low <= high, got {v}")
-                object.__setattr__(self, name, v)
-        if self.n_pedestrians is not None and self.n_pedestrians < 0:
-            raise ConfigError(f"n_pedestrians must be >= 0, got {self.n_pedestrians}")
-        if self.physics_substeps < 1:
-            raise ConfigError("physics_substeps must be >= 1")
-        if self.time_limit is not None and self.time_limit <= 0:
-            raise ConfigError("time_limit must be > 0 s")
-        if not isinstance(self.social_force, SocialForceConfig):
-            raise ConfigError("social_force must be a forte_gym.sim.config.SocialForceConfig")
-
-    @property
-    def robot(self) -> RobotConfig:
-        return RobotConfig(radius=self.robot_radius, v_min=self.v_min, v_max=self.v_max,
-                           omega_max=self.omega_max, acc_v=self.acc_v, acc_omega=self.acc_omega)
-
-    @property
-    def lidar(self) -> LidarConfig:
-        return LidarConfig(n_beams=self.lidar_beams, fov_deg=self.lidar_fov_deg,
-                           max_range=self.lidar_max_range, noise_std=self.lidar_noise_std)
-
-
-@dataclass(frozen=True)
-class ScenarioParams:
-    """What a scenario needs from the config to build its world and crowd."""
-
-    n_pedestrians: int
-    speed_range: tuple[float, float]  # m/s
-    radius_range: tuple[float, float]  # m
-    width: float  # m
-
-
-class Scenario:
-    """A scene: static world, pedestrian routes, fixed robot start and goal, time limit.
-
-    Subclasses set the class attributes and implement ``build_world`` and
-    ``sample_pedestrians`` (drawing only from the ``rng`` passed in).
-    """
-
-    name: ClassVar[str] = "scenario"
-    robot_start: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 0.0)  # m, m, rad
-    goal: ClassVar[tuple[float, float]] = (5.0, 0.0)  # m
-    n_pedestrians: ClassVar[int] = 0
-    speed_range: ClassVar[tuple[float, float]] = (0.8, 1.3)  # m/s
-    width: ClassVar[float] = 3.0  # m
-    time_limit: ClassVar[float] = 60.0  # s
-
-    def build_world(self, p: ScenarioParams) -> StaticWorld:
-        raise NotImplementedError
-
-    def sample_pedestrians(self, rng: np.random.Generator, p: ScenarioParams) -> list[PedestrianSpec]:
-        raise NotImplementedError
-
-
-def _has_display() -> bool:
-    if sys.platform.startswith("linux"):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
-
+__all__ = ["ForteEnv", "ForteEnvConfig", "Scenario", "ScenarioParams", "OUTCOMES"]
 
 class ForteEnv(gym.Env):
     """LiDAR crowd navigation with a differential-drive robot (the FORTE benchmark).
@@ -203,31 +90,36 @@ class ForteEnv(gym.Env):
                 raise ValueError("ForteEnv needs a scenario (or use a registered subclass)")
             scenario = self.scenario_cls()
         self.scenario = scenario
-        self.config = from_kwargs(ForteEnvConfig, **kwargs)
+        self.config = ForteEnvConfig.from_kwargs(**kwargs)
         c = self.config
         self.params = ScenarioParams(
-            n_pedestrians=scenario.n_pedestrians if c.n_pedestrians is None else int(c.n_pedestrians),
+            n_pedestrians=scenario.n_pedestrians if c.n_pedestrians is None else c.n_pedestrians,
             speed_range=scenario.speed_range if c.ped_speed_range is None else c.ped_speed_range,
             radius_range=c.ped_radius_range,
-            width=scenario.width if c.corridor_width is None else float(c.corridor_width),
+            width=scenario.width if c.corridor_width is None else c.corridor_width,
+            robot_radius=c.robot.radius,
         )
         if self.params.n_pedestrians > c.max_humans:
             raise ConfigError(f"n_pedestrians={self.params.n_pedestrians} exceeds max_humans={c.max_humans}")
-        self.robot_config = c.robot
-        self.lidar_config = c.lidar
-        self.dt = DT
+        w_min, why = scenario.min_width(self.params)
+        if self.params.width < w_min:
+            raise ConfigError(f"corridor_width={self.params.width} m is narrower than {scenario.name}'s narrowest "
+                              f"passage, {w_min:.2f} m: {why}")
+        self.robot_spec: RobotSpec = c.robot
+        self.sensor_spec: SensorSpec = c.lidar
+        self.dt = CONTROL_DT
         self.time_limit = float(scenario.time_limit if c.time_limit is None else c.time_limit)
         self.max_steps = int(round(self.time_limit / self.dt))
         self.world = scenario.build_world(self.params)
         self.static_segments = self.world.segments  # (S, 4) for drawing/mapping
         self.static_circles = self.world.circles  # (P, 3)
-        self.lidar = Lidar(self.lidar_config)
+        self.lidar = Lidar(self.sensor_spec)
         self.lidar_angles = self.lidar.angles
-        self.robot = DiffDriveRobot(self.robot_config)
+        self.robot = DiffDriveRobot(self.robot_spec)
         self.goal_world = np.asarray(scenario.goal, dtype=np.float64)
         self.start_pose = np.asarray(scenario.robot_start, dtype=np.float64)
 
-        rc, lc, n = self.robot_config, self.lidar_config, c.max_humans
+        rc, lc, n = self.robot_spec, self.sensor_spec, c.max_humans
         self.action_space = spaces.Box(
             low=np.array([rc.v_min, -rc.omega_max], dtype=np.float32),
             high=np.array([rc.v_max, rc.omega_max], dtype=np.float32), dtype=np.float32)
@@ -242,7 +134,7 @@ class ForteEnv(gym.Env):
         })
         self._overlay: Overlay | None = None
         self._renderer: TopDownRenderer | None = None
-        self._window = None
+        self._window = HumanWindow(self.metadata["render_fps"])
         self.crowd: Crowd | None = None
         self.space: pymunk.Space | None = None
 
@@ -279,6 +171,8 @@ class ForteEnv(gym.Env):
     def step(self, action):
         if self.crowd is None:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if self._done:
+            raise gym.error.ResetNeeded("the episode has ended (terminated or truncated); call reset() before step()")
         v_cmd, w_cmd = self._validate_action(action)
         c = self.config
         h = self.dt / c.physics_substeps
@@ -286,7 +180,7 @@ class ForteEnv(gym.Env):
         hit_static = hit_ped = False
         pose_before = self.robot.pose
         if c.pedestrians_see_robot:
-            robot_disk = (self.robot.pose[0], self.robot.pose[1], self.robot_config.radius)
+            robot_disk = (self.robot.pose[0], self.robot.pose[1], self.robot_spec.radius)
         # pedestrians decide at the control rate; robot and bodies move together per substep
         self.crowd.plan(self.dt, robot_disk)
         # (the robot stops at its first contact; the crowd always completes the step, so its
@@ -314,6 +208,7 @@ class ForteEnv(gym.Env):
         truncated = not terminated and self._steps >= self.max_steps
         if truncated:
             outcome = TIMEOUT
+        self._done = terminated or truncated
         terms = {
             "success": c.reward_success * float(outcome == SUCCESS),
             "collision": c.reward_collision * float(outcome in (COLLISION_PEDESTRIAN, COLLISION_STATIC)),
@@ -357,7 +252,7 @@ class ForteEnv(gym.Env):
     def _observe(self) -> dict[str, np.ndarray]:
         pose = self.robot.pose
         ranges, hit = self._cast(pose, self.crowd)
-        lc = self.lidar_config
+        lc = self.sensor_spec
         if lc.noise_std > 0:
             noisy = ranges + self.np_random.normal(0.0, lc.noise_std, ranges.shape)
             ranges = np.where(ranges < lc.max_range, np.clip(noisy, 0.0, lc.max_range), ranges)
@@ -398,7 +293,7 @@ class ForteEnv(gym.Env):
         if self.crowd.n == 0:
             return math.inf
         d = np.sqrt(((self.crowd.pos - self.robot.pose[:2]) ** 2).sum(-1)) - self.crowd.radius
-        return float(d.min() - self.robot_config.radius)
+        return float(d.min() - self.robot_spec.radius)
 
     def _info(self, outcome: str | None, min_dist: float, terms: dict[str, float] | None) -> dict[str, Any]:
         info: dict[str, Any] = {
@@ -421,7 +316,7 @@ class ForteEnv(gym.Env):
         clone = self.crowd.clone()
         disk = None
         if self.config.pedestrians_see_robot:  # approximate: the robot is held at its current pose
-            disk = (self.robot.pose[0], self.robot.pose[1], self.robot_config.radius)
+            disk = (self.robot.pose[0], self.robot.pose[1], self.robot_spec.radius)
         for _ in range(k):
             clone.step(self.dt, disk, self.config.physics_substeps)
             yield clone
@@ -440,7 +335,7 @@ class ForteEnv(gym.Env):
         """(k, n_beams) float32 noise-free scans: scan j cast from world pose ``poses[j]`` with
         the crowd advanced j+1 steps (a copy; the episode is not disturbed)."""
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        out = np.zeros((len(poses), self.lidar_config.n_beams), np.float32)
+        out = np.zeros((len(poses), self.sensor_spec.n_beams), np.float32)
         for j, c in enumerate(self._future_crowd(len(poses))):
             out[j] = self._cast(poses[j], c)[0]
         return out
@@ -467,11 +362,11 @@ class ForteEnv(gym.Env):
         pts = None
         if getattr(self, "_last_scan", None) is not None:
             r = self._last_scan
-            ok = r < self.lidar_config.max_range
+            ok = r < self.sensor_spec.max_range
             dx, dy = self.lidar.directions(pose[2])
             pts = np.stack([pose[0] + r[ok] * dx[ok], pose[1] + r[ok] * dy[ok]], axis=-1)
         return self._get_renderer().render(
-            pose, self.robot_config.radius, self.goal_world, self.crowd.states(), self.crowd.headings(),
+            pose, self.robot_spec.radius, self.goal_world, self.crowd.states(), self.crowd.headings(),
             scan_points=pts, start=self.start_pose, routes=self.routes if show_routes else None,
             overlay=self._overlay)
 
@@ -486,26 +381,7 @@ class ForteEnv(gym.Env):
         return None
 
     def _show(self, frame: np.ndarray) -> None:
-        if not _has_display():
-            if self._window is None:
-                gym.logger.warn("render_mode='human' but no display is available; frames are not shown")
-                self._window = False
-            return
-        if self._window is False:
-            return
-        import matplotlib.pyplot as plt
-        if self._window is None:
-            plt.ion()
-            fig, ax = plt.subplots()
-            ax.set_axis_off()
-            self._window = (fig, ax.imshow(frame))
-        fig, im = self._window
-        im.set_data(frame)
-        fig.canvas.draw_idle()
-        plt.pause(1.0 / self.metadata["render_fps"])
+        self._window.show(frame)
 
     def close(self) -> None:
-        if self._window not in (None, False):
-            import matplotlib.pyplot as plt
-            plt.close(self._window[0])
-        self._window = None
+        self._window.close()

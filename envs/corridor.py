@@ -10,37 +10,39 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.base import ForteEnv, Scenario, ScenarioParams
+from envs.base import ForteEnv
 from envs.layout import corridor_walls, sample_free_point
+from envs.scenario import Scenario, ScenarioParams, lane_min_width
 from forte_gym.sim.crowd import PedestrianSpec
 from forte_gym.sim.world import StaticWorld
 
 X_MIN, X_MAX = -2.0, 14.0  # m, corridor ends
 REAR_X, FAR_X = -1.4, 13.4  # m, where pedestrians turn or stop
+LANE_MARGIN = 0.5  # m, lanes are |y| <= width/2 - LANE_MARGIN
 
 
-def _lane(rng: np.random.Generator, width: float, margin: float = 0.5) -> float:
+def _lane(rng: np.random.Generator, width: float, margin: float = LANE_MARGIN) -> float:
     return float(rng.uniform(-(width / 2 - margin), width / 2 - margin))
 
 
 def _head_on(rng, p: ScenarioParams, taken, x_range, depart) -> PedestrianSpec:
     r = float(rng.uniform(*p.radius_range))
-    x, y = sample_free_point(rng, x_range, (-(p.width / 2 - 0.5), p.width / 2 - 0.5), r, taken)
-    y_end = float(np.clip(y + rng.uniform(-0.3, 0.3), -(p.width / 2 - 0.5), p.width / 2 - 0.5))
+    x, y = sample_free_point(rng, x_range, (-(p.width / 2 - LANE_MARGIN), p.width / 2 - LANE_MARGIN), r, taken)
+    y_end = float(np.clip(y + rng.uniform(-0.3, 0.3), -(p.width / 2 - LANE_MARGIN), p.width / 2 - LANE_MARGIN))
     return PedestrianSpec((x, y), ((REAR_X, y_end),), float(rng.uniform(*p.speed_range)), r,
                           float(rng.uniform(*depart)), "once")
 
 
 def _same_direction(rng, p: ScenarioParams, taken, x_range, depart) -> PedestrianSpec:
     r = float(rng.uniform(*p.radius_range))
-    x, y = sample_free_point(rng, x_range, (-(p.width / 2 - 0.5), p.width / 2 - 0.5), r, taken)
+    x, y = sample_free_point(rng, x_range, (-(p.width / 2 - LANE_MARGIN), p.width / 2 - LANE_MARGIN), r, taken)
     wps = ((FAR_X, _lane(rng, p.width)), (REAR_X, _lane(rng, p.width)))
     return PedestrianSpec((x, y), wps, float(rng.uniform(*p.speed_range)), r, float(rng.uniform(*depart)), "once")
 
 
 def _zigzag(rng, p: ScenarioParams, taken, x_range, depart) -> PedestrianSpec:
     r = float(rng.uniform(*p.radius_range))
-    x, y = sample_free_point(rng, x_range, (-(p.width / 2 - 0.5), p.width / 2 - 0.5), r, taken)
+    x, y = sample_free_point(rng, x_range, (-(p.width / 2 - LANE_MARGIN), p.width / 2 - LANE_MARGIN), r, taken)
     direction = 1.0 if rng.uniform() < 0.5 else -1.0
     side = 1.0 if y < 0 else -1.0
     wps, xk = [], x
@@ -69,6 +71,9 @@ class CorridorScenario(Scenario):
     speed_range = (0.9, 1.2)
     width = 3.0
     time_limit = 60.0
+
+    def min_width(self, p: ScenarioParams) -> tuple[float, str]:
+        return lane_min_width(super().min_width(p), LANE_MARGIN, p.radius_range[1], "the lanes")
 
     def build_world(self, p: ScenarioParams) -> StaticWorld:
         return StaticWorld(corridor_walls(X_MIN, X_MAX, p.width), bounds=(X_MIN, -p.width / 2, X_MAX, p.width / 2))

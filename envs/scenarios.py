@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.base import ForteEnv, Scenario, ScenarioParams
+from envs.base import ForteEnv
 from envs.layout import corridor_walls, rectangle_segments, sample_free_point
+from envs.scenario import WALL_CLEARANCE, Scenario, ScenarioParams, lane_min_width
 from forte_gym.sim.crowd import PedestrianSpec
 from forte_gym.sim.world import StaticWorld
 
@@ -51,20 +52,27 @@ class Scenario1(Scenario):
     speed_range = (0.9, 1.3)
     width = 10.0  # m, hall width
     time_limit = 70.0
+    wall_margin = 0.8  # m, the turning points lie this far from the walls
+
+    def min_width(self, p: ScenarioParams) -> tuple[float, str]:
+        # starts |y| in [h - 0.8, h], h = width/2 - 0.8, must lie off the robot's line
+        w = 2.0 * (2 * self.wall_margin + p.radius_range[1] + p.robot_radius)
+        return max(super().min_width(p), (w, "crossers must start off the robot's line (|y| >= width/2 - 1.6 m "
+                                              "clear of both bodies)"), key=lambda t: t[0])
 
     def build_world(self, p: ScenarioParams) -> StaticWorld:
         h = p.width / 2
         return StaticWorld(rectangle_segments(0.0, -h, 14.0, h), bounds=(0.0, -h, 14.0, h))
 
     def sample_pedestrians(self, rng, p):
-        h = p.width / 2 - 0.8
+        h = p.width / 2 - self.wall_margin
         peds, lanes = [], np.linspace(3.5, 11.0, max(p.n_pedestrians, 1))
         for i in range(p.n_pedestrians):
             r, v = _radius(rng, p), _speed(rng, p)
             s = 1.0 if i % 2 == 0 else -1.0
             x0 = float(lanes[i] + rng.uniform(-0.4, 0.4))
             x1 = float(np.clip(x0 - rng.uniform(0.0, 1.0), 2.5, 12.0))  # tilt toward the robot
-            y0 = -s * float(rng.uniform(h - 0.8, h))
+            y0 = -s * float(rng.uniform(h - self.wall_margin, h))
             t_meet = (0.5 * (x0 + x1) - self.robot_start[0]) / NOMINAL_SPEED + rng.uniform(-2.5, 2.5)
             peds.append(PedestrianSpec((x0, y0), ((x1, s * h), (x0, -s * h)), v, r,
                                        _timed_departure(t_meet, abs(y0), v), "pingpong"))
@@ -86,6 +94,12 @@ class Scenario2(Scenario):
     speed_range = (0.8, 1.2)
     width = 2.5
     time_limit = 60.0
+
+    def min_width(self, p: ScenarioParams) -> tuple[float, str]:
+        # outer lane at 0.24 width + 0.1 m jitter; its pedestrian must clear the wall
+        w = (0.1 + p.radius_range[1] + WALL_CLEARANCE) / (0.5 - 0.6 / 2.5)
+        return max(super().min_width(p), (w, "a pedestrian on an outer lane (y = +-0.24 width +- 0.1 m) must "
+                                              "clear the wall"), key=lambda t: t[0])
 
     def build_world(self, p):
         return StaticWorld(corridor_walls(-1.5, 11.5, p.width), bounds=(-1.5, -p.width / 2, 11.5, p.width / 2))
@@ -128,6 +142,13 @@ class Scenario3(Scenario):
     pillar_x = (3.5, 6.0, 8.5)
     pillar_y = 1.6
     pillar_radius = 0.35
+    wall_margin = 0.6  # m, the turning points lie this far from the walls
+
+    def min_width(self, p: ScenarioParams) -> tuple[float, str]:
+        # starts |y| in [h - 0.6, h], h = width/2 - 0.6, must lie beyond the pillars
+        w = 2.0 * (2 * self.wall_margin + self.pillar_y + self.pillar_radius + p.radius_range[1])
+        return max(super().min_width(p), (w, "crossers must start behind the pillars (|y| >= width/2 - 1.2 m "
+                                              "beyond y = +-1.6 m plus both radii)"), key=lambda t: t[0])
 
     def build_world(self, p):
         h = p.width / 2
@@ -136,7 +157,7 @@ class Scenario3(Scenario):
 
     def sample_pedestrians(self, rng, p):
         gaps = np.array([2.25, 4.75, 7.25, 9.75])
-        h = p.width / 2 - 0.6
+        h = p.width / 2 - self.wall_margin
         peds = []
         for i in range(p.n_pedestrians):
             r, v = _radius(rng, p), _speed(rng, p)
@@ -144,7 +165,7 @@ class Scenario3(Scenario):
             k = int(rng.integers(1, 4))
             g_in, g_out = gaps[k], gaps[k - 1]  # diagonal toward the robot (see the docstring)
             y_py = self.pillar_y
-            start = (float(g_in + rng.uniform(-0.8, 0.8)), -s * float(rng.uniform(h - 0.6, h)))
+            start = (float(g_in + rng.uniform(-0.8, 0.8)), -s * float(rng.uniform(h - self.wall_margin, h)))
             jit = rng.uniform(-0.3, 0.3, 2)
             wps = ((float(g_in + jit[0]), -s * y_py), (float(g_out + jit[1]), s * y_py),
                    (float(g_out + rng.uniform(-0.8, 0.8)), s * h))
@@ -175,6 +196,9 @@ class Scenario4(Scenario):
     time_limit = 60.0
     side_x = (5.0, 7.5)
     side_len = 6.0
+
+    def min_width(self, p: ScenarioParams) -> tuple[float, str]:
+        return lane_min_width(super().min_width(p), 0.5, p.radius_range[1], "the lanes")
 
     def build_world(self, p):
         h, (a, b), top = p.width / 2, self.side_x, p.width / 2 + self.side_len
@@ -220,6 +244,9 @@ class Scenario5(Scenario):
     speed_range = (0.9, 1.3)
     width = 4.0
     time_limit = 100.0
+
+    def min_width(self, p: ScenarioParams) -> tuple[float, str]:
+        return lane_min_width(super().min_width(p), 0.5, p.radius_range[1], "the lanes")
 
     def build_world(self, p):
         return StaticWorld(corridor_walls(-1.0, 20.5, p.width), bounds=(-1.0, -p.width / 2, 20.5, p.width / 2))

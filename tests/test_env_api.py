@@ -116,7 +116,7 @@ def test_nan_and_inf_actions_raise():
 
 
 def test_out_of_bounds_actions_are_clipped():
-    env = gym.make("ForteCorridor-v0", acc_v=1e3, acc_omega=1e3).unwrapped
+    env = gym.make("ForteCorridor-v0", robot={"acc_v": 1e3, "acc_omega": 1e3}).unwrapped
     env.reset(seed=0)
     obs, *_ = env.step(np.array([5.0, -9.0]))
     np.testing.assert_allclose(obs["velocity"], [0.5, -1.5])
@@ -135,15 +135,15 @@ def test_unknown_config_key_and_unknown_id():
 
 def test_config_kwargs_take_effect():
     env = gym.make("ForteCrowdedCorridor-v0", n_pedestrians=15, ped_speed_range=(1.0, 1.0),
-                   corridor_width=4.0, lidar_beams=360, lidar_fov_deg=180.0, lidar_max_range=10.0,
-                   lidar_noise_std=0.0, v_max=0.8, time_limit=5.0, pedestrians_see_robot=True,
+                   corridor_width=4.0, lidar={"n_beams": 360, "fov_deg": 180.0, "max_range": 10.0,
+                   "noise_std": 0.0}, robot={"v_max": 0.8}, time_limit=5.0, pedestrians_see_robot=True,
                    reward_time=-0.5)
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
     assert u.crowd.n == 15 and np.all(u.crowd.pref_speed == 1.0)
     assert obs["scan"].shape == (360,) and obs["scan"].max() <= 10.0
     assert np.ptp(u.static_segments[:, [1, 3]]) == pytest.approx(4.0)
-    assert u.robot_config.v_max == 0.8 and env.action_space.high[0] == pytest.approx(0.8)
+    assert u.robot_spec.v_max == 0.8 and env.action_space.high[0] == pytest.approx(0.8)
     steps = 0
     done = False
     while not done:
@@ -155,7 +155,7 @@ def test_config_kwargs_take_effect():
 
 
 def test_rescale_action_wrapper_for_sb3():
-    env = gym.wrappers.RescaleAction(gym.make("ForteCorridor-v0", acc_v=1e3, acc_omega=1e3), -1.0, 1.0)
+    env = gym.wrappers.RescaleAction(gym.make("ForteCorridor-v0", robot={"acc_v": 1e3, "acc_omega": 1e3}), -1.0, 1.0)
     env.reset(seed=0)
     obs, *_ = env.step(np.array([1.0, 0.0], np.float32))
     assert obs["velocity"][0] == pytest.approx(0.5)

@@ -45,7 +45,7 @@ def drive(env, action, max_steps=1000):
 
 def test_straight_into_wall_collides_at_the_right_step():
     # instant acceleration: x(t) = 0.5 t. Contact when x >= 1.2 - 0.18 = 1.02 m, i.e. in step 21
-    env = ForteEnv(scenario=LineScenario(wall_x=1.2), acc_v=1e3, acc_omega=1e3)
+    env = ForteEnv(scenario=LineScenario(wall_x=1.2), robot={"acc_v": 1e3, "acc_omega": 1e3})
     env.reset(seed=0)
     k, term, trunc, info = drive(env, [0.5, 0.0])
     assert (k, term, trunc, info["outcome"]) == (21, True, False, "collision_static")
@@ -59,7 +59,7 @@ def test_straight_into_wall_collides_at_the_right_step():
 
 
 def test_reaching_the_goal_is_success():
-    env = ForteEnv(scenario=LineScenario(goal=(2.02, 0.0)), acc_v=1e3)
+    env = ForteEnv(scenario=LineScenario(goal=(2.02, 0.0)), robot={"acc_v": 1e3})
     env.reset(seed=0)
     k, term, _, info = drive(env, [0.5, 0.0])
     assert (k, term, info["outcome"], info["is_success"]) == (35, True, "success", True)  # 1.72 m at 0.05 m/step
@@ -166,7 +166,7 @@ def test_determinism_across_processes():
 
 @pytest.mark.parametrize("env_id", ["ForteCrowdedCorridor-v0", "ForteScenario6-v0"])
 def test_privileged_futures_are_exact_and_do_not_disturb(env_id):
-    env = gym.make(env_id, lidar_noise_std=0.0)
+    env = gym.make(env_id, lidar={"noise_std": 0.0})
     env.reset(seed=2)
     u = env.unwrapped
     for _ in range(30):
@@ -180,11 +180,14 @@ def test_privileged_futures_are_exact_and_do_not_disturb(env_id):
     assert fut.shape == (k, u.crowd.n, 5) and scans.shape == (k, 1080) and scans.dtype == np.float32
     assert np.array_equal(u.crowd.states(), before)  # episode not disturbed
     for j in range(k):
-        env.step(np.zeros(2, np.float32))  # robot waits; pedestrians ignore it
+        _, _, term, trunc, _ = env.step(np.zeros(2, np.float32))  # robot waits; pedestrians ignore it
         assert np.array_equal(u.crowd.states(), fut[j])
         circles = np.concatenate([u.static_circles, u.crowd.circles_array()])
         expect = u.lidar.cast(poses[j], u.static_segments, circles)[0]
         assert np.array_equal(scans[j], expect)
+        if term or trunc:  # a pedestrian walked into the waiting robot: the crowd still completed the step
+            break
+    assert j >= 2
 
 
 def test_rgb_array_render_and_overlay_hook():

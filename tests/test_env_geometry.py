@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from envs.base import ForteEnv, Scenario, ScenarioParams
-from forte_gym.sim.config import LidarConfig, RobotConfig
 from forte_gym.sim.crowd import Crowd, PedestrianSpec
 from forte_gym.sim.lidar import Lidar
 from forte_gym.sim.robot import DiffDriveRobot
 from forte_gym.sim.world import StaticWorld, rectangle_segments
+from forte_gym.spec import RobotSpec, SensorSpec
 
 
 class BoxScenario(Scenario):
@@ -36,7 +36,7 @@ def standing(x, y, r=0.25):
 
 
 def test_wall_at_known_distance():
-    lidar = Lidar(LidarConfig())
+    lidar = Lidar(SensorSpec())
     wall = np.array([[3.0, -50.0, 3.0, 50.0]])  # x = 3, robot at x = 1 -> 2 m ahead
     r, hit = lidar.cast(np.array([1.0, 0.0, 0.0]), wall, np.zeros((0, 3)))
     a = lidar.angles
@@ -48,7 +48,7 @@ def test_wall_at_known_distance():
 
 
 def test_rotated_robot_and_segment_ends():
-    lidar = Lidar(LidarConfig(n_beams=361, fov_deg=360.0))
+    lidar = Lidar(SensorSpec(n_beams=361, fov_deg=360.0))
     seg = np.array([[0.0, 2.0, 1.0, 2.0]])  # short segment straight "ahead" of a robot facing +y
     r, _ = lidar.cast(np.array([0.5, 0.0, np.pi / 2]), seg, np.zeros((0, 3)))
     hit = r < 20.0
@@ -59,7 +59,7 @@ def test_rotated_robot_and_segment_ends():
 
 
 def test_circle_known_answer_and_beam_set():
-    lidar = Lidar(LidarConfig())
+    lidar = Lidar(SensorSpec())
     circ = np.array([[3.0, 0.0, 0.25]])
     r, hit = lidar.cast(np.zeros(3), np.zeros((0, 4)), circ)
     a = lidar.angles
@@ -74,7 +74,7 @@ def test_circle_known_answer_and_beam_set():
 
 
 def test_pedestrian_is_hit_and_reported_in_humans():
-    env = ForteEnv(scenario=BoxScenario([standing(4.0, 0.0, 0.25), standing(1.0, 2.0, 0.3)]), lidar_noise_std=0.0)
+    env = ForteEnv(scenario=BoxScenario([standing(4.0, 0.0, 0.25), standing(1.0, 2.0, 0.3)]), lidar={"noise_std": 0.0})
     obs, _ = env.reset(seed=0)
     a = env.lidar_angles
     centre = np.argmin(np.abs(a))
@@ -91,7 +91,7 @@ def test_pedestrian_is_hit_and_reported_in_humans():
 def test_occluded_and_behind_pedestrians_are_not_detected():
     # one person hides behind another; one stands in the 90 deg blind cone behind the robot
     peds = [standing(3.0, 0.0, 0.3), standing(5.0, 0.0, 0.2), standing(-0.5, 0.0, 0.25)]
-    env = ForteEnv(scenario=BoxScenario(peds), lidar_noise_std=0.0)
+    env = ForteEnv(scenario=BoxScenario(peds), lidar={"noise_std": 0.0})
     obs, _ = env.reset(seed=0)
     assert obs["humans_mask"].sum() == 1
     np.testing.assert_allclose(obs["humans"][0, :2], [2.0, 0.0], atol=1e-6)
@@ -99,7 +99,7 @@ def test_occluded_and_behind_pedestrians_are_not_detected():
 
 def test_humans_in_robot_frame_with_velocity():
     walker = PedestrianSpec((4.0, 1.0), ((4.0, -3.0),), speed=1.0, radius=0.25, depart_time=0.0)
-    env = ForteEnv(scenario=BoxScenario([walker]), lidar_noise_std=0.0)
+    env = ForteEnv(scenario=BoxScenario([walker]), lidar={"noise_std": 0.0})
     env.reset(seed=0)
     for _ in range(15):
         obs, *_ = env.step(np.zeros(2))
@@ -111,7 +111,7 @@ def test_humans_in_robot_frame_with_velocity():
 
 
 def test_scan_noise_from_env_rng_and_no_return_stays_max():
-    env = ForteEnv(scenario=BoxScenario(), lidar_noise_std=0.05)
+    env = ForteEnv(scenario=BoxScenario(), lidar={"noise_std": 0.05})
     obs, _ = env.reset(seed=1)
     clean = env.lidar.cast(env.robot_pose, env.world.segments, np.zeros((0, 3)))[0]
     err = obs["scan"] - clean
@@ -121,7 +121,7 @@ def test_scan_noise_from_env_rng_and_no_return_stays_max():
 
 
 def test_velocity_smoother_and_unicycle():
-    robot = DiffDriveRobot(RobotConfig())
+    robot = DiffDriveRobot(RobotSpec())
     robot.reset(np.zeros(3))
     for _ in range(2):
         robot.step(0.5, 0.0, 0.05)
@@ -188,12 +188,12 @@ def test_world_distance():
 
 
 def test_odometry_is_exact_by_default_and_drifts_when_asked():
-    env = ForteEnv(scenario=BoxScenario(), acc_v=1e3, acc_omega=1e3)
+    env = ForteEnv(scenario=BoxScenario(), robot={"acc_v": 1e3, "acc_omega": 1e3})
     env.reset(seed=0)
     for _ in range(10):
         obs, *_ = env.step(np.array([0.5, 0.5]))
     np.testing.assert_allclose(obs["pose"], env.robot_pose, atol=1e-6)
-    noisy = ForteEnv(scenario=BoxScenario(), acc_v=1e3, acc_omega=1e3, odom_noise_std=0.1)
+    noisy = ForteEnv(scenario=BoxScenario(), robot={"acc_v": 1e3, "acc_omega": 1e3}, odom_noise_std=0.1)
     noisy.reset(seed=0)
     for _ in range(10):
         obs, *_ = noisy.step(np.array([0.5, 0.5]))

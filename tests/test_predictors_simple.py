@@ -162,7 +162,7 @@ def test_env_frames_agree_with_the_mapping_conventions():
     from forte_gym.mapping import HistoryBuffer
     from forte_gym.metrics import iou
 
-    env = gym.make("ForteScenario3-v0", lidar_noise_std=0.0)
+    env = gym.make("ForteScenario3-v0", lidar={"noise_std": 0.0})
     try:
         obs, _ = env.reset(seed=1)
         buf = HistoryBuffer()

@@ -4,7 +4,7 @@ Never imports ``envs`` (data flows one way: ``envs`` uses ``forte_gym.sim``).
 """
 from __future__ import annotations
 
-from forte_gym.sim.config import LidarConfig, RobotConfig, SocialForceConfig
+from forte_gym.sim.config import SocialForceConfig
 from forte_gym.sim.controllers import GoalSeekingController, GoalSeekingParams
 from forte_gym.sim.crowd import Crowd, PedestrianSpec, social_force
 from forte_gym.sim.lidar import Lidar, beam_angles
@@ -13,7 +13,7 @@ from forte_gym.sim.robot import DiffDriveRobot
 from forte_gym.sim.world import StaticWorld
 
 __all__ = [
-    "Crowd", "DiffDriveRobot", "GoalSeekingController", "GoalSeekingParams", "Lidar", "LidarConfig",
-    "PedestrianSpec", "RobotConfig", "SocialForceConfig", "StaticWorld", "TopDownRenderer",
+    "Crowd", "DiffDriveRobot", "GoalSeekingController", "GoalSeekingParams", "Lidar",
+    "PedestrianSpec", "SocialForceConfig", "StaticWorld", "TopDownRenderer",
     "beam_angles", "social_force",
 ]

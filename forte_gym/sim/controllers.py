@@ -6,18 +6,19 @@ from typing import Any
 
 import numpy as np
 
+from forte_gym.spec import DEFAULT_ROBOT, DEFAULT_SENSOR, RobotSpec, SensorSpec
+
 
 @dataclass(frozen=True)
 class GoalSeekingParams:
     """Gains and distances of the goal-seeking controller."""
 
-    v_max: float = 0.5  # m/s
-    omega_max: float = 1.5  # rad/s
+    robot: RobotSpec = DEFAULT_ROBOT  # speed limits (v_max, omega_max)
+    sensor: SensorSpec = DEFAULT_SENSOR  # beam angles of the scan
     k_heading: float = 1.5  # rad/s per rad of heading error
     sector_half_angle_deg: float = 30.0  # deg, frontal sector watched for obstacles
     stop_distance: float = 0.55  # m (range from the robot centre): stop and turn away
     slow_distance: float = 1.5  # m: scale the speed down linearly below this range
-    lidar_fov_deg: float = 270.0  # deg, to recover beam angles from the scan length
 
 
 class GoalSeekingController:
@@ -36,12 +37,13 @@ class GoalSeekingController:
 
     def _act(self, scan: np.ndarray, goal: np.ndarray) -> np.ndarray:
         p = self.params
-        n = scan.shape[-1]
-        half = np.deg2rad(p.lidar_fov_deg) / 2.0
-        angles = np.linspace(-half, half, n)
+        angles = p.sensor.angles
+        if scan.shape[-1] != len(angles):
+            raise ValueError(f"scan has {scan.shape[-1]} beams, GoalSeekingParams.sensor {len(angles)}")
+        w_max = p.robot.omega_max
         heading_err = np.arctan2(goal[:, 1], goal[:, 0])
-        omega = np.clip(p.k_heading * heading_err, -p.omega_max, p.omega_max)
-        v = p.v_max * np.clip(np.cos(heading_err), 0.0, 1.0)
+        omega = np.clip(p.k_heading * heading_err, -w_max, w_max)
+        v = p.robot.v_max * np.clip(np.cos(heading_err), 0.0, 1.0)
         front = np.abs(angles) <= np.deg2rad(p.sector_half_angle_deg)
         d_front = scan[:, front].min(axis=1)
         left = scan[:, (angles > 0) & (angles <= np.pi / 2)].mean(axis=1)
@@ -49,7 +51,7 @@ class GoalSeekingController:
         scale = np.clip((d_front - p.stop_distance) / (p.slow_distance - p.stop_distance), 0.0, 1.0)
         v = v * scale
         blocked = d_front <= p.stop_distance
-        turn_away = np.where(left >= right, p.omega_max, -p.omega_max)
+        turn_away = np.where(left >= right, w_max, -w_max)
         omega = np.where(blocked, turn_away, omega)
         return np.stack([v, omega], axis=-1).astype(np.float32)
 

@@ -3,13 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from forte_gym.sim.config import LidarConfig
+from forte_gym.spec import DEFAULT_SENSOR, SensorSpec
 
 
 def beam_angles(n_beams: int = 1080, fov_deg: float = 270.0) -> np.ndarray:
-    """Beam angles (rad) in the robot frame: ``linspace(-fov/2, +fov/2, n_beams)``."""
-    half = np.deg2rad(fov_deg) / 2.0
-    return np.linspace(-half, half, n_beams)
+    """Beam angles (rad) in the robot frame: ``linspace(-fov/2, +fov/2, n_beams)`` (``SensorSpec.angles``)."""
+    return SensorSpec(n_beams=n_beams, fov_deg=fov_deg).angles
 
 
 class Lidar:
@@ -21,9 +20,9 @@ class Lidar:
     anyway, and it is about 3x faster than float64 for the 1080-beam scans.
     """
 
-    def __init__(self, config: LidarConfig | None = None) -> None:
-        self.config = config or LidarConfig()
-        self.angles = beam_angles(self.config.n_beams, self.config.fov_deg)
+    def __init__(self, spec: SensorSpec = DEFAULT_SENSOR) -> None:
+        self.config = spec
+        self.angles = spec.angles
         self._cos = np.cos(self.angles).astype(np.float32)
         self._sin = np.sin(self.angles).astype(np.float32)
         self.max_range = float(self.config.max_range)

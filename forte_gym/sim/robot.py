@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pymunk
 
-from forte_gym.sim.config import RobotConfig
 from forte_gym.sim.world import CAT_ROBOT, COLLISION_PEDESTRIAN, COLLISION_STATIC
+from forte_gym.spec import DEFAULT_ROBOT, RobotSpec
 
 
 class DiffDriveRobot:
@@ -20,8 +20,8 @@ class DiffDriveRobot:
     narrow phase) without pushing pedestrians.
     """
 
-    def __init__(self, config: RobotConfig | None = None) -> None:
-        self.config = config or RobotConfig()
+    def __init__(self, spec: RobotSpec = DEFAULT_ROBOT) -> None:
+        self.config = spec
         self.pose = np.zeros(3)  # (x, y, yaw) world, m and rad
         self.velocity = np.zeros(2)  # reached (v, omega), m/s and rad/s
         self.body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
