@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from forte_gym.config import ConfigError
+from forte_gym.spec import RobotSpec, SensorSpec
 from policies.forte import FORTE_TSR, STAGES, ForteConfig, FortePolicy, StepRecord
 
 __all__ = ["make_policy", "POLICIES", "ForteConfig", "FortePolicy", "StepRecord", "STAGES"]
@@ -28,8 +29,10 @@ POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
-def make_policy(name: str, **overrides: Any) -> FortePolicy:
-    """Build the named variant (see ``POLICIES``) with ``ForteConfig`` overrides."""
+def make_policy(name: str, robot: RobotSpec | None = None, sensor: SensorSpec | None = None,
+                dt: float | None = None, **overrides: Any) -> FortePolicy:
+    """Build the named variant (see ``POLICIES``) with ``ForteConfig`` overrides; ``robot``,
+    ``sensor`` and ``dt`` go to :class:`FortePolicy` (default: from the env it is attached to)."""
     if name not in POLICIES:
         raise KeyError(f"unknown policy {name!r}; available: {sorted(POLICIES)}")
     kwargs = {k: (dict(v) if isinstance(v, dict) else v) for k, v in POLICIES[name][1].items()}
@@ -42,4 +45,4 @@ def make_policy(name: str, **overrides: Any) -> FortePolicy:
         cfg = ForteConfig.from_kwargs(**kwargs)
     except ConfigError as exc:
         raise ConfigError(f"make_policy({name!r}): {exc}") from exc
-    return FortePolicy(cfg, name=name)
+    return FortePolicy(cfg, name=name, robot=robot, sensor=sensor, dt=dt)

@@ -5,12 +5,18 @@ Per control step and per batch index::
     HistoryBuffer.push(scan, pose, velocity)
       -> predictor.forecast(history, N_s)          # FORTE frame F^_{t+1} (scan alignment inside)
       -> transform_grids(..., current pose)        # o~_{t+1:t+tau} in the current robot frame
-      -> guidance: TSR | A* on the flattened forecast | straight line to the goal
-      -> local planner: DWA | TEB-like             # (v, omega) in m/s, rad/s
+      -> PlanContext(o_t, forecast, goal, ...)     # forte_gym.planning.protocol
+      -> guidance.plan(ctx): TSR | A* on the flattened forecast | straight line to the goal
+      -> local.plan(ctx, guidance): DWA | TEB-like # (v, omega) in m/s, rad/s
 
-The policy reads only ``scan``, ``pose``, ``velocity`` and ``goal`` from the observation;
-``humans`` / ``humans_mask`` are never touched. The previous guidance path is carried across
-cycles in the odometry frame and brought into the current robot frame each cycle.
+Planners and predictors come from registries by name (``forte_gym.planning.registry``,
+``forte_gym.prediction.base.PREDICTOR_REGISTRY``). The robot's limits, the LiDAR geometry and
+the control period are taken once, from the env the policy is attached to or given
+(``FortePolicy(robot=..., sensor=..., dt=...)``); every planner's limits, the history and the
+OGMs derive from them. The policy reads only ``scan``, ``pose``, ``velocity`` and ``goal``
+from the observation; ``humans`` / ``humans_mask`` are never touched. The previous guidance
+path is carried across cycles in the odometry frame and brought into the current robot frame
+each cycle.
 """
 from __future__ import annotations
 
@@ -28,16 +34,9 @@ from forte_gym.mapping.grid import DEFAULT_GRID
 from forte_gym.mapping.history import HistoryBuffer
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 from forte_gym.mapping.transform import transform_grids
-from forte_gym.planning import (
-    AStarParams,
-    AStarReferencePlanner,
-    DWAParams,
-    DWAPlanner,
-    TEBParams,
-    TEBPlanner,
-    TSRParams,
-    TSRPlanner,
-)
+from forte_gym.planning.protocol import PlanContext
+from forte_gym.planning.registry import check_planner_overrides, make_guidance, make_local
+from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT, DEFAULT_SENSOR, RobotSpec, SensorSpec
 
 __all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES"]
 
@@ -90,16 +89,6 @@ def resolve_default_predictor() -> str:
     return "copy-last"
 
 
-def _make_predictor(name: str, kwargs: dict[str, Any]):
-    from forte_gym.prediction.base import PREDICTOR_REGISTRY, make_predictor
-
-    if name == "ldm" and "ldm" not in PREDICTOR_REGISTRY:
-        from forte_gym.prediction.ldm.predictor import LDMPredictor
-
-        return LDMPredictor(**kwargs)
-    return make_predictor(name, **kwargs)
-
-
 @dataclass(frozen=True)
 class ForteConfig:
     """One FORTE configuration (a named variant is one of these; see ``policies.make_policy``).
@@ -117,7 +106,10 @@ class ForteConfig:
     local_costmap: DWA (and TEB) check static collisions and clearance on a robot-centred grid of the
         current scan (``forte_gym.planning.dwa.LOCAL_GRID``, the LiDAR's full 270 deg) instead
         of the forward OGM o_t, like Nav2's local costmap; the forecast stays forward
-    tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys)
+    tau: forecast layers (the horizon every planner reads)
+    tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys;
+        planner-specific knobs only: the robot's limits, the control period and tau come from
+        the robot spec, the env and ``tau``)
     predictor_kwargs: extra kwargs of the predictor factory
     seed: seed of the per-index torch generators (forecast sampling)
     """
@@ -129,7 +121,6 @@ class ForteConfig:
     local_costmap: bool = True
     risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
     tau: int = 10  # forecast layers
-    dt: float = 0.1  # s, control period
     tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
     dwa: dict[str, Any] = field(default_factory=lambda: dict(FORTE_DWA))
     teb: dict[str, Any] = field(default_factory=dict)
@@ -138,20 +129,26 @@ class ForteConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.predictor not in ("default", "ldm", "copy-last", "oracle", "none"):
-            from forte_gym.prediction.base import PREDICTOR_REGISTRY
+        from forte_gym.prediction.base import PREDICTOR_REGISTRY
 
-            if self.predictor not in PREDICTOR_REGISTRY:
-                raise ConfigError(f"unknown predictor {self.predictor!r}")
-        if self.guidance not in ("tsr", "astar", "straight"):
-            raise ConfigError(f"guidance must be 'tsr', 'astar' or 'straight', got {self.guidance!r}")
-        if self.local_planner not in ("dwa", "teb"):
-            raise ConfigError(f"local_planner must be 'dwa' or 'teb', got {self.local_planner!r}")
-        # validate the planner overrides now (strict keys), not at the first step
-        TSRParams.from_kwargs(**self.tsr)
-        DWAParams.from_kwargs(**self.dwa)
-        TEBParams.from_kwargs(**self.teb)
-        AStarParams.from_kwargs(**self.astar)
+        if self.predictor not in ("default", "none") and self.predictor not in PREDICTOR_REGISTRY:
+            raise ConfigError(f"unknown predictor {self.predictor!r}; registered: "
+                              f"{sorted(PREDICTOR_REGISTRY) + ['default', 'none']}")
+        if self.tau < 1:
+            raise ConfigError(f"tau must be >= 1, got {self.tau}")
+        # validate the planner names and overrides now (strict keys), not at the first step
+        for name in ("tsr", "astar", "dwa", "teb"):
+            kind = "local" if name in ("dwa", "teb") else "guidance"
+            check_planner_overrides(kind, name, getattr(self, name), DEFAULT_ROBOT, CONTROL_DT, self.tau)
+        check_planner_overrides("guidance", self.guidance, self.planner_overrides(self.guidance), DEFAULT_ROBOT,
+                                CONTROL_DT, self.tau)
+        check_planner_overrides("local", self.local_planner, self.planner_overrides(self.local_planner),
+                                DEFAULT_ROBOT, CONTROL_DT, self.tau)
+
+    def planner_overrides(self, name: str) -> dict[str, Any]:
+        """The overrides dict of planner ``name`` (``tsr``, ``dwa``, ...; {} for one without a field)."""
+        value = getattr(self, name, None)
+        return dict(value) if isinstance(value, dict) else {}
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> ForteConfig:
@@ -165,9 +162,9 @@ class StepRecord:
     pose: np.ndarray  # (3,) odometry pose of the planning frame
     o_t: np.ndarray  # (H, W) current OGM
     forecast: np.ndarray | None  # (tau, H, W) in the current robot frame
-    guidance: Any  # TSRResult | AStarResult | None
+    guidance: Any  # the guidance planner's own result: TSRResult | AStarResult | None (straight line)
     path: np.ndarray  # (n, 2) guidance path handed to the local planner
-    local: Any  # DWAResult | TEBResult
+    local: Any  # the local planner's own result: DWAResult | TEBResult
     action: np.ndarray  # (2,) (v, omega)
 
 
@@ -175,29 +172,21 @@ class _IndexState:
     """Everything FORTE keeps per batch index (one episode at a time)."""
 
     def __init__(self, policy: FortePolicy) -> None:
-        cfg = policy.config
-        self.history = HistoryBuffer(cfg.tau, cfg.dt)
+        cfg, robot, dt = policy.config, policy.robot, policy.dt
+        self.history = HistoryBuffer(cfg.tau, dt, policy.sensor)
         self.predictor = policy._new_predictor()
         self.generator = torch.Generator().manual_seed(cfg.seed)
-        self.guidance = None
-        if cfg.guidance == "tsr":
-            self.guidance = TSRPlanner(TSRParams.from_kwargs(**cfg.tsr))
-        elif cfg.guidance == "astar":
-            self.guidance = AStarReferencePlanner(AStarParams.from_kwargs(**cfg.astar))
-        if cfg.local_planner == "dwa":
-            self.local = DWAPlanner(DWAParams.from_kwargs(**cfg.dwa))
-        else:
-            self.local = TEBPlanner(TEBParams.from_kwargs(**cfg.teb))
+        self.guidance = make_guidance(cfg.guidance, cfg.planner_overrides(cfg.guidance), robot, dt, cfg.tau)
+        self.local = make_local(cfg.local_planner, cfg.planner_overrides(cfg.local_planner), robot, dt, cfg.tau,
+                                risk_speed_span=cfg.risk_speed_span)
         self.prev_path_world: np.ndarray | None = None  # guidance path in the odometry frame
         self.prev_pose: np.ndarray | None = None
         self.last: StepRecord | None = None
-        self.env: Any = None
 
     def reset(self, seed: int) -> None:
         self.history.reset()
         self.generator.manual_seed(seed)
-        if self.guidance is not None:
-            self.guidance.reset()
+        self.guidance.reset()
         self.local.reset()
         self.prev_path_world = None
         self.prev_pose = None
@@ -207,7 +196,12 @@ class _IndexState:
 class FortePolicy:
     """FORTE planner-as-policy with SB3's ``predict`` interface.
 
-    ``FortePolicy(config=None, name="forte", **config_kwargs)``; see :class:`ForteConfig`.
+    ``FortePolicy(config=None, name="forte", robot=None, sensor=None, dt=None, **config_kwargs)``;
+    see :class:`ForteConfig`. ``robot`` (:class:`~forte_gym.spec.RobotSpec`), ``sensor``
+    (:class:`~forte_gym.spec.SensorSpec`) and ``dt`` (s) describe the robot it drives; left
+    out, they are taken from the env given to :meth:`attach_env` (the defaults until then).
+    Given and attached to an env that disagrees, they raise ``ConfigError``. The predictor is
+    built (and its weights loaded and checked) at construction.
 
     Attributes: ``timings`` is a list of per-cycle dicts (seconds) with keys ``STAGES``
     (``guidance`` is the TSR / A* time) plus ``index``; ``timing_summary()`` gives the median
@@ -215,7 +209,8 @@ class FortePolicy:
     ``draw_overlay(frame, world_to_px)`` draws index ``overlay_index``'s last cycle.
     """
 
-    def __init__(self, config: ForteConfig | None = None, name: str = "forte", **kwargs: Any) -> None:
+    def __init__(self, config: ForteConfig | None = None, name: str = "forte", robot: RobotSpec | None = None,
+                 sensor: SensorSpec | None = None, dt: float | None = None, **kwargs: Any) -> None:
         if config is not None and kwargs:
             raise ConfigError("pass either a ForteConfig or config kwargs, not both")
         self.config = config if config is not None else ForteConfig.from_kwargs(**kwargs)
@@ -223,30 +218,52 @@ class FortePolicy:
         self.predictor_name = self.config.predictor
         if self.predictor_name == "default":
             self.predictor_name = resolve_default_predictor()
+        self._given = {"robot": robot, "sensor": sensor, "dt": dt}
+        self.robot: RobotSpec = robot or DEFAULT_ROBOT
+        self.sensor: SensorSpec = sensor or DEFAULT_SENSOR
+        self.dt: float = CONTROL_DT if dt is None else float(dt)
         self.grid = DEFAULT_GRID
         self._states: list[_IndexState] = []
         self._envs: list[Any] = []
         self._episodes: list[int] = []
         self.timings: list[dict[str, float]] = []
         self.overlay_index = 0
+        self._state(0)  # build the planners and the predictor now: bad weights fail here
 
     # -- setup ---------------------------------------------------------------------------
     def _new_predictor(self):
         if self.predictor_name == "none":
             return None
+        from forte_gym.prediction.base import make_predictor
+
         kw = dict(self.config.predictor_kwargs)
-        if self.predictor_name in ("copy-last", "oracle"):
+        if self.predictor_name in ("copy-last", "oracle", "cv-flow"):
             kw.setdefault("tau", self.config.tau)
-        return _make_predictor(self.predictor_name, kw)
+        return make_predictor(self.predictor_name, **kw)
 
     def attach_env(self, env: Any) -> FortePolicy:
-        """Give the privileged oracle predictor its simulator(s).
+        """Take the robot, sensor and control period from ``env`` and give the privileged oracle
+        predictor its simulator(s).
 
         ``env`` is a gymnasium env (batch index 0) or a VecEnv with ``.envs`` (index i gets
-        ``envs[i]``, e.g. a ``DummyVecEnv``). Harmless for the other predictors.
+        ``envs[i]``, e.g. a ``DummyVecEnv``). A Forte env exposes ``robot_spec``,
+        ``sensor_spec`` and ``dt``; the planners and histories are rebuilt when they differ
+        from the policy's (before the first episode, as one attaches an env).
         """
         envs = list(env.envs) if hasattr(env, "envs") else [env]
         self._envs = envs
+        u = getattr(envs[0], "unwrapped", envs[0])
+        specs = {"robot": getattr(u, "robot_spec", None), "sensor": getattr(u, "sensor_spec", None),
+                 "dt": getattr(u, "dt", None)}
+        for key, value in specs.items():
+            given = self._given[key]
+            if value is not None and given is not None and given != value:
+                raise ConfigError(f"FortePolicy was given {key}={given!r} but the env has {value!r}")
+        new = (specs["robot"] or self.robot, specs["sensor"] or self.sensor,
+               self.dt if specs["dt"] is None else float(specs["dt"]))
+        if new != (self.robot, self.sensor, self.dt):
+            self.robot, self.sensor, self.dt = new
+            self._states = [_IndexState(self) for _ in self._states]
         for i, st in enumerate(self._states):
             self._attach(st, i)
         return self
@@ -260,6 +277,7 @@ class FortePolicy:
             st = _IndexState(self)
             self._attach(st, len(self._states))
             self._states.append(st)
+        while len(self._episodes) <= i:
             self._episodes.append(0)
         return self._states[i]
 
@@ -322,44 +340,35 @@ class FortePolicy:
         forecast = None
         if fc_probs is not None:
             forecast = transform_grids(fc_probs, fc_frames, pose, g)
-        pts = scan_to_points(np.asarray(scan, dtype=np.float32))  # endpoints once, for both grids
+        # beam endpoints once, for both grids, at the sensor's angles and no-return range
+        pts = scan_to_points(np.asarray(scan, dtype=np.float32), self.sensor.angles, self.sensor.max_range)
         o_t = points_to_ogm(pts, g)
-        local_map = points_to_ogm(pts, st.local.params.local_grid) if cfg.local_costmap else None
+        local_grid = getattr(st.local, "local_grid", None)
+        local_map = points_to_ogm(pts, local_grid) if cfg.local_costmap and local_grid is not None else None
         t2 = time.perf_counter()
         tm["transform"] = t2 - t1
 
+        ctx = PlanContext(
+            o_t=o_t, forecast=forecast, goal=np.asarray(goal, dtype=np.float64), v=v_t, omega=w_t,
+            previous_path=None if st.prev_path_world is None else inverse_transform_points(pose, st.prev_path_world),
+            delta_pose=None if st.prev_pose is None else se2_relative(st.prev_pose, pose),
+            local_map=local_map,
+        )
         # guidance path (robot frame)
-        goal = np.asarray(goal, dtype=np.float64)
-        prev = None
-        if st.prev_path_world is not None:
-            prev = inverse_transform_points(pose, st.prev_path_world)
-        guid = None
-        if cfg.guidance == "straight":
-            path = _straight_path(goal)
-        else:
-            guid = st.guidance.plan(o_t, forecast, v_t, goal, prev)
-            path = guid.path
+        guid = st.guidance.plan(ctx)
+        path = guid.path
         t3 = time.perf_counter()
         tm["guidance"] = t3 - t2
         st.prev_path_world = transform_points(pose, path) if len(path) > 1 else None
 
         # local planner
-        if cfg.local_planner == "dwa":
-            r = 0.0
-            if cfg.risk_speed_span is not None and cfg.guidance == "tsr":
-                J = float(getattr(guid, "J_risk", np.nan))
-                if np.isfinite(J):
-                    r = float(np.clip((J - st.guidance.params.eta) / cfg.risk_speed_span, 0.0, 1.0))
-            res = st.local.plan(o_t, forecast, path, v_t, w_t, local_map=local_map, risk_speed=r)
-        else:
-            delta = None if st.prev_pose is None else se2_relative(st.prev_pose, pose)
-            res = st.local.plan(o_t, forecast, path, v_t, w_t, delta_pose=delta, local_map=local_map)
+        cmd = st.local.plan(ctx, guid)
         t4 = time.perf_counter()
         tm["local_planner"] = t4 - t3
         tm["total"] = t4 - t0
         st.prev_pose = pose
-        action = np.array([res.v, res.omega], dtype=np.float32)
-        st.last = StepRecord(pose, o_t, forecast, guid, path, res, action)
+        action = np.array([cmd.v, cmd.omega], dtype=np.float32)
+        st.last = StepRecord(pose, o_t, forecast, guid.result, path, cmd.result, action)
         self.timings.append(tm)
         return action
 
@@ -390,13 +399,3 @@ class FortePolicy:
 
         if self.overlay_index < len(self._states) and self._states[self.overlay_index].last is not None:
             draw_record(frame, world_to_px, self._states[self.overlay_index].last, self.grid)
-
-
-def _straight_path(goal: np.ndarray, step: float = 0.1, max_len: float = 6.0) -> np.ndarray:
-    """pi_ref: the straight line robot -> goal (robot frame), sampled every ``step`` m."""
-    d = float(np.hypot(*goal[:2]))
-    if d < 1e-6:
-        return np.zeros((1, 2))
-    L = min(d, max_len)
-    s = np.append(np.arange(0.0, L, step), L)
-    return s[:, None] * (goal[:2] / d)[None]

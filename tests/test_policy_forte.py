@@ -139,17 +139,24 @@ def test_policy_never_reads_humans_keys():
 def test_previous_path_carried_into_the_new_frame():
     policy = _fast("forte-dwa")
     obs = _obs(1)
+    obs["pose"][:] = 0.0
     policy.predict(obs, episode_start=np.array([True]))
-    world = policy._states[0].prev_path_world.copy()
+    world = policy._states[0].prev_path_world.copy()  # cycle 1's path, robot at the world origin
+    np.testing.assert_allclose(world[0], [0.0, 0.0], atol=1e-12)
+    seen = []
+    guidance = policy._states[0].guidance
+    plan = guidance.plan
+    guidance.plan = lambda ctx: (seen.append(ctx.previous_path), plan(ctx))[1]
     obs2 = _obs(1)
     obs2["pose"][:] = (0.2, 0.1, 0.3)
     policy.predict(obs2)
-    from forte_gym.geometry import inverse_transform_points
-
-    rec = policy.last_records[0]
-    assert rec.guidance.prev_extended is not None or rec.guidance.status != "reuse"
-    prev_in_new = inverse_transform_points(np.array([0.2, 0.1, 0.3]), world)
-    assert np.allclose(prev_in_new[-1], inverse_transform_points(np.array([0.2, 0.1, 0.3]), world[-1:])[0])
+    prev = seen[0]
+    assert prev is not None and prev.shape == world.shape
+    # the old start (0, 0) seen from (0.2, 0.1, 0.3): R(-0.3) (-0.2, -0.1), worked by hand
+    np.testing.assert_allclose(prev[0], [-0.220619, -0.036430], atol=1e-6)
+    # and every point moved rigidly: distances between points are kept
+    np.testing.assert_allclose(np.diff(prev, axis=0), np.diff(world, axis=0) @ np.array(
+        [[np.cos(0.3), -np.sin(0.3)], [np.sin(0.3), np.cos(0.3)]]), atol=1e-6)
 
 
 def test_draw_overlay_on_env_frame():

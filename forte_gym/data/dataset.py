@@ -99,7 +99,7 @@ def forte_window(
     """FORTE view of one window of 2 tau frames (oldest first): frame, past/future OGMs, static map."""
     frame = forte_prediction_frame(poses[:tau], vels[:tau], dt)
     rel = se2_relative(frame, np.asarray(poses, dtype=np.float64))
-    pts = transform_points(rel, scan_to_points(scans, max_range=params.max_range))
+    pts = transform_points(rel, scan_to_points(scans))
     ogm = points_to_ogm(pts, grid)  # (2 tau, H, W): past then TRUE-pose future, all in F^_{t+1}
     prob, binary = static_map_from_aligned(scans[:tau], rel[:tau], ogm[:tau], params, grid)
     return dict(frame=frame, past_ogm=ogm[:tau], future_ogm=ogm[tau:], static_prob=prob, static_binary=binary)

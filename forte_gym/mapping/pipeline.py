@@ -46,15 +46,16 @@ def prepare_forte_inputs(
     history: History,
     grid: GridSpec = DEFAULT_GRID,
     params: StaticMapParams = DEFAULT_STATIC_MAP,
-    angles: np.ndarray | None = None,
 ) -> ForteInputs:
-    """Aligned past OGMs and static map for ``history`` (scan endpoints computed once)."""
+    """Aligned past OGMs and static map for ``history`` (scan endpoints computed once), with the
+    beam angles and no-return range of ``history.sensor``."""
     scans = np.asarray(history.scans, dtype=np.float64)
+    angles, max_range = history.sensor.angles, history.sensor.max_range
     frame = forte_prediction_frame(history.poses, history.velocities, history.dt)
     rel = se2_relative(frame, np.asarray(history.poses, dtype=np.float64))
-    pts = transform_points(rel, scan_to_points(scans, angles, params.max_range))
+    pts = transform_points(rel, scan_to_points(scans, angles, max_range))
     past = points_to_ogm(pts, grid)
-    prob, binary = static_map_from_aligned(scans, rel, past, params, grid, angles)
+    prob, binary = static_map_from_aligned(scans, rel, past, params, grid, angles, max_range)
     return ForteInputs(past_ogm=past, static_prob=prob, static_binary=binary, frame=frame)
 
 
@@ -62,11 +63,12 @@ def prepare_scope_inputs(
     history: History,
     tau_future: int = 10,
     grid: GridSpec = DEFAULT_GRID,
-    angles: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """SCOPE-style inputs: (aligned (tau_future, tau_past, H, W) float32, frames (tau_future, 3)).
 
     ``aligned[k]`` holds the past scans expressed in F^_{t+k+1}; ``frames[k]`` is its world pose.
     """
     frames = scope_prediction_frames(history.poses, history.velocities, tau_future, history.dt)
-    return align_scans_multi(history.scans, history.poses, frames, grid, angles), frames
+    aligned = align_scans_multi(history.scans, history.poses, frames, grid, history.sensor.angles,
+                                history.sensor.max_range)
+    return aligned, frames

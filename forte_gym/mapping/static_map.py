@@ -41,7 +41,6 @@ class StaticMapParams:
     p_min: float = 0.12  # probability, clamp of the log-odds from below
     p_max: float = 0.97  # probability, clamp of the log-odds from above
     threshold: float = 0.5  # probability above which the binary map is 1
-    max_range: float = MAX_RANGE  # m, no-return range
     no_return_is_free: bool = True  # a no-return beam frees the cells along it
 
     def __post_init__(self) -> None:
@@ -183,10 +182,12 @@ def static_map_from_aligned(
     params: StaticMapParams = DEFAULT_STATIC_MAP,
     grid: GridSpec = DEFAULT_GRID,
     angles: np.ndarray | None = None,
+    max_range: float = MAX_RANGE,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Static map from scans (T, n), sensor poses in the target frame (T, 3) and the aligned
-    endpoint grids ``hits`` (T, H, W) (what ``align_scans`` returns); shares work with the pipeline."""
-    free = traversed_cells(scans, rel_poses, grid, angles, params.max_range, params.no_return_is_free)
+    endpoint grids ``hits`` (T, H, W) (what ``align_scans`` returns); shares work with the pipeline.
+    ``angles`` / ``max_range``: the sensor's beam angles (rad) and no-return range (m)."""
+    free = traversed_cells(scans, rel_poses, grid, angles, max_range, params.no_return_is_free)
     return static_map_from_updates(hits > 0.5, free, params)
 
 
@@ -197,6 +198,7 @@ def bayesian_static_map(
     params: StaticMapParams = DEFAULT_STATIC_MAP,
     grid: GridSpec = DEFAULT_GRID,
     angles: np.ndarray | None = None,
+    max_range: float = MAX_RANGE,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bayesian static map in ``frame_pose`` from scans (T, n) taken at world poses (T, 3).
 
@@ -204,5 +206,5 @@ def bayesian_static_map(
     """
     scans = np.asarray(scans, dtype=np.float64).reshape(-1, np.shape(scans)[-1])
     rel = se2_relative(np.asarray(frame_pose, dtype=np.float64), np.asarray(poses).reshape(-1, 3))
-    pts = transform_points(rel, scan_to_points(scans, angles, params.max_range))
-    return static_map_from_aligned(scans, rel, points_to_ogm(pts, grid), params, grid, angles)
+    pts = transform_points(rel, scan_to_points(scans, angles, max_range))
+    return static_map_from_aligned(scans, rel, points_to_ogm(pts, grid), params, grid, angles, max_range)

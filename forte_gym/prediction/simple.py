@@ -22,12 +22,13 @@ class CopyLastPredictor:
 
     name = "copy-last"
 
-    def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, **_: Any) -> None:
+    def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID) -> None:
         self.tau, self.grid = int(tau), grid
 
     def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
         frame = forte_prediction_frame(history.poses, history.velocities, history.dt)
-        last = align_scans(np.asarray(history.scans)[-1:], np.asarray(history.poses)[-1:], frame, self.grid)[0]
+        last = align_scans(np.asarray(history.scans)[-1:], np.asarray(history.poses)[-1:], frame, self.grid,
+                           history.sensor.angles, history.sensor.max_range)[0]
         probs = np.broadcast_to(last, (self.tau, *last.shape)).copy()
         return Forecast(probs=probs, frames=np.tile(frame, (self.tau, 1)), n_samples=1)
 
@@ -68,8 +69,7 @@ class ConstantVelocityFlowPredictor:
 
     name = "cv-flow"
 
-    def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, lag: int = 3, max_speed: float = 1.6,
-                 **_: Any) -> None:
+    def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, lag: int = 3, max_speed: float = 1.6) -> None:
         self.tau, self.grid, self.lag, self.max_speed = int(tau), grid, int(lag), float(max_speed)
 
     def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = 0.1) -> np.ndarray:
@@ -101,7 +101,7 @@ class OraclePredictor:
 
     name = "oracle"
 
-    def __init__(self, env: Any = None, tau: int = 10, grid: GridSpec = DEFAULT_GRID, **_: Any) -> None:
+    def __init__(self, env: Any = None, tau: int = 10, grid: GridSpec = DEFAULT_GRID) -> None:
         self.tau, self.grid, self.env = int(tau), grid, env
 
     def attach_env(self, env: Any) -> OraclePredictor:
@@ -116,6 +116,5 @@ class OraclePredictor:
         delta = se2_relative(np.asarray(history.poses[-1], dtype=np.float64), frame)
         world_frame = se2_compose(np.asarray(u.robot_pose, dtype=np.float64), delta)
         scans = np.asarray(u.privileged_future_scans(np.tile(world_frame, (self.tau, 1))))
-        angles = getattr(u, "lidar_angles", None)
-        probs = scans_to_ogm(scans, self.grid, angles)
+        probs = scans_to_ogm(scans, self.grid, history.sensor.angles, history.sensor.max_range)
         return Forecast(probs=probs, frames=np.tile(frame, (self.tau, 1)), n_samples=1)

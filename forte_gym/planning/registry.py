@@ -1,0 +1,210 @@
+"""Guidance and local planners by name, behind the protocols of ``forte_gym.planning.protocol``.
+
+``make_guidance(name, overrides, robot, dt, tau)`` and ``make_local(name, overrides, robot,
+dt, tau, risk_speed_span)`` build a planner from its parameter dataclass. The robot's limits
+(radius, speeds, accelerations), the control period ``dt`` and the forecast horizon ``tau``
+come from the caller's :class:`~forte_gym.spec.RobotSpec` and time settings, never from the
+overrides: ``overrides`` hold only planner-specific knobs (a limit there is a ``ConfigError``).
+
+Registered guidance planners: ``tsr`` (the TSR planner, paper Sec. V), ``astar`` (A* on the
+flattened forecast, the w/o-TSR ablation and the SCOPE pipeline's global planner) and
+``straight`` (the straight line robot -> goal). Local planners: ``dwa`` and ``teb``.
+Add one with :func:`register_guidance` / :func:`register_local`.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from forte_gym.config import ConfigError, from_kwargs
+from forte_gym.planning.dwa import DWAParams, DWAPlanner
+from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
+from forte_gym.planning.reference import AStarParams, AStarReferencePlanner
+from forte_gym.planning.teb import TEBParams, TEBPlanner
+from forte_gym.planning.tsr import TSRParams, TSRPlanner
+from forte_gym.spec import RobotSpec
+
+__all__ = ["make_guidance", "make_local", "check_planner_overrides", "derived_limits", "register_guidance",
+           "register_local", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path"]
+
+
+def derived_limits(params_cls: type, robot: RobotSpec, dt: float, tau: int) -> dict[str, Any]:
+    """The fields of ``params_cls`` that are the robot's limits, the control period or the
+    forecast horizon, with their values from ``robot``, ``dt`` and ``tau``."""
+    values = {"robot_radius": robot.radius, "v_max": robot.v_max, "omega_max": robot.omega_max,
+              "acc_v": robot.acc_v, "acc_omega": robot.acc_omega, "dt": dt, "tau": tau}
+    names = {f.name for f in fields(params_cls)}
+    return {k: v for k, v in values.items() if k in names}
+
+
+def _params(params_cls: type, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int, owner: str):
+    limits = derived_limits(params_cls, robot, dt, tau)
+    given = sorted(set(overrides) & set(limits))
+    if given:
+        raise ConfigError(f"{owner}: {given} come from the robot's RobotSpec, the control period and the forecast "
+                          f"horizon (the env's, or FortePolicy(robot=..., dt=...) / ForteConfig.tau), not from "
+                          f"planner overrides")
+    params = from_kwargs(params_cls, **overrides, **limits)
+    v_min = getattr(params, "v_min", None)
+    if params_cls in (DWAParams, TEBParams) and v_min < robot.v_min:
+        raise ConfigError(f"{owner}: v_min={v_min} m/s is below the robot's v_min={robot.v_min} m/s")
+    return params
+
+
+# -- guidance --------------------------------------------------------------------------------
+
+class TSRGuidance:
+    """The TSR planner (paper Sec. V); ``Guidance.risk`` is the chosen path's J_risk - eta."""
+
+    def __init__(self, params: TSRParams) -> None:
+        self.planner = TSRPlanner(params)
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def plan(self, ctx: PlanContext) -> Guidance:
+        res = self.planner.plan(ctx.o_t, ctx.forecast, ctx.v, ctx.goal, ctx.previous_path)
+        J = float(getattr(res, "J_risk", np.nan))
+        return Guidance(res.path, J - self.planner.params.eta if np.isfinite(J) else None, res)
+
+
+class AStarGuidance:
+    """A* to the goal on o_t with the forecast flattened in (no risk estimate)."""
+
+    def __init__(self, params: AStarParams) -> None:
+        self.planner = AStarReferencePlanner(params)
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def plan(self, ctx: PlanContext) -> Guidance:
+        res = self.planner.plan(ctx.o_t, ctx.forecast, ctx.v, ctx.goal, ctx.previous_path)
+        return Guidance(res.path, None, res)
+
+
+def straight_path(goal: np.ndarray, step: float = 0.1, max_len: float = 6.0) -> np.ndarray:
+    """pi_ref: the straight line robot -> goal (robot frame), sampled every ``step`` m, at most
+    ``max_len`` m long."""
+    d = float(np.hypot(*goal[:2]))
+    if d < 1e-6:
+        return np.zeros((1, 2))
+    L = min(d, max_len)
+    s = np.append(np.arange(0.0, L, step), L)
+    return s[:, None] * (goal[:2] / d)[None]
+
+
+@dataclass(frozen=True)
+class StraightParams:
+    step: float = 0.1  # m, spacing of the path samples
+    max_len: float = 6.0  # m, the path stops this far ahead
+
+
+class StraightGuidance:
+    """The straight line to the goal (plain DWA's reference)."""
+
+    def __init__(self, params: StraightParams) -> None:
+        self.params = params
+
+    def reset(self) -> None:
+        pass
+
+    def plan(self, ctx: PlanContext) -> Guidance:
+        return Guidance(straight_path(np.asarray(ctx.goal, dtype=np.float64), self.params.step, self.params.max_len))
+
+
+# -- local -----------------------------------------------------------------------------------
+
+class DWALocal:
+    """DWA on the guidance path. With ``risk_speed_span`` (our extension, see
+    ``policies.forte.DEFAULT_RISK_SPEED_SPAN``) a risky guidance path (``Guidance.risk`` > 0)
+    makes DWA prefer slow rollouts by r = clip(risk / span, 0, 1)."""
+
+    def __init__(self, params: DWAParams, risk_speed_span: float | None = None) -> None:
+        self.planner = DWAPlanner(params)
+        self.local_grid = params.local_grid
+        self.risk_speed_span = risk_speed_span
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def risk_speed(self, guidance: Guidance) -> float:
+        """r in [0, 1], the weight of DWA's slow-rollout preference for this guidance."""
+        if self.risk_speed_span is None or guidance.risk is None:
+            return 0.0
+        return float(np.clip(guidance.risk / self.risk_speed_span, 0.0, 1.0))
+
+    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
+        res = self.planner.plan(ctx.o_t, ctx.forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
+                                risk_speed=self.risk_speed(guidance))
+        return LocalCommand(res.v, res.omega, res)
+
+
+class TEBLocal:
+    """The TEB-like band on the guidance path, warm-started through ``PlanContext.delta_pose``."""
+
+    def __init__(self, params: TEBParams, risk_speed_span: float | None = None) -> None:
+        self.planner = TEBPlanner(params)
+        self.local_grid = params.local_grid
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
+        res = self.planner.plan(ctx.o_t, ctx.forecast, guidance.path, ctx.v, ctx.omega, delta_pose=ctx.delta_pose,
+                                local_map=ctx.local_map)
+        return LocalCommand(res.v, res.omega, res)
+
+
+# -- registries --------------------------------------------------------------------------------
+
+# name -> (parameter dataclass, factory(params, **extra))
+GUIDANCE_PLANNERS: dict[str, tuple[type, Callable[..., Any]]] = {
+    "tsr": (TSRParams, TSRGuidance),
+    "astar": (AStarParams, AStarGuidance),
+    "straight": (StraightParams, StraightGuidance),
+}
+LOCAL_PLANNERS: dict[str, tuple[type, Callable[..., Any]]] = {
+    "dwa": (DWAParams, DWALocal),
+    "teb": (TEBParams, TEBLocal),
+}
+
+
+def register_guidance(name: str, params_cls: type, factory: Callable[..., Any]) -> None:
+    """Add a guidance planner: ``factory(params)`` returns a ``GuidancePlanner``."""
+    GUIDANCE_PLANNERS[name] = (params_cls, factory)
+
+
+def register_local(name: str, params_cls: type, factory: Callable[..., Any]) -> None:
+    """Add a local planner: ``factory(params, risk_speed_span=...)`` returns a ``LocalPlanner``."""
+    LOCAL_PLANNERS[name] = (params_cls, factory)
+
+
+def _lookup(registry: dict[str, tuple[type, Callable[..., Any]]], kind: str, name: str):
+    if name not in registry:
+        raise ConfigError(f"unknown {kind} planner {name!r}; registered: {sorted(registry)}")
+    return registry[name]
+
+
+def check_planner_overrides(kind: str, name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float,
+                            tau: int) -> None:
+    """Raise ``ConfigError`` now for an unknown planner, an unknown knob or a robot limit in ``overrides``."""
+    registry = GUIDANCE_PLANNERS if kind == "guidance" else LOCAL_PLANNERS
+    params_cls, _ = _lookup(registry, kind, name)
+    _params(params_cls, overrides, robot, dt, tau, f"{kind} planner {name!r}")
+
+
+def make_guidance(name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int):
+    """The guidance planner ``name`` with the robot's limits and the planner ``overrides``."""
+    params_cls, factory = _lookup(GUIDANCE_PLANNERS, "guidance", name)
+    return factory(_params(params_cls, overrides, robot, dt, tau, f"guidance planner {name!r}"))
+
+
+def make_local(name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int,
+               risk_speed_span: float | None = None):
+    """The local planner ``name`` with the robot's limits and the planner ``overrides``."""
+    params_cls, factory = _lookup(LOCAL_PLANNERS, "local", name)
+    return factory(_params(params_cls, overrides, robot, dt, tau, f"local planner {name!r}"),
+                   risk_speed_span=risk_speed_span)
