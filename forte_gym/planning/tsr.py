@@ -5,12 +5,16 @@ current robot frame, the robot's speed v_t, the goal (robot frame; pi_ref is the
 line robot -> goal) and the previous guidance path (already expressed in the current robot
 frame by the caller):
 
-1. local goal sampling on the goal line (:mod:`.goal_line`);
-2. candidate guidance paths: one Dijkstra from the robot gives the shortest grid path to
-   every local goal; approximate topology classes by ray casting (:mod:`.topology`), one
-   representative (the shortest) per class;
-3. spatiotemporal risk J_risk = w_arr J_arr + w_dir J_dir of each representative (:mod:`.risk`);
-4. path selection with hysteresis (:func:`select_guidance_path`).
+1. local goal sampling on the goal line (:func:`local_goals`, :mod:`.goal_line`);
+2. the previous path pi_prev pruned and extended to the nearest local goal, pi_prev*
+   (:func:`prune_previous_path`, :func:`extend_previous_path`), and its J_risk;
+3. candidate guidance paths: one Dijkstra from the robot gives the shortest grid path to
+   every local goal (:func:`candidate_paths`); approximate topology classes by ray casting
+   (:func:`topology_classes`, :mod:`.topology`), one representative per class
+   (``TSRPlanner._representatives``);
+4. spatiotemporal risk J_risk = w_arr J_arr + w_dir J_dir of each representative
+   (arrival-time and directivity costs, :mod:`.risk`);
+5. path selection with hysteresis (:func:`select_guidance_path`).
 
 Options beyond the paper's text (defaults keep the literal reading; the FORTE variants set
 them, see ``policies.forte.FORTE_TSR``): ``risk_inflation`` (J_risk read on the forecast
@@ -33,6 +37,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.sparse import csr_matrix
 
 from forte_gym.config import from_kwargs
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
@@ -68,6 +73,17 @@ __all__ = [
     "as_forecast",
     "dilate_forecast",
     "shortcut_cells",
+    "SearchSpace",
+    "PreviousPath",
+    "TopologyClasses",
+    "risk_forecast",
+    "search_space",
+    "local_goals",
+    "extend_previous_path",
+    "candidate_paths",
+    "topology_classes",
+    "least_risky_members",
+    "class_of_previous_path",
 ]
 
 
@@ -293,6 +309,157 @@ def _path_length(path: np.ndarray) -> float:
     return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
 
 
+def _flat(cells: np.ndarray, size: int) -> np.ndarray:
+    """Flat node index (row * size + col) of (..., 2) int cells in the search graph."""
+    return cells[..., 0] * size + cells[..., 1]
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """o_t as the path search sees it (robot frame grid)."""
+
+    occupied: np.ndarray  # (H, W) bool, o_t >= occupancy_threshold
+    blocked: np.ndarray  # (H, W) bool, occupied inflated by the robot radius; robot cell free
+    graph: csr_matrix  # 8-connected search graph over the free cells (edge costs in m)
+    start: int  # flat index of the robot's cell
+    grid: GridSpec
+
+    @property
+    def free(self) -> np.ndarray:
+        return ~self.blocked
+
+
+@dataclass(frozen=True)
+class PreviousPath:
+    """pi_prev in the current cycle: pi_prev* (pruned + extended) and its J_risk."""
+
+    path: np.ndarray | None  # (n, 2) m pi_prev*, None when it could not be built
+    cells: np.ndarray | None  # (n, 2) int cells of pi_prev* (else of pruned pi_prev) for the class lookup
+    J_risk: float  # J_risk(pi_prev*), nan without pi_prev*
+
+
+NO_PREVIOUS_PATH = PreviousPath(None, None, np.nan)
+
+
+@dataclass(frozen=True)
+class TopologyClasses:
+    """Approximate topology classes of the candidate paths (and of pi_prev, if known)."""
+
+    labels: np.ndarray  # (n,) int class of each candidate
+    shortest: list[int]  # per class, its shortest candidate (class c: shortest[c])
+    order: np.ndarray  # (n,) candidate indices by increasing length (stable)
+    separated: np.ndarray  # (n [+1], n [+1]) bool; the last row / column is pi_prev when given
+    sampled: np.ndarray  # (K, 2) int occupied cells O_s the rays were cast from
+
+
+def risk_forecast(forecast: np.ndarray, p: TSRParams) -> np.ndarray:
+    """The forecast J_risk reads: (tau, H, W) probabilities, dilated by ``risk_inflation`` (m)."""
+    fc = as_forecast(forecast, p.tau)
+    if p.risk_inflation > 0:
+        fc = dilate_forecast(fc, p.risk_inflation, p.grid.resolution)
+    return fc
+
+
+def search_space(o_t: np.ndarray, p: TSRParams) -> SearchSpace:
+    """Threshold o_t, inflate it by the robot radius and build the search graph on the rest."""
+    g = p.grid
+    occupied = np.asarray(o_t) >= p.occupancy_threshold
+    blocked, clearance = inflate_obstacles(occupied, p.robot_radius, g.resolution)
+    si, sj = g.robot_cell
+    blocked[si, sj] = False  # the robot's own cell is where every path starts
+    graph = build_search_graph(~blocked, g.resolution, clearance, p.path_clearance_weight, p.path_clearance_range)
+    return SearchSpace(occupied, blocked, graph, int(si * g.size + sj), g)
+
+
+def local_goals(goal: np.ndarray, free: np.ndarray, p: TSRParams) -> tuple[GoalLine, np.ndarray, np.ndarray]:
+    """Local goal sampling (Sec. V-A): the goal line at d_g along pi_ref, split into free
+    segments, and local goals on them; returns ``(line, goals (G, 2) m, goal cells (G, 2))``."""
+    line = build_goal_line(
+        goal, free, p.grid, p.lookahead, p.goal_line_half_width, p.goal_line_step,
+        p.max_goal_bearing, p.min_segment_length,
+    )
+    goals, goal_cells, _ = sample_local_goals(line, p.n_local_goals, p.goal_line_step, p.min_goals_per_segment)
+    return line, goals, goal_cells
+
+
+def extend_previous_path(
+    pruned: np.ndarray, goals: np.ndarray, goal_cells: np.ndarray, space: SearchSpace
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """pi_prev* (Sec. V-D): the pruned pi_prev (m, robot first) extended by A* from its end
+    to the nearest current local goal. Returns ``(points (n, 2) m, cells (n, 2))``, or None
+    when pruned pi_prev leaves the grid or the free space, or the goal is unreachable."""
+    g = space.grid
+    pc = g.point_to_cell(pruned)
+    pc[0] = g.robot_cell
+    ci = np.clip(pc, 0, g.size - 1)
+    if not (bool(np.all(g.in_bounds(pc))) and bool(np.all(space.free[ci[:, 0], ci[:, 1]]))):
+        return None
+    gi = int(np.argmin(np.hypot(*(goals - pruned[-1]).T)))
+    ext = astar(space.graph, int(_flat(pc[-1], g.size)), int(_flat(goal_cells[gi], g.size)), g.size, g.resolution)
+    if ext is None:
+        return None
+    return np.vstack([pruned, g.cell_to_point(ext[1:])]), np.vstack([pc, ext[1:]])
+
+
+def candidate_paths(space: SearchSpace, goal_cells: np.ndarray, shortcut: bool) -> list[Candidate]:
+    """Candidate guidance paths (Sec. V-B): one Dijkstra from the robot gives the shortest
+    grid path to every reachable local goal (optionally string-pulled, :func:`shortcut_cells`).
+    Classes and representatives are not assigned yet."""
+    g = space.grid
+    dist, pred = dijkstra_from(space.graph, space.start)
+    candidates = []
+    for gidx, fg in enumerate(_flat(goal_cells, g.size)):
+        if not np.isfinite(dist[fg]):
+            continue
+        cells = extract_path(pred, space.start, int(fg), g.size)
+        if cells is None:
+            continue
+        if shortcut:
+            cells = shortcut_cells(cells, space.free)
+        path = _cells_to_path(cells, g)
+        candidates.append(Candidate(gidx, cells, path, _path_length(path), -1, False))
+    return candidates
+
+
+def topology_classes(
+    candidates: list[Candidate], prev_cells: np.ndarray | None, space: SearchSpace, line: GoalLine,
+    n_samples: int, rng: np.random.Generator,
+) -> TopologyClasses:
+    """Approximate topology classes (Sec. V-B): rays cast both ways along the goal line from
+    ``n_samples`` sampled occupied cells; two paths whose rays from some cell first hit
+    different paths are separated; candidates are grouped greedily, shortest first. pi_prev's
+    cells (if given) take part in the ray casting so that its class can be looked up."""
+    paths = [c.cells for c in candidates] + ([] if prev_cells is None else [prev_cells])
+    order = np.argsort([c.length for c in candidates], kind="stable")
+    size = space.grid.size
+    sampled = sample_occupied_cells(space.occupied, n_samples, rng)
+    separated = separation_matrix(*cast_rays(path_masks(paths, size), sampled, line.normal, size))
+    n = len(candidates)
+    labels, shortest = group_by_topology(separated[:n, :n], order)
+    return TopologyClasses(labels, shortest, order, separated, sampled)
+
+
+def least_risky_members(classes: TopologyClasses, risks: np.ndarray) -> list[int]:
+    """Per class, the member of least J_risk (ties: the shortest): ``representative="min_risk"``."""
+    n = len(classes.labels)
+    rank = np.empty(n, dtype=np.int64)
+    rank[classes.order] = np.arange(n)
+    return [min(np.flatnonzero(classes.labels == c).tolist(), key=lambda i: (risks[i], rank[i]))
+            for c in range(len(classes.shortest))]
+
+
+def class_of_previous_path(classes: TopologyClasses, representatives: list[int]) -> int:
+    """Class of pi_prev: the first class whose representative no sampled cell separates from
+    it (-1 if none, or pi_prev did not take part in the topology check)."""
+    n = len(classes.labels)
+    if classes.separated.shape[0] == n:
+        return -1
+    for cls, r in enumerate(representatives):
+        if not classes.separated[n, r]:
+            return cls
+    return -1
+
+
 class TSRPlanner:
     """TSR guidance planner. ``plan`` runs one cycle; the planner holds only its RNG.
 
@@ -308,6 +475,7 @@ class TSRPlanner:
         self.rng = np.random.default_rng(self.params.seed)
 
     def _risk(self, path: np.ndarray, forecast: np.ndarray, v_t: float):
+        """Arrival-time and directivity costs of one path (Sec. V-C): ``(J_risk, J_arr, J_dir, k)``."""
         p = self.params
         return spatiotemporal_risk(
             path, forecast, v_t, p.grid, v_min=p.v_min, dt=p.dt, tau=p.tau,
@@ -326,123 +494,98 @@ class TSRPlanner:
         (N_s, tau, H, W) probabilities in the current robot frame; ``v_t`` m/s;
         ``goal_robot_frame`` (2,) m; ``prev_path`` (n, 2) m in the current robot frame or None.
         """
-        p, g = self.params, self.params.grid
-        tm: dict[str, float] = {}
-        t0 = time.perf_counter()
-        fc = as_forecast(forecast, p.tau)
-        if p.risk_inflation > 0:
-            fc = dilate_forecast(fc, p.risk_inflation, g.resolution)
-        occupied = np.asarray(o_t) >= p.occupancy_threshold
-        blocked, clearance = inflate_obstacles(occupied, p.robot_radius, g.resolution)
-        si, sj = g.robot_cell
-        blocked[si, sj] = False  # the robot's own cell is where every path starts
-        free = ~blocked
-        graph = build_search_graph(free, g.resolution, clearance, p.path_clearance_weight, p.path_clearance_range)
-        start = int(si * g.size + sj)
-        line = build_goal_line(
-            goal_robot_frame, free, g, p.lookahead, p.goal_line_half_width, p.goal_line_step,
-            p.max_goal_bearing, p.min_segment_length,
-        )
-        goals, goal_cells, _ = sample_local_goals(line, p.n_local_goals, p.goal_line_step, p.min_goals_per_segment)
-        tm["goal_line"] = time.perf_counter() - t0
-
-        # --- previous path: prune, extend to the nearest current local goal, evaluate
-        prev_ext, prev_risk, prev_cells = None, np.nan, None
-        if prev_path is not None and len(goals):
-            pruned = prune_previous_path(prev_path, line)
-            if pruned is not None:
-                pc = g.point_to_cell(pruned)
-                pc[0] = (si, sj)
-                ok = bool(np.all(g.in_bounds(pc))) and bool(np.all(free[np.clip(pc[:, 0], 0, g.size - 1), np.clip(pc[:, 1], 0, g.size - 1)]))
-                if ok:
-                    end = pruned[-1]
-                    gi = int(np.argmin(np.hypot(*(goals - end).T)))
-                    ext = astar(graph, int(pc[-1, 0] * g.size + pc[-1, 1]), int(goal_cells[gi, 0] * g.size + goal_cells[gi, 1]), g.size, g.resolution)
-                    if ext is not None:
-                        prev_cells = np.vstack([pc, ext[1:]])
-                        prev_ext = np.vstack([pruned, g.cell_to_point(ext[1:])])
-                        prev_risk = self._risk(prev_ext, fc, v_t)[0]
-        tm["prev"] = time.perf_counter() - t0 - sum(tm.values())
-
-        reuse = prev_ext is not None and prev_risk <= p.eta
+        p = self.params
+        clock = _StageClock()
+        fc = risk_forecast(forecast, p)
+        space = search_space(o_t, p)
+        line, goals, goal_cells = local_goals(goal_robot_frame, space.free, p)
+        clock.lap("goal_line")
+        prev = self._previous_path(prev_path, line, goals, goal_cells, space, fc, v_t)
+        clock.lap("prev")
         candidates: list[Candidate] = []
         sampled = np.zeros((0, 2), dtype=np.int64)
         prev_class = -1
-        if not reuse or p.always_generate_candidates:
-            dist, pred = dijkstra_from(graph, start)
-            flat_goals = goal_cells[:, 0] * g.size + goal_cells[:, 1] if len(goals) else np.zeros(0, dtype=np.int64)
-            for gidx, fg in enumerate(flat_goals):
-                if not np.isfinite(dist[fg]):
-                    continue
-                cells = extract_path(pred, start, int(fg), g.size)
-                if cells is None:
-                    continue
-                if p.shortcut_paths:
-                    cells = shortcut_cells(cells, free)
-                path = _cells_to_path(cells, g)
-                candidates.append(Candidate(gidx, cells, path, _path_length(path), -1, False))
-            tm["search"] = time.perf_counter() - t0 - sum(tm.values())
+        if not (prev.path is not None and prev.J_risk <= p.eta) or p.always_generate_candidates:
+            candidates = candidate_paths(space, goal_cells, p.shortcut_paths)
+            clock.lap("search")
             if candidates:
-                order = np.argsort([c.length for c in candidates], kind="stable")
-                paths = [c.cells for c in candidates]
-                if prev_cells is None and prev_path is not None:
-                    pr = prune_previous_path(prev_path, line)
-                    if pr is not None:
-                        prev_cells = np.clip(g.point_to_cell(pr), 0, g.size - 1)
-                if prev_cells is not None:
-                    paths = paths + [prev_cells]
-                sampled = sample_occupied_cells(occupied, p.n_occupied_samples, self.rng)
-                tp, tmn = cast_rays(path_masks(paths, g.size), sampled, line.normal, g.size)
-                sep = separation_matrix(tp, tmn)
-                n = len(candidates)
-                labels, reps = group_by_topology(sep[:n, :n], order)
-                for c, lab in zip(candidates, labels):
-                    c.topology_class = int(lab)
-                if p.representative == "min_risk":
-                    # every member is scored; each class is represented by its least risky
-                    # member (ties: the shortest), not merely by its shortest one
-                    for c in candidates:
-                        c.J_risk, c.J_arr, c.J_dir, c.arrival_index = self._risk(c.path, fc, v_t)
-                    rank = np.empty(n, dtype=np.int64)
-                    rank[order] = np.arange(n)
-                    for cls in range(len(reps)):
-                        members = [i for i in range(n) if labels[i] == cls]
-                        reps[cls] = min(members, key=lambda i: (candidates[i].J_risk, rank[i]))
-                for r in reps:
-                    candidates[r].is_representative = True
-                if prev_cells is not None:
-                    for cls, r in enumerate(reps):
-                        if not sep[n, r]:
-                            prev_class = cls
-                            break
-                tm["topology"] = time.perf_counter() - t0 - sum(tm.values())
-                if p.representative != "min_risk":
-                    for r in reps:
-                        c = candidates[r]
-                        c.J_risk, c.J_arr, c.J_dir, c.arrival_index = self._risk(c.path, fc, v_t)
-                tm["risk"] = time.perf_counter() - t0 - sum(tm.values())
-
-        reps_idx = [i for i, c in enumerate(candidates) if c.is_representative]
-        risks = np.array([candidates[i].J_risk for i in reps_idx])
-        rep_of_prev = prev_class if prev_class >= 0 else None  # class id == position in reps_idx
-        k, mode = select_guidance_path(risks, prev_risk if prev_ext is not None else None, rep_of_prev, p.eta)
-        status, chosen, chosen_class = mode, -1, -1
-        if mode == "reuse":
-            path, risk, chosen_class = prev_ext, float(prev_risk), prev_class
-        elif k >= 0:
-            chosen = reps_idx[k]
-            path, risk, chosen_class = candidates[chosen].path, float(candidates[chosen].J_risk), candidates[chosen].topology_class
-        else:
-            path, risk, status = self._fallback(graph, start, line, g)
+                classes = topology_classes(candidates, prev.cells, space, line, p.n_occupied_samples, self.rng)
+                sampled = classes.sampled
+                reps = self._representatives(candidates, classes, fc, v_t)
+                prev_class = class_of_previous_path(classes, reps)
+                clock.lap("topology")
+                self._evaluate_risk([candidates[r] for r in reps], fc, v_t)
+                clock.lap("risk")
+        path, risk, status, chosen, chosen_class = self._select(candidates, prev, prev_class, space, line)
         if p.finish_at_goal and status != "no_path":
             path = self._finish_at_goal(path, goal_robot_frame, line, p)
-        tm["total"] = time.perf_counter() - t0
         return TSRResult(
             path=path, status=status, J_risk=risk, goal_line=line, local_goals=goals,
-            candidates=candidates, chosen=chosen, chosen_class=chosen_class, prev_extended=prev_ext,
-            prev_J_risk=float(prev_risk), prev_class=prev_class, blocked=blocked,
-            sampled_occupied=sampled, timings=tm,
+            candidates=candidates, chosen=chosen, chosen_class=chosen_class, prev_extended=prev.path,
+            prev_J_risk=float(prev.J_risk), prev_class=prev_class, blocked=space.blocked,
+            sampled_occupied=sampled, timings=clock.total(),
         )
+
+    def _previous_path(
+        self, prev_path: np.ndarray | None, line: GoalLine, goals: np.ndarray, goal_cells: np.ndarray,
+        space: SearchSpace, forecast: np.ndarray, v_t: float,
+    ) -> PreviousPath:
+        """pi_prev -> pi_prev* and J_risk(pi_prev*) (Sec. V-D); without pi_prev* the pruned
+        pi_prev's cells are kept for the class lookup."""
+        pruned = None if prev_path is None else prune_previous_path(prev_path, line)
+        if pruned is None:
+            return NO_PREVIOUS_PATH
+        extended = extend_previous_path(pruned, goals, goal_cells, space) if len(goals) else None
+        if extended is None:
+            g = space.grid
+            return PreviousPath(None, np.clip(g.point_to_cell(pruned), 0, g.size - 1), np.nan)
+        path, cells = extended
+        return PreviousPath(path, cells, self._risk(path, forecast, v_t)[0])
+
+    def _evaluate_risk(self, candidates: list[Candidate], forecast: np.ndarray, v_t: float) -> None:
+        """Arrival-time and directivity costs (Sec. V-C) of the candidates not scored yet."""
+        for c in candidates:
+            if c.arrival_index is None:
+                c.J_risk, c.J_arr, c.J_dir, c.arrival_index = self._risk(c.path, forecast, v_t)
+
+    def _representatives(
+        self, candidates: list[Candidate], classes: TopologyClasses, forecast: np.ndarray, v_t: float
+    ) -> list[int]:
+        """One representative per class (Sec. V-B), by class; marks ``is_representative`` and
+        assigns ``topology_class``. ``"shortest"``: the class's shortest member; ``"min_risk"``:
+        every member is scored and the least risky one represents the class."""
+        for c, lab in zip(candidates, classes.labels):
+            c.topology_class = int(lab)
+        if self.params.representative == "min_risk":
+            self._evaluate_risk(candidates, forecast, v_t)
+            reps = least_risky_members(classes, np.array([c.J_risk for c in candidates]))
+        else:
+            reps = list(classes.shortest)
+        for r in reps:
+            candidates[r].is_representative = True
+        return reps
+
+    def _select(
+        self, candidates: list[Candidate], prev: PreviousPath, prev_class: int, space: SearchSpace,
+        line: GoalLine,
+    ) -> tuple[np.ndarray, float, str, int, int]:
+        """Path selection with hysteresis (Sec. V-D), :func:`select_guidance_path`; with no
+        candidate, :meth:`_fallback`. Returns ``(path, J_risk, status, chosen, chosen_class)``."""
+        reps_idx = [i for i, c in enumerate(candidates) if c.is_representative]
+        risks = np.array([candidates[i].J_risk for i in reps_idx])
+        # NOTE: prev_class is a class id, but it is used as a position in reps_idx (ordered by
+        # candidate index, not by class), so "same_class" may test another class's
+        # representative; kept as is (behaviour-preserving refactor), see the planners report
+        rep_of_prev = prev_class if prev_class >= 0 else None
+        prev_risk = prev.J_risk if prev.path is not None else None
+        k, mode = select_guidance_path(risks, prev_risk, rep_of_prev, self.params.eta)
+        if mode == "reuse":
+            return prev.path, float(prev.J_risk), mode, -1, prev_class
+        if k >= 0:
+            c = candidates[reps_idx[k]]
+            return c.path, float(c.J_risk), mode, reps_idx[k], c.topology_class
+        path, risk, status = self._fallback(space.graph, space.start, line, space.grid)
+        return path, risk, status, -1, -1
 
     @staticmethod
     def _finish_at_goal(path: np.ndarray, goal: np.ndarray, line: GoalLine, p: TSRParams) -> np.ndarray:
@@ -464,6 +607,8 @@ class TSRPlanner:
 
     @staticmethod
     def _fallback(graph, start: int, line: GoalLine, g: GridSpec) -> tuple[np.ndarray, float, str]:
+        """No reachable local goal: the path to the reachable cell closest to the goal line
+        centre (``"fallback"``), or the robot alone when nothing is reachable (``"no_path"``)."""
         dist, pred = dijkstra_from(graph, start)  # predecessors are needed either way
         reach = np.flatnonzero(np.isfinite(dist))
         reach = reach[reach != start]
@@ -473,3 +618,20 @@ class TSRPlanner:
         target = int(reach[np.argmin(np.hypot(*(pts - line.center).T))])
         cells = extract_path(pred, start, target, g.size)
         return _cells_to_path(cells, g), np.nan, "fallback"
+
+
+class _StageClock:
+    """Wall time (s) per pipeline stage, each lap since the previous one, plus the total."""
+
+    def __init__(self) -> None:
+        self.t0 = self.last = time.perf_counter()
+        self.times: dict[str, float] = {}
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.times[stage] = now - self.last
+        self.last = now
+
+    def total(self) -> dict[str, float]:
+        self.times["total"] = time.perf_counter() - self.t0
+        return self.times
