@@ -213,7 +213,7 @@ def test_dwa_forecast_clearance_cost_prefers_distance_to_predicted_occupancy():
 
 
 def test_extrapolate_layers_continues_cellwise_motion_and_keeps_static_cells():
-    from forte_gym.planning.dwa import extrapolate_layers
+    from forte_gym.mapping.extrapolate import extrapolate_layers
 
     early = np.zeros((64, 64), dtype=bool)
     last = np.zeros((64, 64), dtype=bool)

@@ -26,7 +26,7 @@ see ``policies.forte.FORTE_DWA``):
 * ``forecast_hold``: rollouts longer than the forecast (``n_steps > tau``) check the steps
   past the horizon against the last layer (TSR's clipping k = min(tau, ...));
   ``forecast_extrapolate`` instead continues the last layer's cell-wise motion
-  (:func:`extrapolate_layers`), so a 2 s rollout sees where a crossing occupancy heads.
+  (:func:`forte_gym.mapping.extrapolate.extrapolate_layers`), so a 2 s rollout sees where a crossing occupancy heads.
 
 Besides the constant-(v, omega) lattice, one *braking* rollout per omega sample is checked:
 the command is the window's lowest v and the rollout keeps decelerating at ``acc_v`` to
@@ -63,13 +63,13 @@ import numpy as np
 
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
+from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
 from forte_gym.planning.grid_search import obstacle_clearance
 
 __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "dynamic_window", "rollout_arcs", "project_on_path",
-           "extrapolate_layers", "LOCAL_GRID"]
-
+           "LOCAL_GRID"]
 
 
 @dataclass(frozen=True)
@@ -187,40 +187,6 @@ def rollout_profile(v: np.ndarray, omega: np.ndarray, sim_dt: float) -> np.ndarr
     out[:, 1:, 0] = np.cumsum(chord * np.cos(mid), axis=1)
     out[:, 1:, 1] = np.cumsum(chord * np.sin(mid), axis=1)
     out[:, :, 2] = yaw
-    return out
-
-
-def extrapolate_layers(early: np.ndarray, last: np.ndarray, lag: int, n_more: int,
-                       max_shift_cells: float) -> np.ndarray:
-    """Occupancy past the forecast horizon by per-cell constant-velocity extrapolation.
-
-    Each occupied cell of ``last`` (layer tau) is matched to the nearest occupied cell of
-    ``early`` (layer tau - lag); its displacement over ``lag`` layers, when at most
-    ``max_shift_cells``, is continued for ``m = 1 .. n_more`` more layers (no match: it
-    stays). No objects are detected or tracked: this only continues the forecast's own
-    cell-wise motion, so that a rollout longer than the forecast sees where a crossing
-    occupancy is heading instead of where it last was. Returns (n_more, H, W) bool.
-    """
-    from scipy import ndimage
-
-    last = np.asarray(last, dtype=bool)
-    out = np.zeros((n_more,) + last.shape, dtype=bool)
-    cells = np.argwhere(last)
-    if len(cells) == 0:
-        return out
-    early = np.asarray(early, dtype=bool)
-    if early.any():
-        _, idx = ndimage.distance_transform_edt(~early, return_indices=True)
-        src = np.stack([idx[0][cells[:, 0], cells[:, 1]], idx[1][cells[:, 0], cells[:, 1]]], axis=1)
-        disp = (cells - src).astype(np.float64)
-        disp[np.hypot(disp[:, 0], disp[:, 1]) > max_shift_cells] = 0.0
-    else:
-        disp = np.zeros(cells.shape)
-    h, w = last.shape
-    for m in range(1, n_more + 1):
-        c = np.rint(cells + disp * (m / lag)).astype(np.int64)
-        ok = (c[:, 0] >= 0) & (c[:, 0] < h) & (c[:, 1] >= 0) & (c[:, 1] < w)
-        out[m - 1, c[ok, 0], c[ok, 1]] = True
     return out
 
 

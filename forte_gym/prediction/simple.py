@@ -9,6 +9,7 @@ import torch
 
 from forte_gym.geometry import se2_compose, se2_relative
 from forte_gym.mapping.alignment import align_scans, forte_prediction_frame
+from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
 from forte_gym.mapping.ogm import scans_to_ogm
 from forte_gym.prediction.base import Forecast, History
@@ -39,12 +40,10 @@ def flow_forecast(past_ogm: np.ndarray, static: np.ndarray, tau: int, lag: int, 
     Occupied cells of the last OGM outside ``static`` are dynamic; each is matched to the
     nearest dynamic cell ``lag`` steps earlier and its displacement, when at most
     ``max_shift_cells``, is continued: layer k holds it shifted by k / lag times that
-    displacement (:func:`forte_gym.planning.dwa.extrapolate_layers`). Static cells persist.
+    displacement (:func:`forte_gym.mapping.extrapolate.extrapolate_layers`). Static cells persist.
     Nearest-cell matching reads motion across a LiDAR arc (a pedestrian walking toward or away
     from the robot) well and underestimates motion along the arc (a crosser seen side-on).
     """
-    from forte_gym.planning.dwa import extrapolate_layers
-
     past = np.asarray(past_ogm) >= 0.5
     st = np.asarray(static) >= 0.5
     lag = int(min(lag, len(past) - 1))
