@@ -66,10 +66,13 @@ from forte_gym.geometry import wrap_angle
 from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
+from forte_gym.planning.forecast import mean_forecast
 from forte_gym.planning.grid_search import obstacle_clearance
 
-__all__ = ["DWAParams", "DWAResult", "DWAPlanner", "dynamic_window", "rollout_arcs", "project_on_path",
-           "LOCAL_GRID"]
+__all__ = ["DWAParams", "DWAResult", "DWAPlanner", "ForecastCheck", "dynamic_window", "rollout_arcs",
+           "rollout_profile", "rollouts", "braking_rollouts", "static_check", "forecast_occupancy",
+           "forecast_check", "admissible_set", "forecast_clearance_term", "cost_terms", "weighted_cost",
+           "least_penetration_cost", "recovery_command", "project_on_path", "path_distance", "LOCAL_GRID"]
 
 
 @dataclass(frozen=True)
@@ -228,6 +231,169 @@ def _truncate(path: np.ndarray, horizon: float) -> np.ndarray:
     return path[: max(n, 2)]
 
 
+@dataclass(frozen=True)
+class ForecastCheck:
+    """Rollouts against the time-matched forecast layers (pose k vs. layer k)."""
+
+    clearance: np.ndarray  # (S, n) m, distance of pose k to the nearest occupied cell of its layer
+    hit: np.ndarray  # (S,) bool, some pose lies inside the inflated layer (clearance < r_f)
+    penetration: np.ndarray  # (S,) m, worst depth max_k max(0, r_f - c_k) into the inflated layers
+    first_hit: np.ndarray  # (S,) int, first step inside an inflated layer (n if none)
+    n_checked: int  # n, rollout steps checked
+
+
+def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
+    """The sampled commands and their rollouts: ``(samples (S, 2) (v m/s, omega rad/s),
+    trajectories (S, n_steps + 1, 3))``, the constant-(v, omega) lattice over the dynamic
+    window (omega = 0 added when inside it), then the braking rollouts (:func:`braking_rollouts`)."""
+    v_lo, v_hi, w_lo, w_hi = window
+    vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
+    ws = np.linspace(w_lo, w_hi, p.n_omega) if p.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
+    if w_lo < 0.0 < w_hi:
+        ws = np.unique(np.append(ws, 0.0))
+    vv, ww = np.meshgrid(vs, ws, indexing="ij")
+    samples = np.stack([vv.ravel(), ww.ravel()], axis=1)
+    traj = rollout_arcs(samples[:, 0], samples[:, 1], p.n_steps, p.sim_dt)
+    if p.braking_rollouts and v_t > p.v_min + 1e-6:
+        b_samples, b_traj = braking_rollouts(v_t, ws, v_lo, v_hi, p)
+        samples = np.vstack([samples, b_samples])
+        traj = np.concatenate([traj, b_traj], axis=0)
+    return samples, traj
+
+
+def braking_rollouts(v_t: float, ws: np.ndarray, v_lo: float, v_hi: float,
+                     p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
+    """One rollout per omega sample that keeps decelerating at ``acc_v`` from ``v_t`` to
+    ``v_min`` (capped at the window's v_hi): ``(samples (W, 2) as (v_lo, omega), (W, n_steps + 1, 3))``."""
+    t_end = np.arange(1, p.n_steps + 1) * p.sim_dt  # speed over step k: v at its end
+    v_prof = np.maximum(float(v_t) - p.acc_v * t_end, p.v_min)
+    v_prof = np.minimum(v_prof, v_hi)
+    bv = np.broadcast_to(v_prof, (len(ws), p.n_steps))
+    bw = np.broadcast_to(ws[:, None], (len(ws), p.n_steps))
+    return np.stack([np.full(len(ws), v_lo), ws], axis=1), rollout_profile(bv, bw, p.sim_dt)
+
+
+def static_check(pts: np.ndarray, o_t: np.ndarray, local_map: np.ndarray | None,
+                 p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
+    """Rollout poses (S, T, 2) m against o_t, or the robot-centred ``local_map`` when given:
+    ``(clearance (S, T) m to the nearest occupied cell (inf off the grid), collision-free (S,))``."""
+    static, sg = (o_t, p.grid) if local_map is None else (local_map, p.local_grid)
+    clearance = obstacle_clearance(np.asarray(static) >= p.occupancy_threshold, sg.resolution)
+    c_pts = lookup(clearance, pts, sg, outside=np.inf)
+    return c_pts, (c_pts >= p.robot_radius + 0.5 * sg.resolution).all(axis=1)
+
+
+def forecast_occupancy(forecast: np.ndarray, p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
+    """Occupied forecast layers and the layer each rollout step is checked against:
+    ``(occupied (L, H, W) bool, layer (n,) int)``. Step k (time k * sim_dt) meets layer k;
+    with ``forecast_hold`` the steps past the horizon meet its last layer (TSR's clipping
+    k = min(tau, ...)), or with ``forecast_extrapolate`` layers continued by
+    :func:`extrapolate_layers`."""
+    f = mean_forecast(forecast)
+    n_layers = min(p.n_steps, f.shape[0])
+    n = p.n_steps if p.forecast_hold else n_layers
+    layer = np.minimum(np.arange(n), n_layers - 1)
+    occ_f = f[:n_layers] >= p.forecast_threshold
+    if p.forecast_hold and p.forecast_extrapolate and n > n_layers and n_layers > p.extrapolate_lag:
+        occ_f = np.concatenate([occ_f, extrapolate_layers(
+            occ_f[-1 - p.extrapolate_lag], occ_f[-1], p.extrapolate_lag, n - n_layers,
+            p.extrapolate_max_shift / p.grid.resolution)])
+        layer = np.arange(n)
+    return occ_f, layer
+
+
+def forecast_check(pts: np.ndarray, forecast: np.ndarray, p: DWAParams) -> ForecastCheck:
+    """Rollout poses (S, T, 2) m against the time-matched forecast layers inflated by
+    r_f = robot_radius + forecast_margin + half a cell (:func:`forecast_occupancy`)."""
+    g = p.grid
+    occ_f, layer = forecast_occupancy(forecast, p)
+    n = len(layer)
+    # distance (m) of every cell to the nearest occupied cell of each forecast layer;
+    # "blocked" (the disc footprint of radius r_f, as in inflate_layers) is c < r_f
+    dyn = np.stack([obstacle_clearance(lay, g.resolution) for lay in occ_f])
+    r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
+    cells = g.point_to_cell(pts[:, :n])
+    inb = g.in_bounds(cells)
+    ci = np.clip(cells, 0, g.size - 1)
+    c_dyn = np.where(inb, dyn[layer[None, :], ci[..., 0], ci[..., 1]], np.inf)  # (S, n)
+    hit = c_dyn < r_f
+    return ForecastCheck(
+        clearance=c_dyn, hit=hit.any(axis=1), penetration=np.clip(r_f - c_dyn, 0.0, None).max(axis=1),
+        first_hit=np.where(hit.any(axis=1), hit.argmax(axis=1), n), n_checked=n,
+    )
+
+
+def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback: str) -> tuple[np.ndarray, str]:
+    """``(admissible (S,) bool, status)``: free on o_t and on the forecast (``"ok"``); when no
+    rollout is, the forecast check is relaxed (``"static_only"``) to those free on o_t, with
+    ``fallback="latest_hit"`` only those whose first forecast hit comes latest."""
+    if check is None:
+        return ok_static, "ok"
+    ok_dyn = ok_static & ~check.hit
+    if ok_dyn.any():
+        return ok_dyn, "ok"
+    if ok_static.any() and fallback == "latest_hit":
+        return ok_static & (check.first_hit == check.first_hit[ok_static].max()), "static_only"
+    return ok_static, "static_only"
+
+
+def forecast_clearance_term(check: ForecastCheck | None, n_samples: int, p: DWAParams) -> np.ndarray:
+    """``1 - min(c, max) / max`` (S,), c the rollout's smallest clearance (m, beyond the robot
+    radius) to its time-matched forecast layers; 0 without forecast or ``w_forecast_clearance``."""
+    if check is None or not p.w_forecast_clearance > 0:
+        return np.zeros(n_samples)
+    c_min = (check.clearance.min(axis=1) - p.robot_radius).clip(0.0, p.forecast_clearance_max)
+    return 1.0 - c_min / p.forecast_clearance_max
+
+
+def cost_terms(traj: np.ndarray, samples: np.ndarray, path: np.ndarray, c_pts: np.ndarray,
+               forecast_clearance: np.ndarray, risk_speed: float, p: DWAParams) -> dict[str, np.ndarray]:
+    """The unweighted cost terms (S,) of each rollout against the truncated guidance path
+    (see the module docstring): path distance (m), heading, progress, clearance, speed,
+    forecast clearance and the risk-scaled speed."""
+    S = len(samples)
+    pts = traj[:, 1:, :2]
+    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    _, s_end, yaw_t = project_on_path(pts[:, -1], path)
+    c_min = np.minimum(c_pts.min(axis=1) - p.robot_radius, p.clearance_max).clip(0.0)
+    return {
+        "path": path_distance(pts.reshape(-1, 2), path).reshape(S, -1).mean(axis=1),
+        "heading": np.abs(wrap_angle(traj[:, -1, 2] - yaw_t)) / np.pi,
+        "progress": (length - s_end) / max(length, 1e-6),
+        "clearance": 1.0 - c_min / p.clearance_max,
+        "speed": (p.v_max - samples[:, 0]) / p.v_max,
+        "forecast_clearance": forecast_clearance,
+        "risk_speed": float(np.clip(risk_speed, 0.0, 1.0)) * samples[:, 0] / p.v_max,
+    }
+
+
+def weighted_cost(terms: dict[str, np.ndarray], p: DWAParams) -> np.ndarray:
+    """The usual DWA cost (S,): the terms weighted by ``w_<term>`` and summed in a fixed order."""
+    weights = (("path", p.w_path), ("heading", p.w_heading), ("progress", p.w_progress),
+               ("clearance", p.w_clearance), ("speed", p.w_speed),
+               ("forecast_clearance", p.w_forecast_clearance), ("risk_speed", p.w_risk_speed))
+    cost = weights[0][1] * terms[weights[0][0]]
+    for name, w in weights[1:]:
+        cost = cost + w * terms[name]
+    return cost
+
+
+def least_penetration_cost(check: ForecastCheck, cost: np.ndarray) -> np.ndarray:
+    """The ``static_only`` ranking of ``fallback="least_penetration"``, lexicographic: worst
+    penetration depth (m, in 1 mm steps), then later first hit, then the usual cost."""
+    late = 1.0 - check.first_hit / max(check.n_checked, 1)
+    return np.round(check.penetration, 3) + 1e-4 * late + 1e-7 * np.minimum(cost, 10.0)
+
+
+def recovery_command(path: np.ndarray, window: tuple[float, float, float, float],
+                     p: DWAParams) -> tuple[float, float]:
+    """No admissible rollout: brake as hard as allowed (v_lo, m/s) and turn in place toward
+    the path (rad/s, clipped to the window)."""
+    v_lo, _, w_lo, w_hi = window
+    yaw_goal = float(np.arctan2(*(path[min(len(path) - 1, 3)] - path[0])[::-1]))
+    return float(v_lo), float(np.clip(np.sign(yaw_goal) * p.omega_max, w_lo, w_hi))
+
+
 class DWAPlanner:
     """DWA local planner; stateless apart from its parameters."""
 
@@ -257,110 +423,27 @@ class DWAPlanner:
         rollouts are preferred, so the robot approaches a predicted conflict cautiously or
         waits short of it instead of driving up to it; admissibility is unchanged, so an
         evasive rollout still wins when slowing would collide."""
-        p, g = self.params, self.params.grid
-        v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
-        vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
-        ws = np.linspace(w_lo, w_hi, p.n_omega) if p.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
-        if w_lo < 0.0 < w_hi:
-            ws = np.unique(np.append(ws, 0.0))
-        vv, ww = np.meshgrid(vs, ws, indexing="ij")
-        samples = np.stack([vv.ravel(), ww.ravel()], axis=1)
-        traj = rollout_arcs(samples[:, 0], samples[:, 1], p.n_steps, p.sim_dt)
-        if p.braking_rollouts and v_t > p.v_min + 1e-6:
-            t_end = np.arange(1, p.n_steps + 1) * p.sim_dt  # speed over step k: v at its end
-            v_prof = np.maximum(float(v_t) - p.acc_v * t_end, p.v_min)
-            v_prof = np.minimum(v_prof, v_hi)
-            bv = np.broadcast_to(v_prof, (len(ws), p.n_steps))
-            bw = np.broadcast_to(ws[:, None], (len(ws), p.n_steps))
-            samples = np.vstack([samples, np.stack([np.full(len(ws), v_lo), ws], axis=1)])
-            traj = np.concatenate([traj, rollout_profile(bv, bw, p.sim_dt)], axis=0)
+        p = self.params
+        window = v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
+        samples, traj = rollouts(v_t, window, p)
         pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
-
-        static, sg = (o_t, g) if local_map is None else (local_map, p.local_grid)
-        occupied = np.asarray(static) >= p.occupancy_threshold
-        clearance = obstacle_clearance(occupied, sg.resolution)
-        c_pts = lookup(clearance, pts, sg, outside=np.inf)
-        ok_static = (c_pts >= p.robot_radius + 0.5 * sg.resolution).all(axis=1)
-        admissible, status = ok_static, "ok"
-        term_fclear = np.zeros(len(samples))
-        penetration = first_hit = None  # (S,) worst forecast penetration depth (m), first hit step
-        if p.use_forecast and forecast is not None:
-            f = np.asarray(forecast, dtype=np.float64)
-            if f.ndim == 4:
-                f = f.mean(axis=0)
-            n_layers = min(p.n_steps, f.shape[0])
-            # rollout step k (time k * sim_dt) is checked against layer k; with forecast_hold,
-            # steps past the forecast horizon are checked against its last layer (the same
-            # clipping as TSR's arrival index k = min(tau, ...))
-            n = p.n_steps if p.forecast_hold else n_layers
-            layer = np.minimum(np.arange(n), n_layers - 1)
-            occ_f = f[:n_layers] >= p.forecast_threshold
-            if p.forecast_hold and p.forecast_extrapolate and n > n_layers and n_layers > p.extrapolate_lag:
-                occ_f = np.concatenate([occ_f, extrapolate_layers(
-                    occ_f[-1 - p.extrapolate_lag], occ_f[-1], p.extrapolate_lag, n - n_layers,
-                    p.extrapolate_max_shift / g.resolution)])
-                layer = np.arange(n)
-            # distance (m) of every cell to the nearest occupied cell of each forecast layer;
-            # "blocked" (the disc footprint of radius r_f, as in inflate_layers) is c < r_f
-            dyn = np.stack([obstacle_clearance(lay, g.resolution) for lay in occ_f])
-            r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
-            cells = g.point_to_cell(pts[:, :n])
-            inb = g.in_bounds(cells)
-            ci = np.clip(cells, 0, g.size - 1)
-            c_dyn = np.where(inb, dyn[layer[None, :], ci[..., 0], ci[..., 1]], np.inf)  # (S, n)
-            hit = c_dyn < r_f
-            ok_dyn = ok_static & ~hit.any(axis=1)
-            if p.w_forecast_clearance > 0:
-                c_dyn_min = (c_dyn.min(axis=1) - p.robot_radius).clip(0.0, p.forecast_clearance_max)
-                term_fclear = 1.0 - c_dyn_min / p.forecast_clearance_max
-            # worst penetration depth into the inflated layers and first hit (static_only fallback)
-            penetration = np.clip(r_f - c_dyn, 0.0, None).max(axis=1)
-            first_hit = np.where(hit.any(axis=1), hit.argmax(axis=1), n)
-            if ok_dyn.any():
-                admissible = ok_dyn
-            elif ok_static.any():
-                status = "static_only"
-                if p.fallback == "latest_hit":
-                    # among rollouts free on o_t, those whose first forecast hit is latest
-                    admissible = ok_static & (first_hit == first_hit[ok_static].max())
-                else:
-                    admissible = ok_static
-            else:
-                status = "static_only"
-
+        c_pts, ok_static = static_check(pts, o_t, local_map, p)
+        check = forecast_check(pts, forecast, p) if p.use_forecast and forecast is not None else None
+        admissible, status = admissible_set(ok_static, check, p.fallback)
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
         S = len(samples)
         if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
-            v_cmd = float(np.clip(0.0, v_lo, v_hi))
-            w_cmd = float(np.clip(0.0, w_lo, w_hi))
+            v_cmd, w_cmd = float(np.clip(0.0, v_lo, v_hi)), float(np.clip(0.0, w_lo, w_hi))
             return DWAResult(v_cmd, w_cmd, "no_path", samples, traj, admissible, np.full(S, np.inf))
         path = _truncate(path, p.path_horizon)
-        length = float(np.hypot(*np.diff(path, axis=0).T).sum())
-        term_path = path_distance(pts.reshape(-1, 2), path).reshape(S, -1).mean(axis=1)
-        d_end, s_end, yaw_t = project_on_path(pts[:, -1], path)
-        term_heading = np.abs(wrap_angle(traj[:, -1, 2] - yaw_t)) / np.pi
-        term_progress = (length - s_end) / max(length, 1e-6)
-        c_min = np.minimum(c_pts.min(axis=1) - p.robot_radius, p.clearance_max).clip(0.0)
-        term_clear = 1.0 - c_min / p.clearance_max
-        term_speed = (p.v_max - samples[:, 0]) / p.v_max
-        term_risk_speed = float(np.clip(risk_speed, 0.0, 1.0)) * samples[:, 0] / p.v_max
-        cost = (p.w_path * term_path + p.w_heading * term_heading + p.w_progress * term_progress
-                + p.w_clearance * term_clear + p.w_speed * term_speed
-                + p.w_forecast_clearance * term_fclear + p.w_risk_speed * term_risk_speed)
-        terms = {"path": term_path, "heading": term_heading, "progress": term_progress,
-                 "clearance": term_clear, "speed": term_speed, "forecast_clearance": term_fclear,
-                 "risk_speed": term_risk_speed}
+        terms = cost_terms(traj, samples, path, c_pts, forecast_clearance_term(check, S, p), risk_speed, p)
+        cost = weighted_cost(terms, p)
         if not admissible.any():
-            # recovery: brake as hard as allowed and turn in place toward the path
-            yaw_goal = float(np.arctan2(*(path[min(len(path) - 1, 3)] - path[0])[::-1]))
-            w_cmd = float(np.clip(np.sign(yaw_goal) * p.omega_max, w_lo, w_hi))
-            return DWAResult(float(v_lo), w_cmd, "recovery", samples, traj, admissible,
-                             np.full(S, np.inf), terms, -1)
-        if status == "static_only" and penetration is not None and p.fallback == "least_penetration":
-            terms["penetration"] = penetration
-            # lexicographic: worst depth (m, in 1 mm steps), then later first hit, then cost
-            late = 1.0 - first_hit / max(len(layer), 1)
-            cost = np.round(penetration, 3) + 1e-4 * late + 1e-7 * np.minimum(cost, 10.0)
+            v_cmd, w_cmd = recovery_command(path, window, p)
+            return DWAResult(v_cmd, w_cmd, "recovery", samples, traj, admissible, np.full(S, np.inf), terms, -1)
+        if status == "static_only" and check is not None and p.fallback == "least_penetration":
+            terms["penetration"] = check.penetration
+            cost = least_penetration_cost(check, cost)
         costs = np.where(admissible, cost, np.inf)
         best = int(np.argmin(costs))
         return DWAResult(float(samples[best, 0]), float(samples[best, 1]), status, samples, traj,

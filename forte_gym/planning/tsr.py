@@ -41,6 +41,7 @@ from scipy.sparse import csr_matrix
 
 from forte_gym.config import from_kwargs
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.planning.forecast import mean_forecast
 from forte_gym.planning.goal_line import (
     GoalLine,
     build_goal_line,
@@ -235,9 +236,7 @@ def prune_previous_path(prev_path: np.ndarray, line: GoalLine) -> np.ndarray | N
 
 def as_forecast(forecast: np.ndarray, tau: int) -> np.ndarray:
     """Accept (tau, H, W) or (N_s, tau, H, W) (averaged over samples) forecast probabilities."""
-    f = np.asarray(forecast, dtype=np.float64)
-    if f.ndim == 4:
-        f = f.mean(axis=0)
+    f = mean_forecast(forecast)
     if f.ndim != 3 or f.shape[0] < tau:
         raise ValueError(f"forecast must be (tau={tau}, H, W) or (N_s, tau, H, W), got {np.shape(forecast)}")
     return f[:tau]
