@@ -32,14 +32,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import csr_matrix, lil_matrix
+from scipy.sparse import lil_matrix
 
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import constant_velocity_pose, se2_inverse, transform_points, wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
+from forte_gym.planning.collision import lookup
+from forte_gym.planning.forecast import mean_forecast
 from forte_gym.planning.grid_search import obstacle_clearance
+from forte_gym.planning.teb_problem import (
+    WEIGHTS,
+    BandObjective,
+    TEBProblem,
+    band_index,
+    unpack_band,
+)
 
-__all__ = ["TEBParams", "TEBState", "TEBResult", "TEBPlanner", "init_band_from_path", "teb_sparsity"]
+__all__ = ["TEBParams", "TEBState", "TEBResult", "TEBPlanner", "init_band_from_path", "teb_sparsity", "warm_start",
+           "static_layer", "forecast_clearance", "build_problem", "initial_guess", "solve_band", "band_velocities",
+           "collides_ahead"]
 
 
 @dataclass(frozen=True)
@@ -138,7 +149,7 @@ def init_band_from_path(path: np.ndarray, p: TEBParams) -> TEBState:
 
 
 def teb_sparsity(n: int) -> lil_matrix:
-    """Jacobian pattern of :func:`TEBPlanner` residuals for a band of ``n`` poses."""
+    """Jacobian pattern of :func:`forte_gym.planning.teb_problem.band_residuals` for a band of ``n`` poses."""
     m = n - 1  # free poses 1..n-1, intervals 0..n-2
     nv = 3 * m + m
 
@@ -149,9 +160,7 @@ def teb_sparsity(n: int) -> lil_matrix:
         return [3 * m + i]
 
     rows: list[list[int]] = []
-    for _ in range(2):  # path x, y residuals for poses 1..n-1
-        pass
-    for i in range(1, n):
+    for i in range(1, n):  # path x, y residuals for poses 1..n-1
         rows.append([3 * (i - 1)])
         rows.append([3 * (i - 1) + 1])
     rows.append(pose(n - 1)[2:])  # goal heading
@@ -175,6 +184,113 @@ def teb_sparsity(n: int) -> lil_matrix:
     return sp
 
 
+def warm_start(state: TEBState | None, path: np.ndarray, delta_pose: np.ndarray | None,
+               last_cmd: tuple[float, float], p: TEBParams) -> TEBState | None:
+    """The last band moved into the current robot frame and resampled to ``n_poses`` along
+    what is left of it, extended toward the new path end; None (re-initialise) without a
+    band, when the path end moved by more than ``reinit_distance`` (m), or when nothing is
+    left. ``delta_pose`` (3,) is the current pose in the last cycle's robot frame; None
+    assumes ``last_cmd`` (v m/s, omega rad/s) was executed for one period ``dt``."""
+    st = state
+    if st is None:
+        return None
+    if delta_pose is None:  # assume the last command was executed for one period
+        delta_pose = constant_velocity_pose(np.zeros(3), *last_cmd, p.dt)
+    inv = se2_inverse(np.asarray(delta_pose, dtype=np.float64))
+    pts = transform_points(inv, st.poses[:, :2])
+    yaw = wrap_angle(st.poses[:, 2] + inv[2])
+    end = transform_points(inv, st.path_end[None])[0]
+    if np.hypot(*(end - path[-1])) > p.reinit_distance:
+        return None
+    # drop the poses already passed; keep the band's timing along what is left
+    k = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
+    k = min(k + 1, len(pts) - 2)
+    keep = np.vstack([[0.0, 0.0], pts[k:]])
+    keep_yaw = np.concatenate([[0.0], yaw[k:]])
+    keep_dt = st.dts[k - 1:] if k >= 1 else st.dts
+    keep_dt = keep_dt[: len(keep) - 1]
+    if len(keep_dt) < len(keep) - 1:
+        keep_dt = np.concatenate([keep_dt, np.full(len(keep) - 1 - len(keep_dt), keep_dt[-1] if len(keep_dt) else p.dT_max)])
+    # resample to n poses in arc length, extending the end toward the new path end
+    keep = np.vstack([keep, path[-1][None]]) if np.hypot(*(keep[-1] - path[-1])) > 1e-3 else keep
+    seg = np.hypot(*np.diff(keep, axis=0).T)
+    if len(keep_yaw) < len(keep):
+        keep_yaw = np.append(keep_yaw, np.arctan2(*(keep[-1] - keep[-2])[::-1]))
+        keep_dt = np.append(keep_dt, seg[-1] / (0.8 * p.v_max))
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] < 1e-6:
+        return None
+    q = np.linspace(0.0, min(s[-1], p.horizon + 0.2), p.n_poses)
+    new_pts = np.stack([np.interp(q, s, keep[:, 0]), np.interp(q, s, keep[:, 1])], axis=1)
+    new_yaw = np.interp(q, s, np.unwrap(keep_yaw))
+    tcum = np.concatenate([[0.0], np.cumsum(keep_dt)])
+    new_t = np.interp(q, s, tcum)
+    dts = np.clip(np.diff(new_t), p.dT_min, p.dT_max)
+    poses = np.column_stack([new_pts, wrap_angle(new_yaw)])
+    poses[0] = 0.0
+    return TEBState(poses, dts, path[-1].copy())
+
+
+def static_layer(o_t: np.ndarray, local_map: np.ndarray | None, p: TEBParams) -> tuple[np.ndarray, GridSpec]:
+    """``(clearance (H, W) m to the nearest occupied cell, its grid)`` of o_t, or of the
+    robot-centred ``local_map`` when given."""
+    sgrid = p.grid if local_map is None else p.local_grid
+    occupied = np.asarray(o_t if local_map is None else local_map) >= p.occupancy_threshold
+    return obstacle_clearance(occupied, sgrid.resolution), sgrid
+
+
+def forecast_clearance(forecast: np.ndarray, cap: float, p: TEBParams) -> np.ndarray:
+    """(L, H, W) m: clearance to each forecast layer's occupied cells (>= ``forecast_threshold``),
+    capped at ``cap`` m, for the first L = min(tau, layers) layers."""
+    f = mean_forecast(forecast)
+    return np.stack([np.minimum(obstacle_clearance(f[k] >= p.forecast_threshold, p.grid.resolution), cap)
+                     for k in range(min(p.tau, f.shape[0]))])
+
+
+def build_problem(ref: np.ndarray, ref_yaw: np.ndarray, static_clearance: np.ndarray, static_grid: GridSpec,
+                  forecast: np.ndarray | None, v_t: float, omega_t: float, p: TEBParams) -> TEBProblem:
+    """The fixed part of one cycle's band optimisation; clearance fields are capped at 2 d_min."""
+    d_min = p.robot_radius + p.min_obstacle_dist
+    dyn = forecast_clearance(forecast, 2.0 * d_min, p) if p.use_forecast and forecast is not None else None
+    return TEBProblem(
+        ref=ref, ref_yaw=ref_yaw, clearance=np.minimum(static_clearance, 2.0 * d_min), static_grid=static_grid,
+        dynamic=dyn, grid=p.grid, d_min=d_min, v_t=v_t, omega_t=omega_t, params=p,
+        sqrt_weights={k: np.sqrt(getattr(p, k)) for k in WEIGHTS}, index=band_index(p.n_poses - 1),
+    )
+
+
+def initial_guess(st: TEBState, p: TEBParams) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """``(z0, (lower, upper))``: the band as the unknowns (see :mod:`.teb_problem`), dT_i
+    bounded to [dT_min, dT_max] s and z0 moved just inside the bounds."""
+    m = p.n_poses - 1
+    z0 = np.concatenate([st.poses[1:].ravel(), st.dts])
+    lb = np.concatenate([np.full(3 * m, -np.inf), np.full(m, p.dT_min)])
+    ub = np.concatenate([np.full(3 * m, np.inf), np.full(m, p.dT_max)])
+    return np.clip(z0, lb + 1e-9, ub - 1e-9), (lb, ub)
+
+
+def solve_band(objective: BandObjective, z0: np.ndarray, bounds: tuple[np.ndarray, np.ndarray], p: TEBParams):
+    """Trust-region reflective least squares within ``max_nfev`` evaluations (scipy's result)."""
+    return least_squares(objective.residuals, z0, jac=objective.jacobian, bounds=bounds,
+                         method="trf", max_nfev=p.max_nfev, x_scale="jac", xtol=1e-4, ftol=1e-4, gtol=1e-6,
+                         tr_solver="lsmr" if p.sparse_jacobian else "exact")
+
+
+def band_velocities(poses: np.ndarray, dts: np.ndarray) -> np.ndarray:
+    """(n - 1, 2) per-segment (v m/s, signed by the driving direction; omega rad/s)."""
+    dx, dy = np.diff(poses[:, 0]), np.diff(poses[:, 1])
+    fwd = dx * np.cos(poses[:-1, 2]) + dy * np.sin(poses[:-1, 2])
+    return np.column_stack([np.where(fwd >= 0, 1.0, -1.0) * np.hypot(dx, dy) / dts,
+                            wrap_angle(np.diff(poses[:, 2])) / dts])
+
+
+def collides_ahead(poses: np.ndarray, static_clearance: np.ndarray, static_grid: GridSpec, p: TEBParams) -> bool:
+    """Whether one of the first ``n_check`` band poses after the robot lies closer than
+    robot_radius + half a cell (m) to an occupied static cell (off the grid: free)."""
+    c_at = lookup(static_clearance, poses[1: 1 + p.n_check, :2], static_grid, outside=np.inf)
+    return bool(np.any(c_at < p.robot_radius + 0.5 * static_grid.resolution))
+
+
 class TEBPlanner:
     """TEB-like planner; keeps the last band for warm starting (``reset`` drops it)."""
 
@@ -187,46 +303,6 @@ class TEBPlanner:
     def reset(self) -> None:
         self.state = None
         self._last_cmd = (0.0, 0.0)
-
-    def _warm(self, path: np.ndarray, delta_pose: np.ndarray | None) -> TEBState | None:
-        p, st = self.params, self.state
-        if st is None:
-            return None
-        if delta_pose is None:  # assume the last command was executed for one period
-            delta_pose = constant_velocity_pose(np.zeros(3), *self._last_cmd, p.dt)
-        inv = se2_inverse(np.asarray(delta_pose, dtype=np.float64))
-        pts = transform_points(inv, st.poses[:, :2])
-        yaw = wrap_angle(st.poses[:, 2] + inv[2])
-        end = transform_points(inv, st.path_end[None])[0]
-        if np.hypot(*(end - path[-1])) > p.reinit_distance:
-            return None
-        # drop the poses already passed; keep the band's timing along what is left
-        k = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
-        k = min(k + 1, len(pts) - 2)
-        keep = np.vstack([[0.0, 0.0], pts[k:]])
-        keep_yaw = np.concatenate([[0.0], yaw[k:]])
-        keep_dt = st.dts[k - 1:] if k >= 1 else st.dts
-        keep_dt = keep_dt[: len(keep) - 1]
-        if len(keep_dt) < len(keep) - 1:
-            keep_dt = np.concatenate([keep_dt, np.full(len(keep) - 1 - len(keep_dt), keep_dt[-1] if len(keep_dt) else p.dT_max)])
-        # resample to n poses in arc length, extending the end toward the new path end
-        keep = np.vstack([keep, path[-1][None]]) if np.hypot(*(keep[-1] - path[-1])) > 1e-3 else keep
-        seg = np.hypot(*np.diff(keep, axis=0).T)
-        if len(keep_yaw) < len(keep):
-            keep_yaw = np.append(keep_yaw, np.arctan2(*(keep[-1] - keep[-2])[::-1]))
-            keep_dt = np.append(keep_dt, seg[-1] / (0.8 * p.v_max))
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        if s[-1] < 1e-6:
-            return None
-        q = np.linspace(0.0, min(s[-1], p.horizon + 0.2), p.n_poses)
-        new_pts = np.stack([np.interp(q, s, keep[:, 0]), np.interp(q, s, keep[:, 1])], axis=1)
-        new_yaw = np.interp(q, s, np.unwrap(keep_yaw))
-        tcum = np.concatenate([[0.0], np.cumsum(keep_dt)])
-        new_t = np.interp(q, s, tcum)
-        dts = np.clip(np.diff(new_t), p.dT_min, p.dT_max)
-        poses = np.column_stack([new_pts, wrap_angle(new_yaw)])
-        poses[0] = 0.0
-        return TEBState(poses, dts, path[-1].copy())
 
     def plan(
         self,
@@ -242,7 +318,7 @@ class TEBPlanner:
         robot frame (odometry); None assumes the last command was executed for ``dt``.
         ``local_map`` (on ``params.local_grid``, robot-centred, as in DWA) replaces o_t in the
         static clearance term and the final feasibility check when given."""
-        p, g = self.params, self.params.grid
+        p = self.params
         t0 = time.perf_counter()
         n = p.n_poses
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
@@ -253,215 +329,21 @@ class TEBPlanner:
             return TEBResult(v, w, "no_path", np.zeros((n, 3)), np.full(n - 1, p.dT_max),
                              np.zeros((n - 1, 2)), False, 0, np.nan)
         ref, ref_yaw = _resample(path, n, p.horizon)
-        warm = self._warm(path, delta_pose)
+        warm = warm_start(self.state, path, delta_pose, self._last_cmd, p)
         st = warm if warm is not None else init_band_from_path(path, p)
-
-        sgrid = g if local_map is None else p.local_grid  # grid of the static layer
-        occupied = np.asarray(o_t if local_map is None else local_map) >= p.occupancy_threshold
-        d_min = p.robot_radius + p.min_obstacle_dist
-        clear = np.minimum(obstacle_clearance(occupied, sgrid.resolution), 2.0 * d_min)
-        dyn = None
-        if p.use_forecast and forecast is not None:
-            f = np.asarray(forecast, dtype=np.float64)
-            f = f.mean(axis=0) if f.ndim == 4 else f
-            dyn = np.stack([np.minimum(obstacle_clearance(f[k] >= p.forecast_threshold, g.resolution), 2.0 * d_min)
-                            for k in range(min(p.tau, f.shape[0]))])
-        m = n - 1
-        sw = {k: np.sqrt(getattr(p, k)) for k in ("w_path", "w_goal", "w_goal_heading", "w_obstacle", "w_dynamic",
-                                                   "w_velocity", "w_acceleration", "w_kinematics", "w_forward", "w_time")}
-
-        def unpack(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            poses = np.vstack([np.zeros((1, 3)), z[: 3 * m].reshape(m, 3)])
-            return poses, z[3 * m:]
-
-        nv = 4 * m
-        FIX = nv  # dummy column for the fixed pose s_0, dropped from the Jacobian
-        seg_i = np.arange(m)
-        cx0 = np.where(seg_i == 0, FIX, 3 * (seg_i - 1))  # x_i of segment i (pose i)
-        cx1 = 3 * seg_i  # x_{i+1}
-        cT = 3 * m + seg_i
-        r_obs0 = 2 * m + 1
-        r_dyn0 = r_obs0 + m
-        r_seg0 = r_dyn0 + m
-        r_acc0 = r_seg0 + 5 * m
-        r_t0 = r_acc0 + 2 * m
-        n_res = r_t0 + m
-        cache: dict[str, object] = {}
-
-        def field_grad(f: np.ndarray, xy: np.ndarray, k: np.ndarray | None, g: GridSpec = g):
-            u = (xy[:, 0] - g.x_min) / g.resolution - 0.5
-            ww = (xy[:, 1] - g.y_min) / g.resolution - 0.5
-            inside_u = (u > 0.0) & (u < g.size - 1.000001)
-            inside_w = (ww > 0.0) & (ww < g.size - 1.000001)
-            u = np.clip(u, 0.0, g.size - 1.000001)
-            ww = np.clip(ww, 0.0, g.size - 1.000001)
-            i0, j0 = u.astype(np.int64), ww.astype(np.int64)
-            fu, fw = u - i0, ww - j0
-            if k is None:
-                f00, f10, f01, f11 = f[i0, j0], f[i0 + 1, j0], f[i0, j0 + 1], f[i0 + 1, j0 + 1]
-            else:
-                f00, f10, f01, f11 = f[k, i0, j0], f[k, i0 + 1, j0], f[k, i0, j0 + 1], f[k, i0 + 1, j0 + 1]
-            val = (1 - fu) * (1 - fw) * f00 + fu * (1 - fw) * f10 + (1 - fu) * fw * f01 + fu * fw * f11
-            gx = ((1 - fw) * (f10 - f00) + fw * (f11 - f01)) / g.resolution * inside_u
-            gy = ((1 - fu) * (f01 - f00) + fu * (f11 - f10)) / g.resolution * inside_w
-            return val, gx, gy
-
-        def evaluate(z: np.ndarray):
-            key = z.tobytes()
-            if cache.get("key") == key:
-                return cache["r"], cache["J"]
-            poses, dts = unpack(z)
-            x, y, th = poses[:, 0], poses[:, 1], poses[:, 2]
-            dx, dy = np.diff(x), np.diff(y)
-            dth = wrap_angle(np.diff(th))
-            c, s_ = np.cos(th), np.sin(th)
-            fwd = dx * c[:-1] + dy * s_[:-1]
-            dist = np.maximum(np.hypot(dx, dy), 1e-9)
-            sg = np.where(fwd >= 0, 1.0, -1.0)
-            v = sg * dist / dts
-            w = dth / dts
-            xy = poses[1:, :2]
-            rows, cols, vals = [], [], []
-
-            def put(r, cl, vl):
-                rows.append(np.broadcast_to(r, np.shape(vl)).ravel())
-                cols.append(np.broadcast_to(cl, np.shape(vl)).ravel())
-                vals.append(np.asarray(vl, dtype=np.float64).ravel())
-
-            # path following and goal
-            wts = np.full(m, sw["w_path"])
-            wts[-1] = sw["w_goal"]
-            r_path = (wts[:, None] * (xy - ref[1:])).ravel()
-            put(2 * seg_i, 3 * seg_i, wts)
-            put(2 * seg_i + 1, 3 * seg_i + 1, wts)
-            r_gh = sw["w_goal_heading"] * wrap_angle(th[-1] - ref_yaw[-1])
-            put(2 * m, 3 * (m - 1) + 2, sw["w_goal_heading"])
-            # clearance on o_t and on the time-matched forecast layer
-            dval, gx, gy = field_grad(clear, xy, None, sgrid)
-            act = (d_min - dval > 0).astype(np.float64)
-            r_obs = sw["w_obstacle"] * np.maximum(0.0, d_min - dval)
-            put(r_obs0 + seg_i, 3 * seg_i, -sw["w_obstacle"] * act * gx)
-            put(r_obs0 + seg_i, 3 * seg_i + 1, -sw["w_obstacle"] * act * gy)
-            if dyn is not None:
-                k = np.clip(np.floor(np.cumsum(dts) / p.dt + 0.5).astype(np.int64), 1, len(dyn)) - 1
-                dval, gx, gy = field_grad(dyn, xy, k)
-                act = (d_min - dval > 0).astype(np.float64)
-                r_dyn = sw["w_dynamic"] * np.maximum(0.0, d_min - dval)
-                put(r_dyn0 + seg_i, 3 * seg_i, -sw["w_dynamic"] * act * gx)
-                put(r_dyn0 + seg_i, 3 * seg_i + 1, -sw["w_dynamic"] * act * gy)
-            else:
-                r_dyn = np.zeros(m)
-            # per segment: dv/d(x_i, y_i, x_i+1, y_i+1, T_i), dw/d(th_i, th_i+1, T_i)
-            dv_dx1 = sg * dx / (dist * dts)
-            dv_dy1 = sg * dy / (dist * dts)
-            dv_dT = -v / dts
-            dw_dth1 = 1.0 / dts
-            dw_dT = -w / dts
-            rs = r_seg0 + 5 * seg_i
-            sv, sk, sf = sw["w_velocity"], sw["w_kinematics"], sw["w_forward"]
-            a_hi = (v > p.v_max).astype(np.float64) * sv
-            a_lo = (v < p.v_min).astype(np.float64) * -sv
-            for off, a in ((0, a_hi), (1, a_lo)):
-                put(rs + off, cx1, a * dv_dx1)
-                put(rs + off, cx1 + 1, a * dv_dy1)
-                put(rs + off, cx0, -a * dv_dx1)
-                put(rs + off, np.where(cx0 == FIX, FIX, cx0 + 1), -a * dv_dy1)
-                put(rs + off, cT, a * dv_dT)
-            a_w = (np.abs(w) > p.omega_max) * np.sign(w) * sv
-            cth0 = np.where(cx0 == FIX, FIX, cx0 + 2)
-            put(rs + 2, cx1 + 2, a_w * dw_dth1)
-            put(rs + 2, cth0, -a_w * dw_dth1)
-            put(rs + 2, cT, a_w * dw_dT)
-            cs, ss = c[:-1] + c[1:], s_[:-1] + s_[1:]
-            r_kin = sk * (cs * dy - ss * dx)
-            cy0 = np.where(cx0 == FIX, FIX, cx0 + 1)
-            put(rs + 3, cx1, -sk * ss)
-            put(rs + 3, cx0, sk * ss)
-            put(rs + 3, cx1 + 1, sk * cs)
-            put(rs + 3, cy0, -sk * cs)
-            put(rs + 3, cth0, sk * (-s_[:-1] * dy - c[:-1] * dx))
-            put(rs + 3, cx1 + 2, sk * (-s_[1:] * dy - c[1:] * dx))
-            if p.v_min >= 0:
-                r_fwd = sf * np.maximum(0.0, -fwd)
-                af = (fwd < 0).astype(np.float64) * -sf
-                put(rs + 4, cx1, af * c[:-1])
-                put(rs + 4, cx0, -af * c[:-1])
-                put(rs + 4, cx1 + 1, af * s_[:-1])
-                put(rs + 4, cy0, -af * s_[:-1])
-                put(rs + 4, cth0, af * (-dx * s_[:-1] + dy * c[:-1]))
-            else:
-                r_fwd = np.zeros(m)
-            # accelerations, the first against the current (v_t, omega_t)
-            vprev = np.concatenate([[v_t], v[:-1]])
-            wprev = np.concatenate([[omega_t], w[:-1]])
-            tmid = np.concatenate([[dts[0]], 0.5 * (dts[:-1] + dts[1:])])
-            av = (v - vprev) / tmid
-            aw = (w - wprev) / tmid
-            sa = sw["w_acceleration"]
-            r_av = sa * np.maximum(0.0, np.abs(av) - p.acc_v)
-            r_aw = sa * np.maximum(0.0, np.abs(aw) - p.acc_omega)
-            gav = (np.abs(av) > p.acc_v) * np.sign(av) * sa / tmid
-            gaw = (np.abs(aw) > p.acc_omega) * np.sign(aw) * sa / tmid
-            ra, rw = r_acc0 + 2 * seg_i, r_acc0 + 2 * seg_i + 1
-            # + d v_i
-            put(ra, cx1, gav * dv_dx1)
-            put(ra, cx1 + 1, gav * dv_dy1)
-            put(ra, cx0, -gav * dv_dx1)
-            put(ra, cy0, -gav * dv_dy1)
-            put(ra, cT, gav * (dv_dT - av * np.where(seg_i == 0, 1.0, 0.5)))
-            put(rw, cx1 + 2, gaw * dw_dth1)
-            put(rw, cth0, -gaw * dw_dth1)
-            put(rw, cT, gaw * (dw_dT - aw * np.where(seg_i == 0, 1.0, 0.5)))
-            # - d v_{i-1} and the T_{i-1} share of tmid (i >= 1)
-            q = seg_i[1:]
-            gq, hq = gav[1:], gaw[1:]
-            put(ra[1:], cx1[q - 1], -gq * dv_dx1[q - 1])
-            put(ra[1:], cx1[q - 1] + 1, -gq * dv_dy1[q - 1])
-            put(ra[1:], cx0[q - 1], gq * dv_dx1[q - 1])
-            put(ra[1:], cy0[q - 1], gq * dv_dy1[q - 1])
-            put(ra[1:], cT[q - 1], gq * (-dv_dT[q - 1] - 0.5 * av[1:]))
-            put(rw[1:], cx1[q - 1] + 2, -hq * dw_dth1[q - 1])
-            put(rw[1:], cth0[q - 1], hq * dw_dth1[q - 1])
-            put(rw[1:], cT[q - 1], hq * (-dw_dT[q - 1] - 0.5 * aw[1:]))
-            # time optimality
-            r_t = sw["w_time"] * dts
-            put(r_t0 + seg_i, cT, np.full(m, sw["w_time"]))
-
-            r = np.concatenate([r_path, [r_gh], r_obs, r_dyn,
-                                np.stack([np.maximum(0.0, v - p.v_max) * sv, np.maximum(0.0, p.v_min - v) * sv,
-                                          np.maximum(0.0, np.abs(w) - p.omega_max) * sv, r_kin, r_fwd], axis=1).ravel(),
-                                np.stack([r_av, r_aw], axis=1).ravel(), r_t])
-            rr, cc, vv = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-            J = np.bincount(rr * (nv + 1) + cc, weights=vv, minlength=n_res * (nv + 1)).reshape(n_res, nv + 1)[:, :nv]
-            if p.sparse_jacobian:
-                J = csr_matrix(J)
-            cache.update(key=key, r=r, J=J)
-            return r, J
-
-        z0 = np.concatenate([st.poses[1:].ravel(), st.dts])
-        lb = np.concatenate([np.full(3 * m, -np.inf), np.full(m, p.dT_min)])
-        ub = np.concatenate([np.full(3 * m, np.inf), np.full(m, p.dT_max)])
-        z0 = np.clip(z0, lb + 1e-9, ub - 1e-9)
-        self.last_problem = (evaluate, z0.copy(), (lb, ub))  # residuals+Jacobian, for tests/debugging
+        clearance, sgrid = static_layer(o_t, local_map, p)
+        objective = BandObjective(build_problem(ref, ref_yaw, clearance, sgrid, forecast, v_t, omega_t, p))
+        z0, bounds = initial_guess(st, p)
+        self.last_problem = (objective, z0.copy(), bounds)  # residuals+Jacobian, for tests/debugging
         t1 = time.perf_counter()
-        sol = least_squares(lambda z: evaluate(z)[0], z0, jac=lambda z: evaluate(z)[1], bounds=(lb, ub),
-                            method="trf", max_nfev=p.max_nfev, x_scale="jac", xtol=1e-4, ftol=1e-4, gtol=1e-6,
-                            tr_solver="lsmr" if p.sparse_jacobian else "exact")
+        sol = solve_band(objective, z0, bounds, p)
         t2 = time.perf_counter()
-        poses, dts = unpack(sol.x)
+        poses, dts = unpack_band(sol.x, n - 1)
         poses[:, 2] = wrap_angle(poses[:, 2])
-        dx, dy = np.diff(poses[:, 0]), np.diff(poses[:, 1])
-        fwd = dx * np.cos(poses[:-1, 2]) + dy * np.sin(poses[:-1, 2])
-        vel = np.column_stack([np.where(fwd >= 0, 1.0, -1.0) * np.hypot(dx, dy) / dts,
-                               wrap_angle(np.diff(poses[:, 2])) / dts])
+        vel = band_velocities(poses, dts)
         self.state = TEBState(poses.copy(), dts.copy(), path[-1].copy())
         status = "ok"
-        chk = poses[1: 1 + p.n_check, :2]
-        cells = sgrid.point_to_cell(chk)
-        inb = sgrid.in_bounds(cells)
-        ci = np.clip(cells, 0, sgrid.size - 1)
-        c_at = np.where(inb, obstacle_clearance(occupied, sgrid.resolution)[ci[:, 0], ci[:, 1]], np.inf)
-        if np.any(c_at < p.robot_radius + 0.5 * sgrid.resolution):
+        if collides_ahead(poses, clearance, sgrid, p):
             status = "infeasible"
             v, w = self._window(0.0, 0.0, v_t, omega_t)
             self.state = None
