@@ -14,7 +14,7 @@ from forte_gym.planning.dwa import (
     rollout_arcs,
     weighted_cost,
 )
-from forte_gym.planning.forecast import mean_forecast
+from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.teb import (
     TEBParams,
     TEBState,
@@ -45,11 +45,12 @@ def disc(center: tuple[float, float], radius: float) -> np.ndarray:
 
 # --- forecast --------------------------------------------------------------------------
 
-def test_mean_forecast_averages_samples_and_keeps_a_single_forecast():
+def test_planners_read_one_forecast_and_refuse_a_stack_of_samples():
     f = np.random.default_rng(0).uniform(size=(3, TAU, 4, 4))
-    assert np.array_equal(mean_forecast(f), f.mean(axis=0))
-    assert mean_forecast(f[0].astype(np.float32)).dtype == np.float64
-    assert np.array_equal(mean_forecast(f[0]), f[0])
+    assert planner_forecast(f[0].astype(np.float32)).dtype == np.float64
+    assert np.array_equal(planner_forecast(f[0]), f[0])
+    with pytest.raises(ValueError, match="Forecast boundary"):
+        planner_forecast(f)
 
 
 # --- DWA ------------------------------------------------------------------------------

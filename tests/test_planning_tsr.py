@@ -218,10 +218,11 @@ def test_no_free_segment_falls_back_and_boxed_in_gives_no_path():
     assert r.status == "no_path" and r.path.shape == (1, 2)
 
 
-def test_forecast_with_samples_is_averaged():
+def test_a_stack_of_samples_is_refused_the_forecast_mean_is_read():
     o = np.zeros((64, 64))
-    f = np.zeros((8, TAU, 64, 64))
-    r = TSRPlanner().plan(o, f, 0.3, np.array([3.0, 1.0]))
+    with pytest.raises(ValueError, match="Forecast boundary"):
+        TSRPlanner().plan(o, np.zeros((8, TAU, 64, 64)), 0.3, np.array([3.0, 1.0]))
+    r = TSRPlanner().plan(o, np.zeros((TAU, 64, 64)), 0.3, np.array([3.0, 1.0]))
     assert r.status == "argmin" and len(r.representatives) == 1
 
 

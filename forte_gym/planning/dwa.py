@@ -66,7 +66,7 @@ from forte_gym.geometry import wrap_angle
 from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
-from forte_gym.planning.forecast import mean_forecast
+from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.grid_search import obstacle_clearance
 
 __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "ForecastCheck", "dynamic_window", "rollout_arcs",
@@ -289,7 +289,7 @@ def forecast_occupancy(forecast: np.ndarray, p: DWAParams) -> tuple[np.ndarray, 
     with ``forecast_hold`` the steps past the horizon meet its last layer (TSR's clipping
     k = min(tau, ...)), or with ``forecast_extrapolate`` layers continued by
     :func:`extrapolate_layers`."""
-    f = mean_forecast(forecast)
+    f = planner_forecast(forecast)
     n_layers = min(p.n_steps, f.shape[0])
     n = p.n_steps if p.forecast_hold else n_layers
     layer = np.minimum(np.arange(n), n_layers - 1)
@@ -413,7 +413,7 @@ class DWAPlanner:
         local_map: np.ndarray | None = None,
         risk_speed: float = 0.0,
     ) -> DWAResult:
-        """One DWA cycle: ``o_t`` (H, W), ``forecast`` (tau, H, W) / (N_s, tau, H, W) / None,
+        """One DWA cycle: ``o_t`` (H, W), ``forecast`` (tau, H, W) / None,
         guidance path (n, 2) m in the robot frame, current (v_t m/s, omega_t rad/s), and
         optionally the robot-centred ``local_map`` (on ``params.local_grid``) of the same scan,
         which then replaces o_t in the static collision and clearance checks.

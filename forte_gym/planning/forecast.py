@@ -1,14 +1,21 @@
-"""The forecast as the planners read it: one (tau, H, W) probability sequence."""
+"""The forecast as the planners read it: one (tau, H, W) probability sequence.
+
+Stochastic samples are averaged once, at the ``Forecast`` boundary (``Forecast.probs`` is
+their mean, then ``transform_grids`` brings it into the robot frame); planners never see a
+stack of samples, so none of them averages on its own.
+"""
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["mean_forecast"]
+__all__ = ["planner_forecast"]
 
 
-def mean_forecast(forecast: np.ndarray) -> np.ndarray:
-    """(tau, H, W) float64 forecast probabilities; an (N_s, tau, H, W) stack of samples is
-    averaged over N_s. (The FORTE policy already passes the mean, ``transform_grids`` of
-    ``Forecast.probs``; the 4-D case serves direct callers.)"""
+def planner_forecast(forecast: np.ndarray) -> np.ndarray:
+    """``forecast`` as (tau, H, W) float64 probabilities; anything else is a ``ValueError``
+    (an (N_s, tau, H, W) stack must be averaged first: ``Forecast.probs`` is that mean)."""
     f = np.asarray(forecast, dtype=np.float64)
-    return f.mean(axis=0) if f.ndim == 4 else f
+    if f.ndim != 3:
+        raise ValueError(f"planners read one (tau, H, W) forecast, got shape {f.shape}; average samples at the "
+                         f"Forecast boundary (Forecast.probs is their mean)")
+    return f

@@ -19,6 +19,7 @@ from scipy import ndimage
 
 from forte_gym.config import from_kwargs
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.goal_line import reference_direction
 from forte_gym.planning.grid_search import (
     astar,
@@ -87,9 +88,7 @@ class AStarReferencePlanner:
         t0 = time.perf_counter()
         occ = np.asarray(o_t, dtype=np.float64)
         if p.use_forecast and forecast is not None:
-            f = np.asarray(forecast, dtype=np.float64)
-            f = f.mean(axis=0) if f.ndim == 4 else f
-            occ = np.maximum(occ, f.max(axis=0))
+            occ = np.maximum(occ, planner_forecast(forecast).max(axis=0))
         blocked, clearance = inflate_obstacles(occ >= p.occupancy_threshold, p.robot_radius, g.resolution)
         si, sj = g.robot_cell
         blocked[si, sj] = False

@@ -38,7 +38,7 @@ from forte_gym.config import from_kwargs
 from forte_gym.geometry import constant_velocity_pose, se2_inverse, transform_points, wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
-from forte_gym.planning.forecast import mean_forecast
+from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.grid_search import obstacle_clearance
 from forte_gym.planning.teb_problem import (
     WEIGHTS,
@@ -242,7 +242,7 @@ def static_layer(o_t: np.ndarray, local_map: np.ndarray | None, p: TEBParams) ->
 def forecast_clearance(forecast: np.ndarray, cap: float, p: TEBParams) -> np.ndarray:
     """(L, H, W) m: clearance to each forecast layer's occupied cells (>= ``forecast_threshold``),
     capped at ``cap`` m, for the first L = min(tau, layers) layers."""
-    f = mean_forecast(forecast)
+    f = planner_forecast(forecast)
     return np.stack([np.minimum(obstacle_clearance(f[k] >= p.forecast_threshold, p.grid.resolution), cap)
                      for k in range(min(p.tau, f.shape[0]))])
 

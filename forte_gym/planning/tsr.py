@@ -41,7 +41,7 @@ from scipy.sparse import csr_matrix
 
 from forte_gym.config import from_kwargs
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
-from forte_gym.planning.forecast import mean_forecast
+from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.goal_line import (
     GoalLine,
     build_goal_line,
@@ -235,10 +235,10 @@ def prune_previous_path(prev_path: np.ndarray, line: GoalLine) -> np.ndarray | N
 
 
 def as_forecast(forecast: np.ndarray, tau: int) -> np.ndarray:
-    """Accept (tau, H, W) or (N_s, tau, H, W) (averaged over samples) forecast probabilities."""
-    f = mean_forecast(forecast)
-    if f.ndim != 3 or f.shape[0] < tau:
-        raise ValueError(f"forecast must be (tau={tau}, H, W) or (N_s, tau, H, W), got {np.shape(forecast)}")
+    """The first ``tau`` layers of a (>= tau, H, W) forecast (float64 probabilities)."""
+    f = planner_forecast(forecast)
+    if f.shape[0] < tau:
+        raise ValueError(f"forecast must have at least tau={tau} layers, got shape {np.shape(forecast)}")
     return f[:tau]
 
 
@@ -489,8 +489,8 @@ class TSRPlanner:
         goal_robot_frame: np.ndarray,
         prev_path: np.ndarray | None = None,
     ) -> TSRResult:
-        """One TSR cycle. ``o_t`` (H, W) occupancy in [0, 1]; ``forecast`` (tau, H, W) or
-        (N_s, tau, H, W) probabilities in the current robot frame; ``v_t`` m/s;
+        """One TSR cycle. ``o_t`` (H, W) occupancy in [0, 1]; ``forecast`` (tau, H, W)
+        probabilities in the current robot frame; ``v_t`` m/s;
         ``goal_robot_frame`` (2,) m; ``prev_path`` (n, 2) m in the current robot frame or None.
         """
         p = self.params
