@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-DT = 0.1  # s per env step
+from forte_gym.spec import CONTROL_DT as DT  # s per env step
 
 # id -> (entry point, time limit in s); time limits match the scenarios' defaults
 _TABLE: dict[str, tuple[str, float]] = {

@@ -12,6 +12,7 @@ import numpy as np
 from forte_gym.geometry import se2_relative, transform_points, wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
 from forte_gym.mapping.ogm import MAX_RANGE, points_to_ogm, scan_to_points
+from forte_gym.spec import CONTROL_DT
 
 
 def constant_velocity_poses(pose: np.ndarray, v: float, omega: float, times: np.ndarray) -> np.ndarray:
@@ -30,7 +31,7 @@ def constant_velocity_poses(pose: np.ndarray, v: float, omega: float, times: np.
     )
 
 
-def forte_prediction_frame(poses: np.ndarray, velocities: np.ndarray, dt: float = 0.1) -> np.ndarray:
+def forte_prediction_frame(poses: np.ndarray, velocities: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
     """World pose (3,) of F^_{t+1}: the last pose advanced dt s at the last measured (v, omega)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     vel = np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
@@ -38,7 +39,7 @@ def forte_prediction_frame(poses: np.ndarray, velocities: np.ndarray, dt: float 
 
 
 def scope_prediction_frames(
-    poses: np.ndarray, velocities: np.ndarray, tau: int = 10, dt: float = 0.1
+    poses: np.ndarray, velocities: np.ndarray, tau: int = 10, dt: float = CONTROL_DT
 ) -> np.ndarray:
     """World poses (tau, 3) of F^_{t+k}, k = 1..tau, from the last pose/velocity (constant velocity)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)

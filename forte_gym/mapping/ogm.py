@@ -1,7 +1,8 @@
 """Scan -> binary occupancy grid (the OGM-Turtlebot2 / SOGMP convention, DESIGN.md).
 
-A scan is a vector of ``n_beams`` ranges in m at beam angles ``linspace(-135 deg, +135 deg,
-n_beams)`` in the robot frame (x forward, y left). A beam whose range is not finite, not
+A scan is a vector of ``n_beams`` ranges in m at beam angles ``SensorSpec.angles`` in the
+robot frame (x forward, y left); without ``angles`` the default LiDAR's ``linspace(-135 deg,
++135 deg, n_beams)`` is assumed. A beam whose range is not finite, not
 positive or at least ``max_range`` (the no-return value, 20 m) has no endpoint. The binary
 OGM marks with 1 every cell of the 64 x 64 grid (``forte_gym.mapping.grid``) that holds at
 least one endpoint. Everything is batched over leading (time) dimensions and vectorized.
@@ -13,20 +14,19 @@ from functools import lru_cache
 import numpy as np
 
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.spec import DEFAULT_SENSOR, SensorSpec
 
-MAX_RANGE = 20.0  # m, the no-return value of the LiDAR (DESIGN.md)
-FOV_HALF = np.deg2rad(135.0)  # rad, half field of view
+MAX_RANGE = DEFAULT_SENSOR.max_range  # m, the default LiDAR's no-return value (DESIGN.md)
 
 
 @lru_cache(maxsize=8)
 def _default_angles(n_beams: int) -> np.ndarray:
-    a = np.linspace(-FOV_HALF, FOV_HALF, n_beams)
-    a.setflags(write=False)
-    return a
+    return SensorSpec(n_beams=n_beams, fov_deg=DEFAULT_SENSOR.fov_deg).angles
 
 
 def default_angles(n_beams: int = 1080) -> np.ndarray:
-    """Beam angles in rad (robot frame): ``linspace(-135 deg, +135 deg, n_beams)``."""
+    """Beam angles in rad (robot frame) of the default LiDAR's field of view (270 deg) with
+    ``n_beams`` beams. Callers that know their sensor pass ``SensorSpec.angles`` instead."""
     return _default_angles(int(n_beams))
 
 

@@ -68,6 +68,7 @@ from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
 from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.grid_search import obstacle_clearance
+from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "ForecastCheck", "dynamic_window", "rollout_arcs",
            "rollout_profile", "rollouts", "braking_rollouts", "static_check", "forecast_occupancy",
@@ -80,16 +81,16 @@ class DWAParams:
     """Parameters of the DWA local planner."""
 
     v_min: float = 0.0  # m/s, lowest commanded speed (robot allows -0.2; DWA drives forward)
-    v_max: float = 0.5  # m/s
-    omega_max: float = 1.5  # rad/s, |omega| limit
-    acc_v: float = 1.0  # m/s^2
-    acc_omega: float = 3.0  # rad/s^2
-    dt: float = 0.1  # s, control period (dynamic window width = acc * dt)
+    v_max: float = DEFAULT_ROBOT.v_max  # m/s
+    omega_max: float = DEFAULT_ROBOT.omega_max  # rad/s, |omega| limit
+    acc_v: float = DEFAULT_ROBOT.acc_v  # m/s^2
+    acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2
+    dt: float = CONTROL_DT  # s, control period (dynamic window width = acc * dt)
     sim_dt: float = 0.1  # s, rollout step
     n_steps: int = 10  # rollout steps (tau)
     n_v: int = 11  # velocity samples
     n_omega: int = 21  # angular velocity samples
-    robot_radius: float = 0.18  # m
+    robot_radius: float = DEFAULT_ROBOT.radius  # m
     occupancy_threshold: float = 0.5  # o_t cells >= this are occupied
     use_forecast: bool = True  # reject rollouts against the time-matched forecast layer
     forecast_threshold: float = 0.5  # forecast cells >= this are occupied

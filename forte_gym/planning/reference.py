@@ -28,13 +28,14 @@ from forte_gym.planning.grid_search import (
     extract_path,
     inflate_obstacles,
 )
+from forte_gym.spec import DEFAULT_ROBOT
 
 __all__ = ["AStarParams", "AStarResult", "AStarReferencePlanner", "project_goal_to_grid"]
 
 
 @dataclass(frozen=True)
 class AStarParams:
-    robot_radius: float = 0.18  # m
+    robot_radius: float = DEFAULT_ROBOT.radius  # m
     occupancy_threshold: float = 0.5  # o_t and flattened forecast cells >= this are occupied
     use_forecast: bool = True  # flatten the forecast into the map (False: A* on o_t alone)
     max_goal_bearing: float = 1.3962634  # rad (80 deg)

@@ -47,6 +47,7 @@ from forte_gym.planning.teb_problem import (
     band_index,
     unpack_band,
 )
+from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["TEBParams", "TEBState", "TEBResult", "TEBPlanner", "init_band_from_path", "teb_sparsity", "warm_start",
            "static_layer", "forecast_clearance", "build_problem", "initial_guess", "solve_band", "band_velocities",
@@ -60,15 +61,15 @@ class TEBParams:
     n_poses: int = 12  # band poses including the robot's
     horizon: float = 1.5  # m, guidance path length the band covers
     v_min: float = 0.0  # m/s (robot allows -0.2; driving forward by default)
-    v_max: float = 0.5  # m/s
-    omega_max: float = 1.5  # rad/s
-    acc_v: float = 1.0  # m/s^2
-    acc_omega: float = 3.0  # rad/s^2
-    dt: float = 0.1  # s, control period and forecast step
+    v_max: float = DEFAULT_ROBOT.v_max  # m/s
+    omega_max: float = DEFAULT_ROBOT.omega_max  # rad/s
+    acc_v: float = DEFAULT_ROBOT.acc_v  # m/s^2
+    acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2
+    dt: float = CONTROL_DT  # s, control period and forecast step
     tau: int = 10  # forecast layers
     dT_min: float = 0.02  # s, bounds of each band interval
     dT_max: float = 1.0  # s
-    robot_radius: float = 0.18  # m
+    robot_radius: float = DEFAULT_ROBOT.radius  # m
     min_obstacle_dist: float = 0.12  # m, wanted clearance beyond the robot radius
     occupancy_threshold: float = 0.5
     forecast_threshold: float = 0.5

@@ -63,6 +63,7 @@ from forte_gym.planning.topology import (
     sample_occupied_cells,
     separation_matrix,
 )
+from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = [
     "TSRParams",
@@ -93,8 +94,8 @@ class TSRParams:
     """Parameters of the TSR planner (names follow Sec. V of the paper)."""
 
     tau: int = 10  # forecast horizon (layers)
-    dt: float = 0.1  # s, forecast step Delta t
-    v_max: float = 0.5  # m/s, robot's maximum translational speed (d_g rule)
+    dt: float = CONTROL_DT  # s, forecast step Delta t
+    v_max: float = DEFAULT_ROBOT.v_max  # m/s, robot's maximum translational speed (d_g rule)
     d_g: float | None = None  # m, goal-line lookahead; None -> v_max * tau * dt (paper)
     goal_line_half_width: float = 1.5  # m, lateral extent of the goal line on each side of pi_ref
     goal_line_step: float = 0.05  # m, spacing of the goal line samples
@@ -103,7 +104,7 @@ class TSRParams:
     min_goals_per_segment: int = 1  # so that a narrow gap still yields a candidate
     max_goal_bearing: float = 1.3962634  # rad (80 deg); goals beyond it are clamped to it
     finish_at_goal: bool = True  # goal within d_g: continue the chosen path along the line to it
-    robot_radius: float = 0.18  # m, inflation of o_t for feasibility
+    robot_radius: float = DEFAULT_ROBOT.radius  # m, inflation of o_t for feasibility
     occupancy_threshold: float = 0.5  # o_t cells >= this are occupied
     path_clearance_weight: float = 1.0  # -, Nav2-style extra edge cost near obstacles (0: pure length)
     path_clearance_range: float = 0.4  # m, clearance below which that extra cost applies

@@ -13,6 +13,7 @@ from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
 from forte_gym.mapping.ogm import scans_to_ogm
 from forte_gym.prediction.base import Forecast, History
+from forte_gym.spec import CONTROL_DT
 
 
 class CopyLastPredictor:
@@ -71,7 +72,7 @@ class ConstantVelocityFlowPredictor:
     def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, lag: int = 3, max_speed: float = 1.6) -> None:
         self.tau, self.grid, self.lag, self.max_speed = int(tau), grid, int(lag), float(max_speed)
 
-    def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = 0.1) -> np.ndarray:
+    def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
         """Aligned (T, H, W) past OGMs + (H, W) static mask -> (tau, H, W) float32 forecast."""
         max_cells = self.max_speed * self.lag * dt / self.grid.resolution
         return flow_forecast(past_ogm, static_binary, self.tau, self.lag, max_cells)
