@@ -156,6 +156,22 @@ def test_truncated_or_corrupt_weights_give_clear_error(tmp_path):
         load_model(path)
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_weights_are_refused_at_construction(tmp_path, bad):
+    """A structurally valid file holding a NaN/inf tensor fails when the predictor is built
+    (not at the first forecast), naming the file and the tensor."""
+    from forte_gym.prediction.base import make_predictor
+
+    m = LatentDiffusionOGM(TINY)
+    with torch.no_grad():
+        m.unet.conv_out.weight[0, 0, 0, 0] = bad
+    path = save_model(m, tmp_path / "diverged.safetensors")
+    with pytest.raises(LDMWeightsError, match=r"diverged\.safetensors.*'unet\.conv_out\.weight'.*non-finite"):
+        LDMPredictor(weights=path)
+    with pytest.raises(LDMWeightsError, match=r"diverged\.safetensors"):
+        make_predictor("ldm", weights=path)
+
+
 def test_mismatched_weights_give_clear_error(tmp_path):
     path = save_model(LatentDiffusionOGM(TINY), tmp_path / "w.safetensors")
     cfg = json.loads((tmp_path / "w.json").read_text())

@@ -2,8 +2,9 @@
 
 ``save_model(model, path)`` writes ``path`` (``.safetensors``) and ``path.with_suffix('.json')``
 holding ``{"config": LDMConfig, "meta": {...}}``. ``load_model(path)`` rebuilds the model from
-the JSON and loads the tensors strictly; anything missing, truncated, corrupt or mismatched
-raises :class:`LDMWeightsError` naming the file and how to train new weights.
+the JSON and loads the tensors strictly; anything missing, truncated, corrupt, non-finite
+(a NaN or inf in any floating-point tensor) or mismatched raises :class:`LDMWeightsError`
+naming the file (and the tensor) and how to train new weights.
 """
 from __future__ import annotations
 
@@ -53,11 +54,25 @@ def load_tensors(path: str | Path, what: str = "LDM weights") -> dict[str, torch
     if not path.is_file():
         raise LDMWeightsError(f"{what} file not found: {path}; {TRAIN_HINT}")
     try:
-        return load_file(str(path))
+        tensors = load_file(str(path))
     except Exception as exc:  # safetensors raises SafetensorError / OSError / ValueError
         raise LDMWeightsError(
             f"{what} file {path} is corrupt or truncated ({type(exc).__name__}: {exc}); {TRAIN_HINT}"
         ) from exc
+    check_finite(tensors, path, what)
+    return tensors
+
+
+def check_finite(tensors: dict[str, torch.Tensor], path: str | Path, what: str = "LDM weights") -> None:
+    """Raise :class:`LDMWeightsError` naming ``path`` and the first floating-point tensor that
+    holds a NaN or inf (a structurally valid file can still hold a diverged network)."""
+    for name, t in tensors.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            n_bad = int((~torch.isfinite(t)).sum())
+            raise LDMWeightsError(
+                f"{what} file {path}: tensor {name!r} holds {n_bad} non-finite value(s) (NaN or inf) "
+                f"of {t.numel()}; {TRAIN_HINT}"
+            )
 
 
 def write_json(data: dict[str, Any], path: str | Path) -> None:
