@@ -75,14 +75,19 @@ def test_randomized_driver_stops_turns_and_seeks():
     assert (acts >= lo).all() and (acts <= hi).all()
 
 
-def test_collect_command_line(tmp_path):
+def test_collect_command_line(tmp_path, capfd):
     from forte_gym.cli import main
 
     out = tmp_path / "cli"
-    assert main(["collect", "--out", str(out), "--small", "--frames", "60,30,30", "--envs", "ForteScenario2-v0"]) == 0
+    assert main(["collect", "--out", str(out), "--small", "--frames", "60,30,30", "--envs", "ForteScenario2-v0",
+                 "--no-progress"]) == 0
+    assert "frame/s" not in capfd.readouterr().err  # no tqdm bar
     for s, n in (("train", 60), ("val", 30), ("test", 30)):
         assert len(read_split(out, s).scans) == n
     import json
 
     meta = json.loads((out / "meta.json").read_text())
     assert meta["frames"] == {"train": 60, "val": 30, "test": 30} and meta["layout"] == "OGM-Turtlebot2"
+    from forte_gym.spec import DEFAULT_SENSOR
+
+    assert meta["sensor"] == {"n_beams": 1080, "fov_deg": 270.0, "max_range": 20.0, "noise_std": DEFAULT_SENSOR.noise_std}

@@ -78,6 +78,108 @@ def test_wrong_size_file_is_reported(tmp_path):
         read_split(tmp_path, "train")
 
 
+def test_first_scan_of_wrong_length_is_named(tmp_path):
+    _write_published_layout(tmp_path)
+    np.save(tmp_path / "train" / "scans" / "0000000.npy", np.full(1079, 5.0))
+    with pytest.raises(DatasetFormatError, match=r"scans/0000000\.npy: expected 1080 values.*found 1079"):
+        read_split(tmp_path, "train")
+
+
+def _rewrite_scans(root, n_beams):
+    for f in sorted((root / "train" / "scans").glob("*.npy")):
+        np.save(f, np.full(n_beams, 5.0))
+
+
+def test_scans_of_another_beam_count_are_refused(tmp_path):
+    """A dataset whose scans all hold 720 values is not 1080-beam data (the default sensor)."""
+    _write_published_layout(tmp_path)
+    _rewrite_scans(tmp_path, 720)
+    with pytest.raises(DatasetFormatError, match=r"scans/0000000\.npy: expected 1080 values \(the sensor's 1080"):
+        read_split(tmp_path, "train")
+
+
+def test_declared_sensor_sets_the_beam_count(tmp_path):
+    import json
+
+    _write_published_layout(tmp_path)
+    _rewrite_scans(tmp_path, 720)
+    (tmp_path / "meta.json").write_text(json.dumps({"sensor": {"n_beams": 720, "fov_deg": 180.0}}))
+    sp = read_split(tmp_path, "train")
+    assert sp.scans.shape == (30, 720) and sp.sensor.n_beams == 720 and sp.sensor.fov_deg == 180.0
+    ds = OGMWindowDataset(tmp_path, "train", progress=False)
+    assert ds.sensor == sp.sensor and ds.history(0).sensor == sp.sensor
+    # the window's OGMs use the declared beam angles: a 5 m return straight ahead at 180 deg fov
+    assert ds[0]["past_ogm"].sum() > 0
+    (tmp_path / "meta.json").write_text(json.dumps({"sensor": {"n_beams": 1080}}))
+    with pytest.raises(DatasetFormatError, match=r"scans/0000000\.npy.*1080"):
+        read_split(tmp_path, "train")
+    (tmp_path / "meta.json").write_text(json.dumps({"sensor": {"n_beams": 720, "fov": 180}}))
+    with pytest.raises(DatasetFormatError, match=r"meta\.json.*sensor"):
+        read_split(tmp_path, "train")
+    (tmp_path / "meta.json").write_text("{not json")
+    with pytest.raises(DatasetFormatError, match=r"meta\.json"):
+        read_split(tmp_path, "train")
+
+
+def test_non_numeric_file_is_named(tmp_path):
+    _write_published_layout(tmp_path)
+    np.save(tmp_path / "train" / "scans" / "0000004.npy", np.array(["5.0"] * 1080))
+    with pytest.raises(DatasetFormatError, match=r"scans/0000004\.npy: expected numbers"):
+        read_split(tmp_path, "train")
+
+
+def _write_episodes(root, rows):
+    text = "episode,start,length,scenario,seed,variant\n" + "".join(f"{i},{s},{n},x,0,\n" for i, (s, n) in enumerate(rows))
+    (root / "train" / "episodes.csv").write_text(text)
+
+
+@pytest.mark.parametrize("rows, what", [
+    ([(0, 20), (15, 15)], r"rows 0 .* and 1 .* overlap"),
+    ([(10, 20), (0, 11)], r"rows 1 .* and 0 .* overlap"),
+    ([(0, 0), (0, 30)], r"row 0 .*length 0"),
+    ([(-1, 10)], r"row 0 .*start -1"),
+    ([(0, 31)], r"row 0 .*length 31.* within the 30 listed frames"),
+])
+def test_bad_episode_file_is_named(tmp_path, rows, what):
+    _write_published_layout(tmp_path)
+    _write_episodes(tmp_path, rows)
+    with pytest.raises(DatasetFormatError, match=r"episodes\.csv: episode " + what):
+        read_split(tmp_path, "train")
+
+
+def test_malformed_episode_file_is_named(tmp_path):
+    _write_published_layout(tmp_path)
+    (tmp_path / "train" / "episodes.csv").write_text("episode,start,length\n0,zero,30\n")
+    with pytest.raises(DatasetFormatError, match=r"episodes\.csv: malformed"):
+        read_split(tmp_path, "train")
+
+
+def test_file_names_with_spaces(tmp_path):
+    scans, _, _ = _write_published_layout(tmp_path)
+    d = tmp_path / "train"
+    for sub in ("scans", "positions", "velocities"):
+        (d / sub / "0000002.npy").rename(d / sub / "frame 2.npy")
+    names = (d / "train.txt").read_text().replace("0000002.npy", "frame 2.npy")
+    (d / "train.txt").write_text(names)
+    sp = read_split(tmp_path, "train")
+    assert sp.names[2] == "frame 2.npy" and len(sp.names) == 30
+    assert sp.scans[2, 30] == 20.0 and sp.scans[2, 31] == np.float32(scans[2, 31])
+
+
+def test_writer_declares_its_sensor_and_checks_scans(tmp_path):
+    import json
+
+    from forte_gym.spec import SensorSpec
+
+    w = DatasetWriter(tmp_path, sensor=SensorSpec(n_beams=720))
+    with pytest.raises(ValueError, match="720"):
+        w.add_episode("train", np.ones((20, 1080)), np.zeros((20, 3)), np.zeros((20, 2)))
+    w.add_episode("train", np.ones((20, 720)), np.zeros((20, 3)), np.zeros((20, 2)))
+    w.close()
+    assert json.loads((tmp_path / "meta.json").read_text())["sensor"]["n_beams"] == 720
+    assert read_split(tmp_path, "train").sensor == SensorSpec(n_beams=720)
+
+
 def test_window_starts_never_straddle_episodes():
     st = window_starts(np.array([[0, 25], [25, 19], [44, 20]]), 20)
     assert st.tolist() == list(range(0, 6)) + [44]
@@ -173,3 +275,55 @@ def test_published_layout_through_the_same_dataset(tmp_path):
     assert len(ds) == 11 and np.isfinite(ds[0]["scans"].numpy()).all()
     cut = OGMWindowDataset(tmp_path, "train", max_pose_jump=0.0, progress=False)  # every step cuts
     assert len(cut) == 0
+
+
+def test_cache_follows_files_edited_in_place(tmp_path):
+    """A .npy rewritten in place (same name, same list file) must not be served from the old cache."""
+    import os
+
+    _write_published_layout(tmp_path)
+    ds = OGMWindowDataset(tmp_path, "train", progress=False)
+    f = tmp_path / "train" / "scans" / "0000000.npy"
+    np.save(f, np.full(1080, 1.5))
+    st = os.stat(f)
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))  # a later edit (coarse clocks)
+    ds2 = OGMWindowDataset(tmp_path, "train", progress=False)
+    assert ds2.cache != ds.cache
+    assert np.all(ds2[0]["scans"][0].numpy() == 1.5) and not np.all(ds[0]["scans"][0].numpy() == 1.5)
+    assert OGMWindowDataset(tmp_path, "train", progress=False).cache == ds2.cache  # and is reused
+
+
+def test_dataset_windows_are_the_inference_inputs(tmp_path):
+    """Training windows come from the inference functions: on a simulated episode, the FORTE and
+    SCOPE views of a window equal ``prepare_*_inputs`` of the History a policy's HistoryBuffer
+    holds at that time (the static map up to the cache's uint8 quantization)."""
+    pytest.importorskip("forte_gym.registration")
+    from forte_gym.data.collect import run_episode
+    from forte_gym.data.dataset import forte_window
+    from forte_gym.mapping.history import HistoryBuffer
+    from forte_gym.mapping.pipeline import prepare_forte_inputs, prepare_scope_inputs
+
+    spec = dict(env_id="ForteCrowdedCorridor-v0", variant="default", kwargs={}, seed=3)
+    scans, poses, vels, _ = run_episode(spec, 32)
+    w = DatasetWriter(tmp_path)
+    w.add_episode("train", scans, poses, vels, scenario=spec["env_id"], seed=3)
+    w.close()
+    ds = OGMWindowDataset(tmp_path, "train", mode="scope", progress=False)
+    assert len(ds) == len(scans) - 19
+    for i in (0, len(ds) - 1):
+        s = ds.window_start(i)
+        buf = HistoryBuffer(tau=10)
+        for k in range(s, s + 10):
+            buf.push(scans[k], poses[k], vels[k])
+        hist = buf.as_history()
+        inp = prepare_forte_inputs(hist)
+        it = ds[i]
+        np.testing.assert_array_equal(it["past_ogm"].numpy(), inp.past_ogm)
+        np.testing.assert_array_equal(it["frame"].numpy(), inp.frame.astype(np.float32))
+        np.testing.assert_allclose(it["static_map"].numpy(), inp.static_prob, atol=1 / 510 + 1e-7)
+        win = forte_window(scans[s : s + 20], poses[s : s + 20], vels[s : s + 20])
+        np.testing.assert_array_equal(win["static_prob"], inp.static_prob)
+        np.testing.assert_array_equal(win["static_binary"], inp.static_binary)
+        past, frames = prepare_scope_inputs(hist)
+        np.testing.assert_array_equal(it["past_ogm_scope"].numpy(), past)
+        np.testing.assert_array_equal(it["frames"].numpy(), frames.astype(np.float32))

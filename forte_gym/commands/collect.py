@@ -13,6 +13,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", default="", help="override frames per split, e.g. 67000,11000,17000")
     p.add_argument("--workers", type=int, default=1, help="rollout processes (results are identical for any count)")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs and CI)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
 
         cfg = dataclasses.replace(cfg, **kw)
     t0 = time.perf_counter()
-    counts = collect(args.out, cfg, workers=args.workers, overwrite=args.overwrite)
+    counts = collect(args.out, cfg, workers=args.workers, overwrite=args.overwrite, progress=not args.no_progress)
     print(f"wrote {args.out}: " + ", ".join(f"{k} {v} frames" for k, v in counts.items())
           + f" in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -66,7 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ckpt-every", type=float, default=d.ckpt_every_s, help="seconds between checkpoints")
     p.add_argument("--sample-steps", type=int, default=None, help="default DDIM steps written to the config")
     p.add_argument("--model-config", default=None, help="JSON file of LDMConfig overrides (new runs only)")
-    p.add_argument("--no-progress", action="store_true", help="no tqdm progress bars (logs and prints only)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bars while packing the dataset cache and training (the CSV logs and "
+                        "printed validation lines stay)")
 
 
 def run(args: argparse.Namespace) -> int:

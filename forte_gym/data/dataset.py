@@ -25,11 +25,18 @@ scans              (20, 1080)          cleaned raw ranges
 as they are (``static_map`` in F^_{t+1}; ``forte_gym.mapping.transform_grids`` moves it
 into any F^_{t+k}).
 
+The model inputs of a window are those of inference: its past half becomes a
+:class:`~forte_gym.mapping.history.History` (with the dataset's sensor) and goes through
+``prepare_forte_inputs`` / ``prepare_scope_inputs`` (``forte_gym.mapping.pipeline``), the
+functions the predictors call at run time; only the ground truth is computed here.
+
 Speed: on first use, each split is packed into ``<root>/<split>/.forte_cache/<key>/``
 (or ``cache_dir``): the cleaned raw arrays plus per-window bit-packed OGMs and the static
 map quantized to uint8 (error <= 1/510 in probability), all memory-mapped. The key hashes
-the list file, the episode file and every parameter, so a changed dataset or parameter
-builds a new cache; ``rebuild=True`` forces it.
+the list file, the episode file, ``meta.json``, the size and modification time of every
+listed ``.npy`` and every parameter, so a changed dataset (a file edited in place included)
+or parameter builds a new cache; ``rebuild=True`` forces it. Old caches are never deleted
+automatically: remove the ``.forte_cache`` folder to reclaim the space.
 
 Fastest loading: ``DataLoader(ds, batch_size=64, shuffle=True, collate_fn=collate_windows)``
 (the Dataset fetches whole batches through ``__getitems__``); ``ds.get_batch(indices)``
@@ -51,20 +58,15 @@ import torch
 from torch.utils.data import Dataset
 
 from forte_gym.geometry import se2_relative, transform_points
-from forte_gym.mapping.alignment import (
-    align_scans_multi,
-    forte_prediction_frame,
-    scope_prediction_frames,
-)
+from forte_gym.mapping.alignment import align_scans
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.mapping.history import History
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
-from forte_gym.mapping.static_map import (
-    DEFAULT_STATIC_MAP,
-    StaticMapParams,
-    static_map_from_aligned,
-)
+from forte_gym.mapping.pipeline import prepare_forte_inputs, prepare_scope_inputs
+from forte_gym.mapping.static_map import DEFAULT_STATIC_MAP, StaticMapParams
+from forte_gym.spec import CONTROL_DT, DEFAULT_SENSOR, SensorSpec
 
-from .layout import list_file, read_split
+from .layout import declared_sensor, list_file, read_names, read_split
 
 CACHE_VERSION = 1
 MODES = ("forte", "scope")
@@ -87,40 +89,49 @@ def split_on_pose_jumps(episodes: np.ndarray, positions: np.ndarray, max_jump: f
     return np.asarray(out, dtype=np.int64).reshape(-1, 2)
 
 
+def window_history(scans: np.ndarray, poses: np.ndarray, vels: np.ndarray, tau: int = 10,
+                   dt: float = CONTROL_DT, sensor: SensorSpec = DEFAULT_SENSOR) -> History:
+    """The past half (the first ``tau`` frames) of a window as the History a predictor sees:
+    scans (tau, n_beams) ranges in m, float64 odometry poses (x, y, yaw) and (v, omega)."""
+    return History(scans=np.asarray(scans[:tau]), poses=np.asarray(poses[:tau], dtype=np.float64),
+                   velocities=np.asarray(vels[:tau], dtype=np.float64), dt=dt, sensor=sensor)
+
+
 def forte_window(
     scans: np.ndarray,
     poses: np.ndarray,
     vels: np.ndarray,
     tau: int = 10,
-    dt: float = 0.1,
+    dt: float = CONTROL_DT,
     grid: GridSpec = DEFAULT_GRID,
     params: StaticMapParams = DEFAULT_STATIC_MAP,
+    sensor: SensorSpec = DEFAULT_SENSOR,
 ) -> dict[str, np.ndarray]:
-    """FORTE view of one window of 2 tau frames (oldest first): frame, past/future OGMs, static map."""
-    frame = forte_prediction_frame(poses[:tau], vels[:tau], dt)
-    rel = se2_relative(frame, np.asarray(poses, dtype=np.float64))
-    pts = transform_points(rel, scan_to_points(scans, max_range=params.max_range))
-    ogm = points_to_ogm(pts, grid)  # (2 tau, H, W): past then TRUE-pose future, all in F^_{t+1}
-    prob, binary = static_map_from_aligned(scans[:tau], rel[:tau], ogm[:tau], params, grid)
-    return dict(frame=frame, past_ogm=ogm[:tau], future_ogm=ogm[tau:], static_prob=prob, static_binary=binary)
+    """FORTE view of one window of 2 tau frames (oldest first): the inference inputs of its
+    past half (``prepare_forte_inputs``: frame F^_{t+1}, past OGMs, static map) and the ground
+    truth, the future scans placed with their TRUE poses in F^_{t+1} (binary)."""
+    inputs = prepare_forte_inputs(window_history(scans, poses, vels, tau, dt, sensor), grid, params, sensor.angles)
+    future = align_scans(scans[tau:], poses[tau:], inputs.frame, grid, sensor.angles, params.max_range)
+    return dict(frame=inputs.frame, past_ogm=inputs.past_ogm, future_ogm=future, static_prob=inputs.static_prob,
+                static_binary=inputs.static_binary)
 
 
 def scope_window(
-    scans: np.ndarray, poses: np.ndarray, vels: np.ndarray, tau: int = 10, dt: float = 0.1,
-    grid: GridSpec = DEFAULT_GRID,
+    scans: np.ndarray, poses: np.ndarray, vels: np.ndarray, tau: int = 10, dt: float = CONTROL_DT,
+    grid: GridSpec = DEFAULT_GRID, sensor: SensorSpec = DEFAULT_SENSOR,
 ) -> dict[str, np.ndarray]:
-    """SCOPE view of one window: frames F^_{t+k}, past aligned to each, future step k in F^_{t+k}."""
-    frames = scope_prediction_frames(poses[:tau], vels[:tau], tau, dt)
-    past = align_scans_multi(scans[:tau], poses[:tau], frames, grid)
+    """SCOPE view of one window: the inference inputs of its past half (``prepare_scope_inputs``:
+    frames F^_{t+k}, past aligned to each) and the ground truth, future step k in F^_{t+k}."""
+    past, frames = prepare_scope_inputs(window_history(scans, poses, vels, tau, dt, sensor), tau, grid, sensor.angles)
     rel = se2_relative(frames, np.asarray(poses[tau:], dtype=np.float64))
-    fut = points_to_ogm(transform_points(rel, scan_to_points(scans[tau:])), grid)
+    fut = points_to_ogm(transform_points(rel, scan_to_points(scans[tau:], sensor.angles, sensor.max_range)), grid)
     return dict(frames=frames, past_ogm_scope=past, future_ogm_scope=fut)
 
 
 def _build_chunk(args: tuple) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Worker: per-window cached arrays for windows [lo, hi)."""
-    cache, lo, hi, tau, dt, grid_d, params_d = args
-    grid, params = GridSpec(**grid_d), StaticMapParams(**params_d)
+    cache, lo, hi, tau, dt, grid_d, params_d, sensor_d = args
+    grid, params, sensor = GridSpec(**grid_d), StaticMapParams(**params_d), SensorSpec(**sensor_d)
     scans = np.load(os.path.join(cache, "scans.npy"), mmap_mode="r")
     pos = np.load(os.path.join(cache, "positions.npy"), mmap_mode="r")
     vel = np.load(os.path.join(cache, "velocities.npy"), mmap_mode="r")
@@ -132,12 +143,28 @@ def _build_chunk(args: tuple) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, 
     fut = np.empty((n, nb), np.uint8)
     stat = np.empty((n, grid.size * grid.size), np.uint8)
     for k, s in enumerate(starts[lo:hi]):
-        w = forte_window(scans[s : s + 2 * tau], pos[s : s + 2 * tau], vel[s : s + 2 * tau], tau, dt, grid, params)
+        w = forte_window(scans[s : s + 2 * tau], pos[s : s + 2 * tau], vel[s : s + 2 * tau], tau, dt, grid, params,
+                         sensor)
         frames[k] = w["frame"]
         past[k] = np.packbits(w["past_ogm"].astype(np.uint8))
         fut[k] = np.packbits(w["future_ogm"].astype(np.uint8))
         stat[k] = np.rint(w["static_prob"].reshape(-1) * 255.0).astype(np.uint8)
     return lo, frames, past, fut, stat
+
+
+def input_files_signature(root: str | os.PathLike, split: str) -> bytes:
+    """(size in bytes, modification time in ns) of every listed scan/position/velocity file of a
+    split, packed as int64 (-1, -1 for a missing file, which the reader then reports)."""
+    dirs = [os.path.join(root, split, sub) for sub in ("scans", "positions", "velocities")]
+    sig = []
+    for name in read_names(root, split):
+        for d in dirs:
+            try:
+                st = os.stat(os.path.join(d, name))
+                sig.append((st.st_size, st.st_mtime_ns))
+            except FileNotFoundError:
+                sig.append((-1, -1))
+    return np.asarray(sig, dtype=np.int64).tobytes()
 
 
 class WindowBatch(list):
@@ -170,6 +197,8 @@ class OGMWindowDataset(Dataset):
     tau: past and future length (10). stride: step between window starts (1 = every frame).
     dt: control period in s (0.1, the datasets are 10 Hz).
     grid, static_params: OGM geometry and the static-map sensor model.
+    sensor: the LiDAR of the scans (None: the one ``meta.json`` declares, else the default);
+        every scan is checked to hold its beam count, and its beam angles build the OGMs.
     max_pose_jump: without an episode file, cut the sequence where consecutive positions jump
         by more than this many metres (None: one continuous sequence, as SOGMP does).
     cache_dir: where to keep the packed cache (default ``<root>/<split>/.forte_cache``).
@@ -185,9 +214,10 @@ class OGMWindowDataset(Dataset):
         mode: str = "forte",
         tau: int = 10,
         stride: int = 1,
-        dt: float = 0.1,
+        dt: float = CONTROL_DT,
         grid: GridSpec = DEFAULT_GRID,
         static_params: StaticMapParams = DEFAULT_STATIC_MAP,
+        sensor: SensorSpec | None = None,
         max_pose_jump: float | None = None,
         cache_dir: str | os.PathLike | None = None,
         rebuild: bool = False,
@@ -201,6 +231,7 @@ class OGMWindowDataset(Dataset):
         self.root, self.split, self.mode = Path(root), split, mode
         self.tau, self.stride, self.dt, self.grid, self.static_params = tau, stride, dt, grid, static_params
         self.max_pose_jump = max_pose_jump
+        self.sensor = declared_sensor(self.root) if sensor is None else sensor
         key = self._cache_key()
         base = Path(cache_dir) if cache_dir is not None else self.root / split / ".forte_cache"
         self.cache = base / key
@@ -234,12 +265,14 @@ class OGMWindowDataset(Dataset):
 
     # -- cache ---------------------------------------------------------------------------
     def _cache_key(self) -> str:
+        """Hash of everything the cache depends on: the list, episode and meta files, the size and
+        modification time (ns) of every listed .npy, and every parameter."""
         h = hashlib.sha1()
-        h.update(list_file(self.root, self.split).read_bytes())
-        ep = self.root / self.split / "episodes.csv"
-        h.update(ep.read_bytes() if ep.is_file() else b"no-episodes")
+        for f in (list_file(self.root, self.split), self.root / self.split / "episodes.csv", self.root / "meta.json"):
+            h.update(f.read_bytes() if f.is_file() else b"absent:" + f.name.encode())
+        h.update(input_files_signature(self.root, self.split))
         cfg = dict(v=CACHE_VERSION, tau=self.tau, stride=self.stride, dt=self.dt, grid=asdict(self.grid),
-                   static=asdict(self.static_params), jump=self.max_pose_jump)
+                   static=asdict(self.static_params), sensor=asdict(self.sensor), jump=self.max_pose_jump)
         h.update(json.dumps(cfg, sort_keys=True).encode())
         return f"v{CACHE_VERSION}-{h.hexdigest()[:16]}"
 
@@ -251,7 +284,7 @@ class OGMWindowDataset(Dataset):
             tmp.mkdir(parents=True)
         except OSError as exc:
             raise OSError(f"cannot create the dataset cache {tmp} ({exc}); pass cache_dir=") from exc
-        data = read_split(self.root, self.split, progress=progress)
+        data = read_split(self.root, self.split, progress=progress, sensor=self.sensor)
         episodes = data.episodes
         if self.max_pose_jump is not None and not data.has_boundaries:
             episodes = split_on_pose_jumps(episodes, data.positions, self.max_pose_jump)
@@ -270,8 +303,8 @@ class OGMWindowDataset(Dataset):
             stat=np.lib.format.open_memmap(tmp / "static_u8.npy", "w+", np.uint8, (n, cells)),
         )
         chunk = 512
-        jobs = [(str(tmp), lo, min(lo + chunk, n), self.tau, self.dt, asdict(self.grid), asdict(self.static_params))
-                for lo in range(0, n, chunk)]
+        jobs = [(str(tmp), lo, min(lo + chunk, n), self.tau, self.dt, asdict(self.grid), asdict(self.static_params),
+                 asdict(self.sensor)) for lo in range(0, n, chunk)]
         workers = min(2, os.cpu_count() or 1) if workers is None else workers
         bar = None
         if progress:
@@ -358,7 +391,7 @@ class OGMWindowDataset(Dataset):
     def _scope(self, i: int) -> dict[str, np.ndarray]:
         s, t2 = int(self.starts[i]), 2 * self.tau
         return scope_window(np.asarray(self.scans[s : s + t2]), np.asarray(self.positions[s : s + t2]),
-                            np.asarray(self.velocities[s : s + t2]), self.tau, self.dt, self.grid)
+                            np.asarray(self.velocities[s : s + t2]), self.tau, self.dt, self.grid, self.sensor)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         n = len(self.starts)
@@ -381,17 +414,11 @@ class OGMWindowDataset(Dataset):
             item.update({k: v.astype(np.float32) for k, v in self._scope(i).items()})
         return {k: torch.from_numpy(v) for k, v in item.items()}
 
-    def history(self, i: int):
-        """The past half of window i as a :class:`forte_gym.prediction.base.History` (float64 poses)."""
-        from forte_gym.mapping.history import History
-
+    def history(self, i: int) -> History:
+        """The past half of window i as the :class:`History` a predictor sees (float64 poses)."""
         s = int(self.starts[i])
-        return History(
-            scans=np.array(self.scans[s : s + self.tau]),
-            poses=np.array(self.positions[s : s + self.tau], dtype=np.float64),
-            velocities=np.array(self.velocities[s : s + self.tau], dtype=np.float64),
-            dt=self.dt,
-        )
+        return window_history(np.array(self.scans[s : s + self.tau]), self.positions[s : s + self.tau],
+                              self.velocities[s : s + self.tau], self.tau, self.dt, self.sensor)
 
     def future(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """The future half of window i: (scans (tau, n), true poses (tau, 3))."""

@@ -3,9 +3,9 @@
 ::
 
     ROOT/
-      meta.json                       (ours only: collection config, counts)
+      meta.json                       (ours only: collection config, counts, the sensor)
       train/ train.txt                list of file names, one per line, in time order
-             scans/NNNNNNN.npy        (1080,) float ranges in m
+             scans/NNNNNNN.npy        (n_beams,) float ranges in m (1080 by default)
              positions/NNNNNNN.npy    (3,) odometry pose (x, y, yaw)
              velocities/NNNNNNN.npy   (2,) measured (v, omega)
              episodes.csv             (ours only) episode boundaries, see below
@@ -14,23 +14,30 @@
 Frames are 10 Hz. The list file is looked up at ``ROOT/<split>/<split>.txt`` (where the
 published dataset keeps it) and then at ``ROOT/<split>.txt``. The published dataset has no
 episode file; ours has ``episodes.csv`` with columns
-``episode,start,length,scenario,seed,variant``, where ``start`` indexes the list file order.
-Cleaning (the published dataset's rule, applied on read): NaN, inf and exactly-30 scan
-values become 20.0; NaN/inf in positions and velocities become 0.
+``episode,start,length,scenario,seed,variant``, where ``start`` indexes the list file order
+and episodes may not overlap. Every scan must hold the sensor's beam count: the sensor
+``meta.json`` declares under ``"sensor"`` (the :class:`~forte_gym.spec.SensorSpec` fields,
+written by :class:`DatasetWriter`), else the default ``SensorSpec`` (1080 beams over 270 deg,
+as the published dataset). Cleaning (the published dataset's rule, applied on read): NaN,
+inf and exactly-30 scan values become the sensor's no-return range (20.0); NaN/inf in
+positions and velocities become 0. Every format error is a :class:`DatasetFormatError`
+naming the file.
 """
 from __future__ import annotations
 
 import csv
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from forte_gym.config import ConfigError
+from forte_gym.spec import DEFAULT_SENSOR, SensorSpec, coerce_spec
+
 SPLITS = ("train", "val", "test")
-N_BEAMS = 1080
 NAME_DIGITS = 7
 EPISODE_FIELDS = ("episode", "start", "length", "scenario", "seed", "variant")
 
@@ -60,7 +67,8 @@ class SplitData:
     scans (N, n_beams) float32 cleaned ranges in m; positions (N, 3) float64;
     velocities (N, 2) float64; names (N,) file names; episodes (E, 2) int64 (start, length),
     one episode covering everything when the dataset has no boundary file;
-    episode_info: the boundary-file rows (empty without one).
+    episode_info: the boundary-file rows (empty without one); sensor: the LiDAR the scans
+    were checked against (declared in ``meta.json``, else the default).
     """
 
     scans: np.ndarray
@@ -69,6 +77,7 @@ class SplitData:
     names: list[str]
     episodes: np.ndarray
     episode_info: list[dict[str, str]] = field(default_factory=list)
+    sensor: SensorSpec = DEFAULT_SENSOR
 
     @property
     def has_boundaries(self) -> bool:
@@ -88,50 +97,96 @@ def list_file(root: str | os.PathLike, split: str) -> Path:
 
 
 def read_names(root: str | os.PathLike, split: str) -> list[str]:
-    """File names listed for a split (lines holding '.npy', in order)."""
-    lines = list_file(root, split).read_text().split()
+    """File names listed for a split: the lines ending in '.npy', in order, one name per line
+    (a name may hold spaces; surrounding whitespace is dropped)."""
+    lines = list_file(root, split).read_text().splitlines()
     return [ln.strip() for ln in lines if ln.strip().endswith(".npy")]
 
 
-def read_episodes(root: str | os.PathLike, split: str, n: int) -> tuple[np.ndarray, list[dict[str, str]]]:
-    """Episode (start, length) pairs from ``episodes.csv``, or one episode of all n frames."""
-    path = Path(root) / split / "episodes.csv"
+def declared_sensor(root: str | os.PathLike) -> SensorSpec:
+    """The sensor ``ROOT/meta.json`` declares under ``"sensor"``, else the default SensorSpec."""
+    path = Path(root) / "meta.json"
     if not path.is_file():
-        return np.array([[0, n]], dtype=np.int64), []
+        return DEFAULT_SENSOR
+    try:
+        meta = json.loads(path.read_text())
+    except (ValueError, OSError) as exc:
+        raise DatasetFormatError(f"{path}: unreadable dataset metadata ({exc})") from exc
+    if not isinstance(meta, dict) or "sensor" not in meta:
+        return DEFAULT_SENSOR
+    try:
+        return coerce_spec(SensorSpec, meta["sensor"], f"{path}: sensor")
+    except ConfigError as exc:
+        raise DatasetFormatError(f"{path}: invalid sensor declaration ({exc})") from exc
+
+
+def _episode_rows(path: Path) -> tuple[np.ndarray, list[dict[str, str]]]:
+    """(start, length) pairs (E, 2) int64 and the raw rows of an episode file."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     try:
         ep = np.array([[int(r["start"]), int(r["length"])] for r in rows], dtype=np.int64).reshape(-1, 2)
-    except (KeyError, ValueError) as exc:
-        raise DatasetFormatError(f"{path}: malformed episode file ({exc})") from exc
-    if len(ep) and (ep[:, 0].min() < 0 or (ep[:, 0] + ep[:, 1]).max() > n):
-        raise DatasetFormatError(f"{path}: episodes reach beyond the {n} listed frames")
+    except (KeyError, ValueError, TypeError) as exc:
+        raise DatasetFormatError(f"{path}: malformed episode file ({type(exc).__name__}: {exc})") from exc
     return ep, rows
 
 
-def _load(path: Path, shape_tail: tuple[int, ...] | None) -> np.ndarray:
+def check_episodes(ep: np.ndarray, n: int, path: Path) -> None:
+    """Episodes (E, 2) (start, length) must have length >= 1, lie within the n listed frames
+    and not overlap (in any order); else a DatasetFormatError naming ``path`` and the rows."""
+    for row, (s, length) in enumerate(ep):
+        if length < 1 or s < 0 or s + length > n:
+            raise DatasetFormatError(f"{path}: episode row {row} (start {s}, length {length}) does not lie "
+                                     f"within the {n} listed frames")
+    order = np.argsort(ep[:, 0], kind="stable")
+    for a, b in zip(order[:-1], order[1:]):
+        if ep[a, 0] + ep[a, 1] > ep[b, 0]:
+            raise DatasetFormatError(f"{path}: episode rows {a} (frames {ep[a, 0]}..{ep[a, 0] + ep[a, 1] - 1}) "
+                                     f"and {b} (from frame {ep[b, 0]}) overlap")
+
+
+def read_episodes(root: str | os.PathLike, split: str, n: int) -> tuple[np.ndarray, list[dict[str, str]]]:
+    """Episode (start, length) pairs from ``episodes.csv`` (checked), or one episode of all n frames."""
+    path = Path(root) / split / "episodes.csv"
+    if not path.is_file():
+        return np.array([[0, n]], dtype=np.int64), []
+    ep, rows = _episode_rows(path)
+    check_episodes(ep, n, path)
+    return ep, rows
+
+
+def load_values(path: Path, n_values: int, what: str) -> np.ndarray:
+    """The ``n_values`` numbers of one dataset file (flattened), or a DatasetFormatError naming
+    ``path``: missing, unreadable (or pickled), not numeric, or another count (``what`` says
+    which count was expected, e.g. "the sensor's 1080 beams")."""
     if not path.is_file():
         raise DatasetFormatError(f"missing dataset file: {path}")
     try:
         a = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, EOFError) as exc:
         raise DatasetFormatError(f"unreadable dataset file: {path} ({exc})") from exc
-    a = np.asarray(a).reshape(-1)
-    if shape_tail is not None and a.size != int(np.prod(shape_tail)):
-        raise DatasetFormatError(f"{path}: expected {int(np.prod(shape_tail))} values, found {a.size}")
+    a = np.asarray(a)
+    if a.dtype.kind not in "biuf":
+        raise DatasetFormatError(f"{path}: expected numbers, found dtype {a.dtype}")
+    a = a.reshape(-1)
+    if a.size != n_values:
+        raise DatasetFormatError(f"{path}: expected {n_values} values ({what}), found {a.size}")
     return a
 
 
-def read_split(root: str | os.PathLike, split: str, progress: bool = False) -> SplitData:
-    """Load and clean one split (real OGM-Turtlebot2 or ours). Errors name the missing file."""
+def read_split(root: str | os.PathLike, split: str, progress: bool = False,
+               sensor: SensorSpec | None = None) -> SplitData:
+    """Load, check and clean one split (real OGM-Turtlebot2 or ours). Every scan must hold
+    ``sensor.n_beams`` values (default: :func:`declared_sensor`); errors name the file."""
     root = Path(root)
+    sensor = declared_sensor(root) if sensor is None else sensor
     names = read_names(root, split)
     if not names:
         raise DatasetFormatError(f"{list_file(root, split)} lists no .npy files")
     n = len(names)
     d = root / split
-    first = _load(d / "scans" / names[0], None)
-    scans = np.empty((n, first.size), dtype=np.float32)
+    beams = f"the sensor's {sensor.n_beams} beams"
+    scans = np.empty((n, sensor.n_beams), dtype=np.float32)
     pos = np.empty((n, 3), dtype=np.float64)
     vel = np.empty((n, 2), dtype=np.float64)
     it = range(n)
@@ -140,22 +195,27 @@ def read_split(root: str | os.PathLike, split: str, progress: bool = False) -> S
 
         it = tqdm(it, desc=f"read {split}", unit="frame", leave=False)
     for i in it:
-        scans[i] = _load(d / "scans" / names[i], (first.size,))
-        pos[i] = _load(d / "positions" / names[i], (3,))
-        vel[i] = _load(d / "velocities" / names[i], (2,))
+        scans[i] = load_values(d / "scans" / names[i], sensor.n_beams, beams)
+        pos[i] = load_values(d / "positions" / names[i], 3, "a pose x, y, yaw")
+        vel[i] = load_values(d / "velocities" / names[i], 2, "a velocity v, omega")
     episodes, info = read_episodes(root, split, n)
-    return SplitData(clean_scans(scans), clean_states(pos), clean_states(vel), names, episodes, info)
+    return SplitData(clean_scans(scans, sensor.max_range), clean_states(pos), clean_states(vel), names, episodes,
+                     info, sensor)
 
 
 class DatasetWriter:
     """Writes episodes into the OGM-Turtlebot2 layout (plus ``episodes.csv`` and ``meta.json``).
 
+    ``sensor`` is the LiDAR that took the scans: every scan must hold ``sensor.n_beams``
+    values, and ``meta.json`` declares it (``"sensor"``) for the reader to check against.
+
     >>> w = DatasetWriter("data/mine"); w.add_episode("train", scans, poses, vels, scenario="corridor", seed=3)
     >>> w.close(meta={...})
     """
 
-    def __init__(self, root: str | os.PathLike, overwrite: bool = False) -> None:
+    def __init__(self, root: str | os.PathLike, overwrite: bool = False, sensor: SensorSpec = DEFAULT_SENSOR) -> None:
         self.root = Path(root)
+        self.sensor = sensor
         if self.root.exists() and any(self.root.iterdir()) and not overwrite:
             raise FileExistsError(f"{self.root} exists and is not empty (pass overwrite=True)")
         self._names: dict[str, list[str]] = {s: [] for s in SPLITS}
@@ -181,6 +241,8 @@ class DatasetWriter:
         velocities = np.asarray(velocities, dtype=np.float64)
         if not (len(scans) == len(positions) == len(velocities)):
             raise ValueError("scans, positions and velocities differ in length")
+        if scans.ndim != 2 or scans.shape[1] != self.sensor.n_beams:
+            raise ValueError(f"scans have shape {scans.shape}, the sensor {self.sensor.n_beams} beams per scan")
         names = self._names[split]
         start = len(names)
         d = self.root / split
@@ -206,6 +268,7 @@ class DatasetWriter:
                 w.writeheader()
                 w.writerows(self._episodes[s])
         info = dict(meta or {})
+        info["sensor"] = asdict(self.sensor)
         info["frames"] = self.counts()
         info["episodes"] = {s: len(v) for s, v in self._episodes.items()}
         (self.root / "meta.json").write_text(json.dumps(info, indent=2, default=str))
