@@ -76,8 +76,8 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from forte_gym.data.dataset import OGMWindowDataset
     from forte_gym.prediction.ldm.config import LDMConfig, ldm_config_from_dict
-    from forte_gym.prediction.ldm.data import open_dataset
     from forte_gym.prediction.ldm.train import TrainConfig, Trainer
 
     if args.threads:
@@ -101,8 +101,8 @@ def run(args: argparse.Namespace) -> int:
     if args.resume_from:
         copy_train_state(Path(args.resume_from), Path(args.out))
     print(f"[train-ldm] loading {args.data} (train, val)", flush=True)
-    train_ds = open_dataset(args.data, "train", stride=args.window_stride)
-    val_ds = open_dataset(args.data, "val")
+    train_ds = OGMWindowDataset(args.data, "train", stride=args.window_stride, progress=cfg.progress)
+    val_ds = OGMWindowDataset(args.data, "val", progress=cfg.progress)
     print(f"[train-ldm] {len(train_ds)} train windows, {len(val_ds)} val windows; out {cfg.out}", flush=True)
     command = "forte-gym train-ldm " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "forte-gym train-ldm"
     path = Trainer(cfg, model_cfg, train_ds, val_ds, command=command).run()

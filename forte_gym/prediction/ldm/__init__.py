@@ -6,7 +6,9 @@ Split the diffusers way: the denoiser ``LatentSequenceUNet.forward(x, t, cond)``
 (``sampler.py``). ``autoencoder.py`` holds the KL autoencoder E/D, ``conditioning.py`` the
 ConvLSTM motion encoder and static-map encoder, ``model.py`` ties them together,
 ``checkpoint.py`` reads and writes safetensors + JSON, ``train.py`` trains (autoencoder,
-denoiser, optional progressive distillation) and ``predictor.py`` is the Predictor.
+denoiser, optional progressive distillation; its parts in ``ema.py``, ``logs.py``,
+``optim.py``, ``train_state.py``, ``evaluate.py``, ``distill.py``, the training-side window
+helpers in ``data.py``) and ``predictor.py`` is the Predictor.
 Importing this package does not import torch-heavy submodules beyond what is used.
 """
 from __future__ import annotations

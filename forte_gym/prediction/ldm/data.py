@@ -1,52 +1,19 @@
-"""Batches of (past_ogm, static_map, future_ogm) for training, from any window dataset.
+"""Training-side window helpers: mirror augmentation and tiny synthetic windows.
 
 The training loop only needs ``len(ds)`` and ``get_batch(indices) -> dict`` of tensors with
-``past_ogm`` (B, tau, 64, 64), ``static_map`` (B, 64, 64) and ``future_ogm`` (B, tau, 64, 64);
-``forte_gym.data.OGMWindowDataset`` provides both, and :class:`TensorWindows` wraps tensors
-(tests, the synthetic smoke data below, or a user's own arrays).
+``past_ogm`` (B, tau, 64, 64), ``static_map`` (B, 64, 64) and ``future_ogm`` (B, tau, 64, 64)
+(:class:`forte_gym.data.windows.WindowSource`); ``forte_gym.data.OGMWindowDataset`` provides
+both, and :class:`~forte_gym.data.windows.TensorWindows` wraps tensors (tests, the synthetic
+smoke data below, or a user's own arrays). Those shared pieces live in ``forte_gym.data``;
+this module only uses them, so the data package never imports the predictor.
 """
 from __future__ import annotations
 
-import math
-from pathlib import Path
-from typing import Any, Protocol
-
-import numpy as np
 import torch
 
-KEYS = ("past_ogm", "static_map", "future_ogm")
+from forte_gym.data.windows import KEYS, TensorWindows, WindowSource, get_batch
 
-
-class WindowSource(Protocol):
-    def __len__(self) -> int: ...
-
-    def get_batch(self, indices: Any) -> dict[str, torch.Tensor]: ...
-
-
-class TensorWindows:
-    """In-memory windows: past (N, tau, H, W), static (N, H, W), future (N, tau, H, W)."""
-
-    def __init__(self, past_ogm: torch.Tensor, static_map: torch.Tensor, future_ogm: torch.Tensor) -> None:
-        if not (len(past_ogm) == len(static_map) == len(future_ogm)):
-            raise ValueError("past_ogm, static_map and future_ogm differ in length")
-        self.past_ogm, self.static_map, self.future_ogm = past_ogm.float(), static_map.float(), future_ogm.float()
-
-    def __len__(self) -> int:
-        return len(self.past_ogm)
-
-    def get_batch(self, indices: Any) -> dict[str, torch.Tensor]:
-        idx = torch.as_tensor(np.asarray(indices, dtype=np.int64))
-        return {"past_ogm": self.past_ogm[idx], "static_map": self.static_map[idx], "future_ogm": self.future_ogm[idx]}
-
-
-def get_batch(ds: Any, indices: np.ndarray) -> dict[str, torch.Tensor]:
-    """``ds.get_batch`` when present, else collate ``ds[i]`` items (keys in KEYS only)."""
-    if hasattr(ds, "get_batch"):
-        b = ds.get_batch(indices)
-    else:
-        items = [ds[int(i)] for i in indices]
-        b = {k: torch.stack([torch.as_tensor(it[k]) for it in items]) for k in KEYS}
-    return {k: b[k].float() for k in KEYS}
+__all__ = ["KEYS", "TensorWindows", "WindowSource", "get_batch", "mirror_batch", "synthetic_windows"]
 
 
 def mirror_batch(batch: dict[str, torch.Tensor], mask: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -60,13 +27,6 @@ def mirror_batch(batch: dict[str, torch.Tensor], mask: torch.Tensor) -> dict[str
         m = mask.view(-1, *([1] * (v.ndim - 1)))
         out[k] = torch.where(m, v.flip(-1), v)
     return out
-
-
-def open_dataset(root: str | Path, split: str, stride: int = 1) -> Any:
-    """The collected/real dataset split as an ``OGMWindowDataset`` (mode "forte")."""
-    from forte_gym.data.dataset import OGMWindowDataset
-
-    return OGMWindowDataset(root, split, mode="forte", stride=stride, progress=True)
 
 
 def synthetic_windows(n: int, tau: int = 10, size: int = 64, seed: int = 0, n_blobs: int = 3) -> TensorWindows:
@@ -89,10 +49,3 @@ def synthetic_windows(n: int, tau: int = 10, size: int = 64, seed: int = 0, n_bl
                 r, c = (p + v * k).round().long().clamp(0, size - 2).tolist()
                 frames[i, k, r : r + 2, c : c + 2] = 1.0
     return TensorWindows(frames[:, :tau], static, frames[:, tau:])
-
-
-def lr_at(step: int, frac: float, base: float, warmup: int, final_ratio: float = 0.1) -> float:
-    """Linear warm-up over ``warmup`` steps, then cosine decay over the elapsed fraction of the budget."""
-    w = min(1.0, (step + 1) / max(1, warmup))
-    c = final_ratio + (1 - final_ratio) * 0.5 * (1 + math.cos(math.pi * min(1.0, max(0.0, frac))))
-    return base * w * c

@@ -6,11 +6,16 @@ Every stage runs for a wall-clock budget (or a step cap), logs CSV rows, checkpo
 state (model, EMA, optimizer, RNG, elapsed time) as safetensors + JSON every
 ``ckpt_every_s`` seconds and at its end, and resumes from that state. The exported predictor
 is ``<out>/ldm_ogm.safetensors`` + ``<out>/ldm_ogm.json`` (EMA weights, float32).
+
+This module holds the configuration and the :class:`Trainer` (the stages and the budgeted
+loop); its parts live beside it: ``ema.py`` (EMA), ``logs.py`` (CSV logs, progress bar),
+``optim.py`` (learning-rate schedule, optimizer state), ``train_state.py`` (resumable
+state), ``evaluate.py`` (validation scores, residual scale) and ``distill.py``
+(the distillation loss).
 """
 from __future__ import annotations
 
 import copy
-import csv
 import dataclasses
 import json
 import sys
@@ -24,11 +29,21 @@ import numpy as np
 import torch
 from torch import nn
 
-from .checkpoint import load_tensors, read_config, save_model, save_tensors, write_json
+from .checkpoint import load_tensors, read_config, save_model, write_json
 from .config import LDMConfig, ldm_config_from_dict
-from .data import get_batch, lr_at, mirror_batch
+from .data import get_batch, mirror_batch
+from .distill import distillation_loss
+from .ema import EMA
+from .evaluate import forecast_iou, forecast_scores, reconstruction_iou, residual_scale
+from .logs import CSVLog, progress_bar
 from .model import LatentDiffusionOGM
-from .schedule import alpha_sigma, q_sample, v_target, x0_from_v
+from .optim import lr_at
+from .train_state import load_train_state, save_train_state
+
+__all__ = [
+    "EMA", "STAGES", "CSVLog", "TrainConfig", "Trainer", "distillation_loss", "forecast_iou", "forecast_scores",
+    "load_train_state", "reconstruction_iou", "residual_scale", "resolve_device", "save_train_state",
+]
 
 STAGES = ("ae", "prior", "ldm", "distill", "done")
 
@@ -77,6 +92,7 @@ class TrainConfig:
     progress: bool = True
 
 
+
 # ------------------------------------------------------------------------------------------
 # small utilities
 
@@ -87,170 +103,10 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-class CSVLog:
-    """Append-only CSV log with a fixed header (resuming appends to the same file)."""
 
-    def __init__(self, path: Path, fields: list[str]) -> None:
-        self.path, self.fields = path, fields
-        new = not path.is_file()
-        self._f = path.open("a", newline="")
-        self._w = csv.DictWriter(self._f, fieldnames=fields, extrasaction="ignore")
-        if new:
-            self._w.writeheader()
-
-    def write(self, row: dict[str, Any]) -> None:
-        self._w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-        self._f.flush()
-
-    def close(self) -> None:
-        self._f.close()
-
-
-class EMA:
-    """Exponential moving average of a module's floating-point parameters and buffers."""
-
-    def __init__(self, module: nn.Module, decay: float) -> None:
-        self.decay = decay
-        self.module = copy.deepcopy(module).eval()
-        for p in self.module.parameters():
-            p.requires_grad_(False)
-
-    @torch.no_grad()
-    def update(self, module: nn.Module, step: int) -> None:
-        d = min(self.decay, (1 + step) / (10 + step))  # short warm-up of the decay
-        frozen = {n for n, p in module.named_parameters() if not p.requires_grad}
-        for (name, e), p in zip(self.module.state_dict().items(), module.state_dict().values()):
-            if e.is_floating_point() and name not in frozen:  # frozen weights are copied, never rounded
-                e.mul_(d).add_(p.detach(), alpha=1 - d)
-            else:
-                e.copy_(p)
-
-
-def _flatten_optimizer(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    sd = opt.state_dict()
-    tensors, scalars = {}, {}
-    for idx, st in sd["state"].items():
-        for k, v in st.items():
-            if torch.is_tensor(v):
-                tensors[f"opt.{idx}.{k}"] = v
-            else:
-                scalars[f"{idx}.{k}"] = v
-    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
-
-
-def _unflatten_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
-    state: dict[int, dict[str, Any]] = {}
-    for name, v in tensors.items():
-        if name.startswith("opt."):
-            _, idx, k = name.split(".", 2)
-            state.setdefault(int(idx), {})[k] = v
-    for name, v in meta.get("scalars", {}).items():
-        idx, k = name.split(".", 1)
-        state.setdefault(int(idx), {})[k] = v
-    opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
-
-
-def save_train_state(
-    path: Path, model: nn.Module, ema: EMA, opt: torch.optim.Optimizer, gen: torch.Generator,
-    np_rng: np.random.Generator, info: dict[str, Any], cfg: LDMConfig,
-) -> None:
-    """Full resumable state: ``path`` (.safetensors) + ``path.json``. Nothing is pickled."""
-    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
-    tensors.update({f"ema.{k}": v for k, v in ema.module.state_dict().items()})
-    opt_t, opt_meta = _flatten_optimizer(opt)
-    tensors.update(opt_t)
-    tensors["rng.torch"] = gen.get_state()
-    save_tensors(tensors, path)
-    write_json({"config": cfg.to_dict(), "info": info, "optimizer": opt_meta,
-                "np_rng": np_rng.bit_generator.state}, path.with_suffix(".json"))
-
-
-def load_train_state(
-    path: Path, model: nn.Module, ema: EMA, opt: torch.optim.Optimizer, gen: torch.Generator,
-    np_rng: np.random.Generator,
-) -> dict[str, Any]:
-    tensors = load_tensors(path, "training state")
-    meta = json.loads(path.with_suffix(".json").read_text())
-    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-    ema.module.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")})
-    _unflatten_optimizer(opt, tensors, meta["optimizer"])
-    gen.set_state(tensors["rng.torch"])
-    np_rng.bit_generator.state = meta["np_rng"]
-    return meta["info"]
-
-
-def _autocast(device: torch.device, enabled: bool):
+def autocast(device: torch.device, enabled: bool):
     return torch.autocast(device.type, dtype=torch.bfloat16, enabled=enabled)
 
-
-def _bar(total: float, desc: str, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=round(total), desc=desc, unit="s", disable=not enabled, dynamic_ncols=True,
-                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt}s [{elapsed}<{remaining}{postfix}]")
-
-
-# ------------------------------------------------------------------------------------------
-# evaluation helpers
-
-
-@torch.no_grad()
-def reconstruction_iou(model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, device: torch.device, batch: int = 32) -> float:
-    """Dataset-level IoU (threshold 0.5) of D(E(o)) on the future OGMs of ``indices``."""
-    inter = union = 0.0
-    model.eval()
-    for lo in range(0, len(indices), batch):
-        b = get_batch(ds, indices[lo : lo + batch])
-        o = b["future_ogm"].to(device)
-        n, t, h, w = o.shape
-        x = o.reshape(n * t, 1, h, w)
-        rec = model.autoencoder.decode(model.autoencoder.encode(x).mode()) > 0.5
-        tgt = x > 0.5
-        inter += float((rec & tgt).sum())
-        union += float((rec | tgt).sum())
-    return inter / max(union, 1.0)
-
-
-@torch.no_grad()
-def forecast_scores(
-    model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, device: torch.device, n_samples: int = 4,
-    num_steps: int | None = None, seed: int = 0, batch: int = 16, thresholds: tuple[float, ...] = (0.5, 0.2),
-) -> dict[str, np.ndarray]:
-    """Validation scores of the sample-mean forecast on ``indices``, per step: dataset IoU at
-    thresholds[0] (``iou``) and of copy-last (``copy_iou``), and the motion scores
-    (``forte_gym.metrics.prediction.motion_scores``) at each threshold (``new_recall@0.2`` ...)."""
-    from forte_gym.metrics.prediction import motion_counts, motion_scores
-
-    tau = model.cfg.tau
-    acc = np.zeros((2, 2, tau))  # (model|copy, inter|union, step)
-    mc = {t: np.zeros((5, tau)) for t in thresholds}
-    g = torch.Generator().manual_seed(seed)
-    model.eval()
-    for lo in range(0, len(indices), batch):
-        b = get_batch(ds, indices[lo : lo + batch])
-        past, static, fut = (b[k].to(device) for k in ("past_ogm", "static_map", "future_ogm"))
-        probs = model.sample(past, static, n_samples, num_steps, g).mean(1)
-        tgt = fut > 0.5
-        for j, pred in enumerate((probs > thresholds[0], (past[:, -1:] > 0.5).expand_as(tgt))):
-            acc[j, 0] += (pred & tgt).sum(dim=(0, 2, 3)).cpu().numpy()
-            acc[j, 1] += (pred | tgt).sum(dim=(0, 2, 3)).cpu().numpy()
-        p_np, f_np, last = probs.cpu().numpy(), fut.cpu().numpy(), past[:, -1:].cpu().numpy()
-        for t in thresholds:
-            mc[t] += motion_counts(p_np, f_np, last, t).sum(1)
-    iou = acc[:, 0] / np.maximum(acc[:, 1], 1)
-    out = {"iou": iou[0], "copy_iou": iou[1]}
-    for t in thresholds:
-        out.update({f"{k}@{t:g}": v for k, v in motion_scores(mc[t]).items()})
-    return out
-
-
-def forecast_iou(
-    model: LatentDiffusionOGM, ds: Any, indices: np.ndarray, device: torch.device, n_samples: int = 4,
-    num_steps: int | None = None, seed: int = 0, batch: int = 16, threshold: float = 0.5,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step dataset IoU of the sample-mean forecast and of copy-last on ``indices``."""
-    r = forecast_scores(model, ds, indices, device, n_samples, num_steps, seed, batch, (threshold,))
-    return r["iou"], r["copy_iou"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -400,7 +256,7 @@ class Trainer:
             print(f"[{stage}] resumed at step {info['step']} ({info['elapsed_s']:.0f}s done)", flush=True)
         log = CSVLog(self.out / f"{stage}_log.csv", ["step", "elapsed_s", "lr", *log_fields])
         step, elapsed = int(info["step"]), float(info["elapsed_s"])
-        bar = _bar(budget_s, stage, cfg.progress)
+        bar = progress_bar(budget_s, stage, cfg.progress)
         bar.update(round(min(elapsed, budget_s)))
         last_ckpt = last_val = time.perf_counter()
         start = time.perf_counter() - elapsed
@@ -475,7 +331,7 @@ class Trainer:
             n, t2, h, w = frames.shape
             pick = torch.randint(0, t2, (n, 4), generator=gen).to(self.device)
             x = torch.gather(frames, 1, pick[:, :, None, None].expand(n, 4, h, w)).reshape(n * 4, 1, h, w)
-            with _autocast(self.device, bf16):
+            with autocast(self.device, bf16):
                 loss, stats = ae.loss(x, gen)
             return loss, stats
 
@@ -518,7 +374,7 @@ class Trainer:
 
             def loss_fn(np_rng, gen):
                 b = self._batch(np_rng, cfg.ldm_batch, gen)
-                with _autocast(self.device, cfg.bf16):
+                with autocast(self.device, cfg.bf16):
                     return prior.loss(b["past_ogm"], b["static_map"], b["future_ogm"])
 
             ema = self._train_loop("prior", list(prior.parameters()), prior, loss_fn, cfg.prior_minutes * 60,
@@ -585,7 +441,7 @@ class Trainer:
             b = self._batch(np_rng, cfg.ldm_batch, gen)
             with torch.no_grad():
                 z0 = model.encode_latents(b["future_ogm"])
-            with _autocast(self.device, cfg.bf16):
+            with autocast(self.device, cfg.bf16):
                 loss = model.diffusion_loss(b["past_ogm"], b["static_map"], generator=gen, z0=z0)
             return loss, {}
 
@@ -627,7 +483,7 @@ class Trainer:
                 b = self._batch(np_rng, cfg.ldm_batch, gen)
                 with torch.no_grad():
                     z0 = teacher.encode_latents(b["future_ogm"])
-                with _autocast(self.device, cfg.bf16):
+                with autocast(self.device, cfg.bf16):
                     return distillation_loss(teacher, student, b["past_ogm"], b["static_map"], z0, n_teacher, gen), {}
 
             self.model = student
@@ -670,65 +526,4 @@ class Trainer:
             "latent_shape": list(model.latent_shape),
             "seed": self.cfg.seed,
         }
-
-
-@torch.no_grad()
-def residual_scale(model: LatentDiffusionOGM, ds: Any, seed: int, n_windows: int = 256, batch: int = 32) -> float:
-    """1 / std of the residual z_{t+k} - b_k over ``n_windows`` training windows (unit-variance target)."""
-    rs = np.random.default_rng(seed + 7)
-    idx = np.sort(rs.choice(len(ds), min(n_windows, len(ds)), replace=False))
-    dev = next(model.parameters()).device
-    res = []
-    for lo in range(0, len(idx), batch):
-        b = get_batch(ds, idx[lo : lo + batch])
-        past, static, fut = (b[k].to(dev) for k in ("past_ogm", "static_map", "future_ogm"))
-        base = model.residual_base(past, static)
-        res.append((model.encode_latents(fut) - base).flatten().cpu())
-    return float(1.0 / torch.cat(res).std().clamp_min(1e-6))
-
-
-def distillation_loss(
-    teacher: LatentDiffusionOGM, student: LatentDiffusionOGM, past: torch.Tensor, static: torch.Tensor,
-    z0: torch.Tensor, n_teacher: int, gen: torch.Generator,
-) -> torch.Tensor:
-    """Student v-loss against the target x~ that makes one student step from t to t - 1/N'
-    (N' = N/2) land where two teacher DDIM steps land (Salimans & Ho 2022, Alg. 2)."""
-    d = teacher.cfg.diffusion
-    T, tau, dev = d.num_train_timesteps, teacher.cfg.tau, z0.device
-    b = past.shape[0]
-    n_student = n_teacher // 2
-    i = torch.randint(1, n_student + 1, (b,), generator=gen)
-    t = i.float() * (T / n_student)
-    t1, t2 = t - 0.5 * T / n_student, t - T / n_student
-
-    def coef(tt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        a, s = alpha_sigma(tt, T, d.cosine_s)
-        a = torch.where(tt <= 0, torch.ones_like(a), a)
-        s = torch.where(tt <= 0, torch.zeros_like(s), s)
-        return a.to(dev).repeat_interleave(tau), s.to(dev).repeat_interleave(tau)
-
-    (a, s), (a1, s1), (a2, s2) = coef(t), coef(t1), coef(t2)
-    with torch.no_grad():
-        cond_teacher = teacher.condition(past, static)
-    base = cond_teacher[2] if isinstance(cond_teacher, tuple) and len(cond_teacher) > 2 else None
-    if base is not None:  # residual parameterization: distil on the residual target
-        z0 = teacher.diffusion_target(z0, base)
-    eps = torch.randn(z0.shape, generator=gen).to(dev)
-    z = q_sample(z0, eps, a, s)
-
-    def bc(c: torch.Tensor) -> torch.Tensor:
-        return c.view(-1, 1, 1, 1)
-
-    with torch.no_grad():
-        cond_t = teacher.unet.prepare_condition(cond_teacher)
-        x_hat = x0_from_v(z, teacher.unet(z, t.to(dev), cond_t).float(), a, s)
-        z1 = bc(a1) * x_hat + bc(s1 / s) * (z - bc(a) * x_hat)
-        x_hat1 = x0_from_v(z1, teacher.unet(z1, t1.to(dev), cond_t).float(), a1, s1)
-        z2 = bc(a2) * x_hat1 + bc(s2 / s1.clamp_min(1e-8)) * (z1 - bc(a1) * x_hat1)
-        ratio = bc(s2 / s)
-        x_tilde = (z2 - ratio * z) / (bc(a2) - ratio * bc(a))
-        eps_tilde = (z - bc(a) * x_tilde) / bc(s)
-        v_tilde = v_target(x_tilde, eps_tilde, a, s)
-    v_pred = student.unet(z, t.to(dev), student.condition(past, static)).float()
-    return torch.mean((v_pred - v_tilde) ** 2)
 
