@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict-bench": ("forte_gym.commands.predict_bench", "prediction benchmark: IoU/SSIM/NMI per step and latency"),
     "train-ldm": ("forte_gym.commands.train_ldm", "train the LDM predictor (autoencoder, then denoiser)"),
     "bench-planning": ("forte_gym.commands.bench_planning", "speed of TSR, DWA and TEB-like planners"),
+    "bench-step": ("forte_gym.commands.bench_step",
+                   "FORTE control-step median from a plain Python script vs the CLI, side by side"),
     "forecast-closed-loop": ("forte_gym.commands.forecast_closed_loop",
                              "forecast quality along simulated drives vs the oracle (predicted motion)"),
     "eval-nav": ("forte_gym.commands.eval_nav", "navigation benchmark: success rate and time to goal per scenario"),

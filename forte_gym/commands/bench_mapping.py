@@ -56,8 +56,9 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.mapping.alignment import forte_prediction_frame
     from forte_gym.mapping.history import History
     from forte_gym.mapping.static_map import bayesian_static_map
+    from forte_gym.threads import set_torch_threads
 
-    torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     m = machine_info()
     print(f"machine: {m['cpu']}, {m['cores']} cores; torch {m['torch']} threads {m['torch_threads']}; "
           f"numpy single-threaded; load avg {', '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -30,11 +30,11 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
     import imageio.v2 as imageio
     import numpy as np
-    import torch
 
     import forte_gym  # noqa: F401  (registers the envs)
+    from forte_gym.threads import set_torch_threads
 
-    torch.set_num_threads(args.torch_threads)
+    set_torch_threads(args.torch_threads)
     env = gym.make(args.env_id, render_mode="rgb_array" if args.gif else None)
     if args.policy == "goal-seeking":
         from forte_gym.sim.controllers import GoalSeekingController

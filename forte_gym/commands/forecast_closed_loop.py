@@ -54,8 +54,9 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.mapping.transform import transform_grids
     from forte_gym.prediction.base import make_predictor
     from forte_gym.sim.controllers import GoalSeekingController
+    from forte_gym.threads import set_torch_threads
 
-    torch.set_num_threads(args.torch_threads)
+    set_torch_threads(args.torch_threads)
     names = [p.strip() for p in args.predictors.split(",") if p.strip()]
     ths = [float(t) for t in args.thresholds.split(",")]
     import json

@@ -134,13 +134,13 @@ def _forecast(pred: Any, ds: Any, i: int, n_samples: int, seed: int) -> tuple[np
 def _metrics_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray]:
     """Worker: (n, 3, tau) IoU/SSIM/NMI of one method on a chunk of windows, and the summed
     motion counts (n_thresholds, 5, tau) (``forte_gym.metrics.prediction.motion_counts``)."""
-    import torch
-
     from forte_gym.metrics.prediction import METRICS, motion_counts, per_step_metrics
 
     ds, name, kwargs, windows, n_samples, seed, threshold, bins, threads, motion_ths = job
     if threads > 0:
-        torch.set_num_threads(threads)
+        from forte_gym.threads import set_torch_threads
+
+        set_torch_threads(threads)
     pred = _predictor(name, kwargs)
     out = np.empty((len(windows), len(METRICS), ds.tau))
     counts = np.zeros((len(motion_ths), 5, ds.tau))
@@ -299,12 +299,12 @@ def plot_fig4(path: Path, results: dict[str, Any], cfg: dict[str, Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from forte_gym.data.dataset import OGMWindowDataset
 
     if args.threads > 0:
-        torch.set_num_threads(args.threads)
+        from forte_gym.threads import set_torch_threads
+
+        set_torch_threads(args.threads)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if args.latency_calls < 100:
         print(f"warning: --latency-calls {args.latency_calls} < 100; the latency table will say so")

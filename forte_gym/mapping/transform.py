@@ -5,6 +5,10 @@ between the frame a grid is expressed in (``src``) and the frame wanted (``dst``
 to probabilities; destination cells whose centre falls outside the source grid's area (no
 valid overlap) are set to probability 0. Batched over K grids, each with its own source
 frame (SCOPE: step k in F^_{t+k}; FORTE: all steps in F^_{t+1}).
+
+Threads: the resampling runs on ``forte_gym.threads.TRANSFORM_THREADS`` (1) torch thread
+whatever ``torch.get_num_threads()`` says: it takes about 1 ms on one thread, and a second
+one only adds an OpenMP fork/join that costs up to 0.2 s when the other core is busy.
 """
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import torch.nn.functional as F
 
 from forte_gym.geometry import se2_relative
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.threads import TRANSFORM_THREADS, torch_threads
 
 EPS = 1e-6  # probability clip before the logit (logits in about +-13.8)
 _LOGIT_LO = float(np.log(EPS / (1 - EPS)) * 0.999)  # a logit this low was a certain 0
@@ -55,6 +60,12 @@ def transform_grids(
     grid's area). Probabilities are clipped to [EPS, 1 - EPS] before the logit and snapped
     back to exactly 0 / 1 after. A single (H, W) grid gives an (H, W) result.
     """
+    with torch_threads(TRANSFORM_THREADS):
+        return _transform_grids(probs, src_frames, dst_frame, grid)
+
+
+def _transform_grids(probs: np.ndarray, src_frames: np.ndarray, dst_frame: np.ndarray, grid: GridSpec) -> np.ndarray:
+    """:func:`transform_grids` on the current torch threads."""
     probs = np.asarray(probs, dtype=np.float32)
     squeeze = probs.ndim == 2
     if squeeze:

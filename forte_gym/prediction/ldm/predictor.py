@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from forte_gym.prediction.base import Forecast, History
+from forte_gym.threads import predictor_threads, torch_threads
 
 from .checkpoint import DEFAULT_WEIGHTS, load_model
 from .model import LatentDiffusionOGM
@@ -29,6 +30,12 @@ class LDMPredictor:
     keep_samples: also return the N_s individual sample forecasts
     aggregate: how the N_s samples become ``Forecast.probs``: "mean" (the paper), "max" (per-cell
         maximum over the samples) or "q<percent>" (per-cell quantile, e.g. "q75")
+    threads: torch CPU threads of the network, whatever ``torch.get_num_threads()`` says
+        (None: ``forte_gym.threads.predictor_threads()`` at each forecast, 1 unless the program
+        called ``forte_gym.threads.set_torch_threads``); see :mod:`forte_gym.threads`
+
+    The weights are loaded and checked (shape, finiteness) here, so bad weights fail at
+    construction, never at the first forecast.
     """
 
     name = "ldm"
@@ -43,6 +50,7 @@ class LDMPredictor:
         keep_samples: bool = False,
         model: LatentDiffusionOGM | None = None,
         aggregate: str = "mean",
+        threads: int | None = None,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -58,6 +66,9 @@ class LDMPredictor:
         self.keep_samples = keep_samples
         self.aggregate = aggregate
         self._quantile = parse_aggregate(aggregate)
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads must be a positive int or None, got {threads!r}")
+        self.threads = threads
 
     @property
     def tau(self) -> int:
@@ -72,16 +83,19 @@ class LDMPredictor:
         generator: torch.Generator | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Aligned (tau, 64, 64) past OGMs + (64, 64) static map -> (mean (tau, 64, 64), samples)."""
-        past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
-        static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
-        samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta)[0]
+        with torch_threads(self.threads or predictor_threads()):  # every torch op of the forecast
+            past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
+            static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
+            samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta)[0]
+            return self._aggregate(samples).cpu().numpy(), samples.cpu().numpy()
+
+    def _aggregate(self, samples: torch.Tensor) -> torch.Tensor:
+        """(N_s, tau, H, W) sample forecasts -> (tau, H, W) per ``aggregate`` (mean, max or quantile)."""
         if self._quantile is None:
-            agg = samples.mean(0)
-        elif self._quantile >= 1.0:
-            agg = samples.amax(0)
-        else:
-            agg = torch.quantile(samples, self._quantile, dim=0)
-        return agg.cpu().numpy(), samples.cpu().numpy()
+            return samples.mean(0)
+        if self._quantile >= 1.0:
+            return samples.amax(0)
+        return torch.quantile(samples, self._quantile, dim=0)
 
     def forecast(
         self, history: History, n_samples: int = 8, generator: torch.Generator | None = None
