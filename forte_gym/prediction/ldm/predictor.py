@@ -103,7 +103,7 @@ class LDMPredictor:
         from forte_gym.mapping.pipeline import prepare_forte_inputs
 
         t0 = time.perf_counter()
-        inputs = prepare_forte_inputs(history)
+        inputs = prepare_forte_inputs(history, angles=history.sensor.angles)
         t1 = time.perf_counter()
         probs, samples = self.forecast_from_inputs(inputs.past_ogm, inputs.static_prob, n_samples, generator)
         t2 = time.perf_counter()
