@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='JSON dict of env config overrides, e.g. \'{"ped_speed_range": [0.5, 0.9]}\'')
     parser.add_argument("--max-steps", type=int, default=None, help="cap on env steps per episode (default: the env's)")
     parser.add_argument("--workers", type=int, default=1, help="processes over episodes")
-    parser.add_argument("--torch-threads", type=int, default=1, help="torch.set_num_threads per worker")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch threads per worker (forte_gym.threads.set_torch_threads)")
     parser.add_argument("--out", default=None, help="run folder (default: the next runs/eval_nav/NNN)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
 
@@ -72,12 +72,12 @@ def run_episode(method: str, env_id: str, seed: int, kw: dict[str, Any], max_ste
                 torch_threads: int = 1, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     """One episode of ``method`` on ``env_id`` with ``reset(seed=seed)``; returns a CSV row."""
     import gymnasium as gym
-    import torch
 
     import forte_gym  # noqa: F401  (registers the envs)
+    from forte_gym.threads import set_torch_threads
     from policies import make_policy
 
-    torch.set_num_threads(torch_threads)
+    set_torch_threads(torch_threads)  # torch's pool and the predictors' per-forecast thread use
     make_kw = dict(env_kwargs or {})
     if max_steps is not None:
         make_kw["max_episode_steps"] = max_steps

@@ -66,7 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ckpt-every", type=float, default=d.ckpt_every_s, help="seconds between checkpoints")
     p.add_argument("--sample-steps", type=int, default=None, help="default DDIM steps written to the config")
     p.add_argument("--model-config", default=None, help="JSON file of LDMConfig overrides (new runs only)")
-    p.add_argument("--no-progress", action="store_true", help="no tqdm progress bars (logs and prints only)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bars while packing the dataset cache and training (the CSV logs and "
+                        "printed validation lines stay)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,8 +76,8 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from forte_gym.data.dataset import OGMWindowDataset
     from forte_gym.prediction.ldm.config import LDMConfig, ldm_config_from_dict
-    from forte_gym.prediction.ldm.data import open_dataset
     from forte_gym.prediction.ldm.train import TrainConfig, Trainer
 
     if args.threads:
@@ -99,8 +101,8 @@ def run(args: argparse.Namespace) -> int:
     if args.resume_from:
         copy_train_state(Path(args.resume_from), Path(args.out))
     print(f"[train-ldm] loading {args.data} (train, val)", flush=True)
-    train_ds = open_dataset(args.data, "train", stride=args.window_stride)
-    val_ds = open_dataset(args.data, "val")
+    train_ds = OGMWindowDataset(args.data, "train", stride=args.window_stride, progress=cfg.progress)
+    val_ds = OGMWindowDataset(args.data, "val", progress=cfg.progress)
     print(f"[train-ldm] {len(train_ds)} train windows, {len(val_ds)} val windows; out {cfg.out}", flush=True)
     command = "forte-gym train-ldm " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "forte-gym train-ldm"
     path = Trainer(cfg, model_cfg, train_ds, val_ds, command=command).run()
