@@ -170,6 +170,13 @@ def test_non_finite_weights_are_refused_at_construction(tmp_path, bad):
         LDMPredictor(weights=path)
     with pytest.raises(LDMWeightsError, match=r"diverged\.safetensors"):
         make_predictor("ldm", weights=path)
+    from policies import make_policy
+
+    # the policy builds its predictor at construction, so make_policy raises, not predict()
+    with pytest.raises(LDMWeightsError, match=r"diverged\.safetensors"):
+        make_policy("forte-dwa", predictor="ldm", predictor_kwargs={"weights": str(path)})
+    with pytest.raises(LDMWeightsError, match=r"missing\.safetensors"):
+        make_policy("forte-dwa", predictor="ldm", predictor_kwargs={"weights": str(tmp_path / "missing.safetensors")})
 
 
 def test_mismatched_weights_give_clear_error(tmp_path):
