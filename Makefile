@@ -1,6 +1,8 @@
 # One command each (see README):
 #   make demo   -- set up .venv and run the main job (FORTE on ForteCorridor-v0, writes a GIF)
 #   make test   -- set up .venv and run the default (CI) test suite
+# setup installs the test and ray extras (ray: ~81 MB download, ~260 MB installed, ~11 s on
+# this project's 2-core machine) so CI runs the local-vs-Ray eval-nav test.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -14,7 +16,7 @@ $(VENV)/.installed: setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q "$(TORCH_SPEC)" || $(PY) -m pip install -q "torch>=2.1"
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -e ".[test,ray]"
 	touch $@
 
 setup: $(VENV)/.installed

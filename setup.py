@@ -24,13 +24,16 @@ setup(
         "scikit-image>=0.22",
         "safetensors>=0.4",
         "tqdm>=4.60",
-        "matplotlib>=3.7",
-        "imageio>=2.31",
+        "matplotlib>=3.7",  # plots: predict-bench, eval-nav --plots (path pictures)
+        "imageio>=2.31",  # GIFs: demo, eval-nav --clips
         "pillow>=10",
     ],
     extras_require={
         "test": ["pytest>=7.4", "ruff>=0.5", "moviepy>=1.0"],
         "profile": ["pyinstrument>=4.6"],
+        # eval-nav --backend ray (Ray core: tasks on a local instance or a cluster); tested
+        # with 2.61; the task API it uses (remote, wait, cancel) is stable since 2.x
+        "ray": ["ray>=2.9"],
     },
     entry_points={"console_scripts": ["forte-gym=forte_gym.cli:main"]},
 )

@@ -1,46 +1,226 @@
-"""End-to-end runs of the commands behind the README's navigation and planning tables."""
+"""End-to-end runs of the commands behind the README's navigation and planning tables.
+
+The eval-nav runs are tiny (2 methods x 2 scenarios x 2 episodes of at most 15 steps) and
+share one run folder (the ``small_run`` fixture); resume, Ray and clip tests compare their
+rows with it, leaving out only the wall-clock columns.
+"""
 from __future__ import annotations
 
 import csv
 import json
+import shutil
 
+import numpy as np
 import pytest
 
 from forte_gym.cli import main
 from forte_gym.commands.eval_nav import CSV_FIELDS
+from forte_gym.commands.nav import methods as nav_methods
+from forte_gym.commands.nav.episode import TIMING_FIELDS, EpisodeTask, make_env, rollout
+from forte_gym.commands.nav.progress import remaining_seconds
+from forte_gym.commands.nav.protocol import PROTOCOL_SEEDS, config_differences, protocol_seeds
+from forte_gym.metrics.navigation import pedestrian_distances
+
+METHODS, ENVS = "dwa-plain,forte-dwa", "ForteCorridor-v0,ForteScenario6-v0"
+SMALL = ["--methods", METHODS, "--predictor", "copy-last", "--envs", ENVS, "--max-steps", "15",
+         "--torch-threads", "1", "--no-progress"]
+PNG_MAGIC, GIF_MAGIC = b"\x89PNG\r\n\x1a\n", (b"GIF87a", b"GIF89a")
 
 
-def test_eval_nav_writes_its_run_folder(tmp_path):
-    out = tmp_path / "run"
-    rc = main(["eval-nav", "--methods", "dwa-plain,forte-dwa", "--predictor", "copy-last", "--envs",
-               "ForteCorridor-v0,ForteScenario6-v0", "--seeds", "2", "--max-steps", "15", "--workers", "1",
-               "--torch-threads", "1", "--out", str(out), "--no-progress"])
-    assert rc == 0
-    assert {p.name for p in out.iterdir()} >= {"config.json", "episodes.csv", "summary.json", "table.md"}
-    with open(out / "episodes.csv") as fh:
+def eval_nav(out, *extra: str) -> int:
+    return main(["eval-nav", *SMALL, "--out", str(out), *extra])
+
+
+def read_rows(folder) -> list[dict[str, str]]:
+    with open(folder / "episodes.csv", newline="") as fh:
         reader = csv.DictReader(fh)
-        rows = list(reader)
         assert reader.fieldnames == CSV_FIELDS
+        return list(reader)
+
+
+def stable(rows) -> dict[tuple[str, str, str], dict[str, str]]:
+    """Rows by (method, env, seed) without the wall-clock columns."""
+    return {(r["method"], r["env"], r["seed"]): {k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows}
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval_nav") / "run"
+    assert eval_nav(out, "--episodes", "2", "--workers", "1", "--plots",
+                    "--clips", "forte-dwa:ForteScenario6-v0:1") == 0
+    return out
+
+
+def test_eval_nav_writes_its_run_folder(small_run):
+    out = small_run
+    assert {p.name for p in out.iterdir()} >= {"config.json", "episodes.csv", "trajectories.jsonl", "summary.json",
+                                               "table.md", "plots", "clips"}
+    rows = read_rows(out)
     assert len(rows) == 2 * 2 * 2
     assert {(r["method"], r["env"], r["seed"]) for r in rows} == {
         (m, e, s) for m in ("dwa-plain", "forte-dwa") for e in ("ForteCorridor-v0", "ForteScenario6-v0")
         for s in ("0", "1")}
     for r in rows:  # 15 steps cannot reach either goal: capped episodes end as timeouts
         assert r["outcome"] == "timeout" and r["success"] == "0" and int(r["steps"]) == 15
-        assert float(r["total_ms"]) > 0
+        assert r["collision_type"] == "" and r["time_to_goal"] == ""
+        assert 0 < float(r["path_length"]) <= 15 * 0.1 * 0.5 + 1e-6  # at most v_max * 1.5 s
+        assert float(r["min_dist_static"]) > 0 and float(r["final_goal_dist"]) > 0
+        assert float(r["personal_space_time"]) >= 0 and int(r["personal_space_intrusions"]) >= 0
+        assert 0 < float(r["total_ms"]) and float(r["total_ms"]) <= float(r["total_p95_ms"]) + 1e-9
+        assert float(r["total_mean_ms"]) > 0
+    trajectories = [json.loads(line) for line in (out / "trajectories.jsonl").read_text().splitlines()]
+    assert len(trajectories) == 8 and all(len(t["xy"]) == 16 for t in trajectories)
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["methods"]) == {"dwa-plain", "forte-dwa"}
-    assert summary["methods"]["forte-dwa"]["mean_sr"] == 0.0
+    fd = summary["methods"]["forte-dwa"]
+    assert fd["mean_sr"] == 0.0 and fd["envs"]["ForteScenario6-v0"]["sr_ci95"] == pytest.approx([0.0, 65.76], abs=0.01)
+    assert fd["overall"]["n"] == 4 and fd["overall"]["timeout_rate"] == 100.0
+    assert fd["overall"]["compute"]["total"]["mean_ms"] > 0
     table = (out / "table.md").read_text()
-    assert "| forte-dwa |" in table and "| dwa-plain |" in table and "S6 SR %" in table
+    assert "| DWA | forte-dwa | 0 [0, 66] |" in table and "| dwa-plain |" in table and "S6 SR %" in table
+    assert "personal space" in table and "| Method | prediction |" in table
     config = json.loads((out / "config.json").read_text())
-    assert config["seeds"] == [0, 1] and config["predictor"] == "copy-last"
+    assert config["seeds"] == {"ForteCorridor-v0": [0, 1], "ForteScenario6-v0": [0, 1]}
+    assert config["invocations"][0]["predictor"] == "copy-last" and config["max_steps"] == 15
+    assert config["resolved"]["forte-dwa"]["predictor"] == "copy-last"
+    assert config["resolved"]["dwa-plain"]["predictor"] == "none"
 
 
-def test_eval_nav_rejects_unknown_methods(tmp_path):
-    with pytest.raises((KeyError, SystemExit, ValueError)):
-        main(["eval-nav", "--methods", "forte-nope", "--envs", "ForteCorridor-v0", "--seeds", "1",
+def test_eval_nav_plots_and_clips_are_valid_images(small_run):
+    import imageio.v2 as imageio
+
+    pngs = sorted((small_run / "plots").glob("*.png"))
+    assert [p.name for p in pngs] == ["paths_ForteCorridor-v0.png", "paths_ForteScenario6-v0.png"]
+    for p in pngs:
+        assert p.read_bytes()[:8] == PNG_MAGIC
+        assert imageio.imread(p).ndim == 3
+    gif = small_run / "clips" / "forte-dwa_S6_s1.gif"
+    assert gif.read_bytes()[:6] in GIF_MAGIC
+    frames = imageio.mimread(gif)
+    assert len(frames) == 8 and frames[0].ndim == 3  # 16 frames (reset + 15 steps), every 2nd
+
+
+def test_eval_nav_rerun_skips_finished_episodes(small_run, tmp_path, capsys):
+    out = tmp_path / "again"
+    shutil.copytree(small_run, out)
+    before = (out / "episodes.csv").read_text()
+    assert eval_nav(out, "--episodes", "2") == 0
+    assert "8 episode(s) done, 0 to run" in capsys.readouterr().out
+    assert (out / "episodes.csv").read_text() == before
+
+
+def test_eval_nav_interrupted_then_resumed_gives_the_uninterrupted_rows(small_run, tmp_path):
+    out = tmp_path / "resumed"
+    assert eval_nav(out, "--episodes", "1") == 0  # the part that finished before the "kill"
+    with open(out / "episodes.csv", "a") as fh:
+        fh.write("forte-dwa,ForteScenario6-v0,1,time")  # half a row, cut off by the kill
+    assert eval_nav(out, "--episodes", "2", "--workers", "2") == 0
+    rows = read_rows(out)
+    assert len(rows) == 8
+    assert stable(rows) == stable(read_rows(small_run))
+
+
+def test_eval_nav_refuses_to_resume_another_configuration(small_run, tmp_path):
+    out = tmp_path / "other"
+    shutil.copytree(small_run, out)
+    with pytest.raises(SystemExit, match="max_steps: 15 in the run folder, 20 now"):
+        main(["eval-nav", *SMALL[:-5], "--max-steps", "20", "--episodes", "2", "--out", str(out), "--no-progress"])
+    with pytest.raises(SystemExit, match=r"resolved\.forte-dwa\.predictor: 'copy-last' in the run folder, 'oracle'"):
+        main(["eval-nav", "--methods", "forte-dwa", "--predictor", "oracle", "--envs", ENVS, "--max-steps", "15",
+              "--episodes", "2", "--out", str(out), "--no-progress"])
+
+
+@pytest.mark.skipif(not __import__("importlib").util.find_spec("ray"),
+                    reason="the ray extra is not installed (pip install 'forte-gym[ray]')")
+def test_eval_nav_ray_backend_gives_the_local_rows(small_run, tmp_path):
+    out = tmp_path / "ray"
+    assert eval_nav(out, "--episodes", "2", "--backend", "ray", "--workers", "2") == 0
+    assert stable(read_rows(out)) == stable(read_rows(small_run))
+
+
+def test_eval_nav_rejects_unknown_methods_listing_the_valid_ones(tmp_path):
+    with pytest.raises(SystemExit, match=r"unknown method\(s\) \['forte-nope'\]; valid methods: .*forte-dwa"):
+        main(["eval-nav", "--methods", "forte-nope", "--envs", "ForteCorridor-v0", "--episodes", "1",
               "--out", str(tmp_path / "x"), "--no-progress"])
+
+
+def test_eval_nav_rejects_unknown_scenarios_listing_the_valid_ones(tmp_path):
+    with pytest.raises(SystemExit, match=r"unknown scenario\(s\) \['ForteScenario9-v0'\]; valid scenarios: .*ForteScenario6-v0"):
+        main(["eval-nav", "--methods", "dwa-plain", "--envs", "ForteScenario9-v0", "--episodes", "1",
+              "--out", str(tmp_path / "x"), "--no-progress"])
+
+
+class DriveStraight:
+    """A method without stage timings: drives forward at 0.3 m/s."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.tile(np.array([0.3, 0.0], np.float32), (len(observation["scan"]), 1)), state
+
+
+def make_drive_straight() -> DriveStraight:
+    return DriveStraight()
+
+
+def test_a_registered_method_runs_by_name_with_blank_timings(tmp_path, monkeypatch):
+    monkeypatch.setattr(nav_methods, "_REGISTRY", nav_methods.available_methods())
+    nav_methods.register_method(nav_methods.NavMethod("straight", make_drive_straight, "drive straight"))
+    with pytest.raises(ValueError, match="registered twice"):
+        nav_methods.register_method(nav_methods.NavMethod("straight", make_drive_straight))
+    assert main(["eval-nav", "--methods", "straight", "--predictor", "oracle", "--envs", "ForteCorridor-v0",
+                 "--episodes", "1", "--max-steps", "5", "--out", str(tmp_path / "s"), "--no-progress"]) == 0
+    (row,) = read_rows(tmp_path / "s")
+    assert row["method"] == "straight" and row["total_ms"] == "" and row["total_p95_ms"] == ""
+    assert 0 < float(row["path_length"]) <= 5 * 0.1 * 0.3 + 1e-6  # 0.5 s at most 0.3 m/s
+    config = json.loads((tmp_path / "s" / "config.json").read_text())
+    assert config["resolved"]["straight"] == {"overrides": {}, "predictor": None, "config": None}
+
+
+def test_hook_tables_give_methods_and_reject_unknown_keys():
+    (m,) = nav_methods._from_table({"scope": {"make": make_drive_straight, "local_planner": "DWA"}}, "test")
+    assert m.name == "scope" and m.local_planner == "DWA" and m.options("oracle", {"a": 1}) == {}
+    with pytest.raises(ValueError, match="unknown keys \\['planner'\\]"):
+        nav_methods._from_table({"scope": {"make": make_drive_straight, "planner": "DWA"}}, "test")
+
+
+def test_policy_methods_take_the_predictor_and_overrides():
+    reg = nav_methods.available_methods()
+    assert reg["forte-dwa"].options("oracle", {"n_samples": 2}) == {"n_samples": 2, "predictor": "oracle"}
+    assert reg["dwa-plain"].options("oracle", {}) == {}
+    assert reg["forte-teb"].local_planner == "TEB-like"
+
+
+def test_protocol_seeds_are_a_fixed_prefix():
+    assert PROTOCOL_SEEDS["ForteScenario1-v0"] == tuple(range(50))
+    assert protocol_seeds("ForteScenario3-v0", 20) == list(range(20))
+    with pytest.raises(SystemExit, match="1..50"):
+        protocol_seeds("ForteScenario3-v0", 51)
+
+
+def test_config_differences_name_the_changed_keys():
+    old = {"env_kwargs": {"n_pedestrians": 4}, "max_steps": None, "personal_space_radius": 0.5,
+           "resolved": {"a": {"config": {"tsr": {"d_g": 2.5}}}}, "seeds": {"S1": [0, 1, 2]}}
+    new = {"env_kwargs": {}, "max_steps": None, "personal_space_radius": 0.5,
+           "resolved": {"a": {"config": {"tsr": {"d_g": 2.0}}}, "b": {}}, "seeds": {"S1": [0, 1]}}
+    assert config_differences(old, new) == [
+        "env_kwargs.n_pedestrians: 4 in the run folder, '<absent>' now",
+        "resolved.a.config.tsr.d_g: 2.5 in the run folder, 2.0 now"]
+
+
+def test_eta_weights_each_method_by_its_own_episode_time():
+    times = {"ldm": [10.0, 10.0], "dwa": [1.0]}
+    assert remaining_seconds(times, {"ldm": 2, "dwa": 4, "new": 1}, parallelism=2) == pytest.approx(
+        (2 * 10.0 + 4 * 1.0 + 1 * 7.0) / 2)  # "new" has no episode yet: the mean over all, 7 s
+    assert remaining_seconds({}, {"ldm": 3}, 1) is None
+
+
+def test_pedestrian_distances_agree_with_the_env():
+    from forte_gym.commands.nav.methods import get_method
+
+    task = EpisodeTask(get_method("dwa-plain"), {}, "ForteScenario6-v0", 0, max_steps=30)
+    env = make_env(task)
+    ro = rollout(task.method.make(), env, task.seed)
+    d = pedestrian_distances(ro.xy[1:], ro.humans, env.unwrapped.robot_spec.radius)
+    assert d.min() == pytest.approx(ro.min_dist)
 
 
 def test_bench_planning_prints_every_planner(capsys):

@@ -1,227 +1,250 @@
-"""``forte-gym eval-nav``: the navigation benchmark (the paper's Table: SR and TTG per scenario).
+"""``forte-gym eval-nav``: the navigation benchmark (the paper's Table I: SR and TTG per scenario).
 
-Runs every (method, env, seed) episode, optionally over ``--workers`` processes, and writes a
-numbered run folder (``runs/eval_nav/NNN`` unless ``--out``) holding ``config.json`` (the
-resolved configuration of every method), ``episodes.csv`` (one row per episode, appended as
-episodes finish), ``summary.json`` and ``table.md`` (SR % and TTG s per scenario, TTG over
-successes only, plus the mean SR).
+Runs every (method, scenario, seed) episode and writes a run folder (``runs/eval_nav/NNN``
+unless ``--out``):
+
+* ``config.json``: the protocol (scenarios, seed lists, env config, step cap, personal-space
+  radius), the resolved configuration of every method, and one record per invocation;
+* ``episodes.csv``: one row per episode, appended and flushed as episodes finish (columns
+  ``CSV_FIELDS``: outcome, success, TTG, sim time and steps; min distance to a pedestrian and
+  to a static obstacle, path length, time in and entries into a pedestrian's personal space,
+  collision type; per-stage compute time median, mean and p95 in ms);
+* ``trajectories.jsonl``: the robot's path of every episode (for the plots);
+* ``summary.json`` and ``table.md``: Table I (SR % with its Wilson 95 % interval and TTG s over
+  successes only, per scenario) plus collision / timeout rates, personal-space intrusion and
+  compute time per method;
+* with ``--plots``: ``plots/paths_<scenario>.png``; with ``--clips``: ``clips/*.gif``.
+
+Protocol: ``--episodes N`` (default 50, the paper's) takes the first N seeds of each
+scenario's fixed list (``forte_gym.commands.nav.protocol.PROTOCOL_SEEDS``: seeds 0..49), so
+every method meets the same episodes. Methods come from the registry
+(``forte_gym.commands.nav.methods``: the FORTE variants and ``dwa-plain`` from ``policies``,
+baselines from the ``baselines.nav_methods`` hook or the ``forte_gym.nav_methods`` entry
+points); ``--list`` prints them.
+
+Resuming: run again with the same ``--out`` and the episodes whose rows exist are skipped; the
+rest are appended. Methods, scenarios and episodes may be added; a changed configuration
+(env kwargs, step cap, a method's resolved config) is refused with the differences named.
+
+Backends: ``--backend local`` (``--workers`` processes) or ``--backend ray`` (Ray tasks on a
+local instance with ``--workers`` CPUs, or on the cluster at ``--ray-address``); both give
+the same rows for the same seeds (only the wall-clock columns differ).
 
 Example::
 
     forte-gym eval-nav --methods forte-dwa,forte-no-dir,forte-no-tsr,dwa-plain \\
-        --envs ForteScenario1-v0,ForteScenario5-v0 --seeds 20 --predictor oracle --workers 2
+        --episodes 20 --predictor oracle --workers 2 --out runs/eval_nav/oracle --plots
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import dataclasses
+import datetime
 import json
-import math
-import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from forte_gym.commands.nav.backends import BACKENDS, make_backend
+from forte_gym.commands.nav.episode import CSV_FIELDS, STAGE_KEYS, EpisodeTask, run_episode
+from forte_gym.commands.nav.methods import NavMethod, available_methods
+from forte_gym.commands.nav.protocol import (
+    PAPER_SCENARIOS,
+    PROTOCOL_EPISODES,
+    PROTOCOL_SEEDS,
+    check_envs,
+    protocol_seeds,
+)
+from forte_gym.commands.nav.runfolder import RunFolder, next_run_dir, row_key
+from forte_gym.metrics.navigation import PERSONAL_SPACE_RADIUS
+from forte_gym.spec import CONTROL_DT
 
-STAGE_KEYS = ("prediction", "transform", "guidance", "local_planner", "total")
-CSV_FIELDS = ["method", "env", "seed", "outcome", "success", "time_to_goal", "sim_time", "steps",
-              "min_dist_pedestrian", "wall_s"] + [f"{s}_ms" for s in STAGE_KEYS]
-DEFAULT_ENVS = ",".join(f"ForteScenario{i}-v0" for i in range(1, 7))
+__all__ = ["CSV_FIELDS", "STAGE_KEYS", "add_arguments", "run", "resolve_methods", "plan_tasks"]
+
+DEFAULT_ENVS = ",".join(PAPER_SCENARIOS)
 DEFAULT_METHODS = "forte-dwa,forte-no-dir,forte-no-tsr,dwa-plain"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--methods", default=DEFAULT_METHODS, help="comma-separated policies.make_policy names")
-    parser.add_argument("--envs", default=DEFAULT_ENVS, help="comma-separated env ids")
-    parser.add_argument("--seeds", type=int, default=20, help="episodes per (method, env): seeds seed0 .. seed0+N-1")
-    parser.add_argument("--seed0", type=int, default=0, help="first seed")
+    parser.add_argument("--methods", default=DEFAULT_METHODS, help="comma-separated method names (see --list)")
+    parser.add_argument("--envs", default=DEFAULT_ENVS, help="comma-separated scenario (env) ids")
+    parser.add_argument("--episodes", "--seeds", dest="episodes", type=int, default=PROTOCOL_EPISODES,
+                        help=f"episodes per (method, scenario): the first N seeds of each scenario's protocol list "
+                             f"(default {PROTOCOL_EPISODES}; --seeds is the old name)")
     parser.add_argument("--predictor", default=None,
                         help="override the predictor of every method that uses one (e.g. oracle, copy-last, ldm)")
     parser.add_argument("--overrides", default="{}",
-                        help='JSON dict of ForteConfig overrides for every method, e.g. \'{"tsr": {"d_g": 2.0}}\'')
+                        help='JSON dict of ForteConfig overrides for every FORTE method, e.g. \'{"tsr": {"d_g": 2.0}}\'')
     parser.add_argument("--env-kwargs", default="{}",
                         help='JSON dict of env config overrides, e.g. \'{"ped_speed_range": [0.5, 0.9]}\'')
     parser.add_argument("--max-steps", type=int, default=None, help="cap on env steps per episode (default: the env's)")
-    parser.add_argument("--workers", type=int, default=1, help="processes over episodes")
+    parser.add_argument("--personal-space-radius", type=float, default=PERSONAL_SPACE_RADIUS,
+                        help="m, surface to surface: the robot intrudes a pedestrian's personal space closer than this")
+    parser.add_argument("--backend", choices=BACKENDS, default="local", help="where episodes run")
+    parser.add_argument("--workers", type=int, default=1, help="processes (local) or CPUs of a local Ray instance")
+    parser.add_argument("--ray-address", default=None, help="address of a Ray cluster (--backend ray; default: local)")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads per worker (forte_gym.threads.set_torch_threads)")
-    parser.add_argument("--out", default=None, help="run folder (default: the next runs/eval_nav/NNN)")
+    parser.add_argument("--out", default=None, help="run folder (default: the next runs/eval_nav/NNN); reuse one to resume")
+    parser.add_argument("--plots", action="store_true", help="write plots/paths_<scenario>.png from the run folder")
+    parser.add_argument("--clips", default="", help="comma-separated METHOD:ENV:SEED episodes to rerun into clips/*.gif")
+    parser.add_argument("--clip-stride", type=int, default=2, help="keep every k-th frame in clips (played at real time)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    parser.add_argument("--list", action="store_true", help="print the valid methods and scenarios and exit")
 
 
-def next_run_dir(root: Path) -> Path:
-    root.mkdir(parents=True, exist_ok=True)
-    nums = [int(p.name) for p in root.iterdir() if p.name.isdigit()]
-    d = root / f"{(max(nums) + 1 if nums else 1):03d}"
-    d.mkdir()
-    return d
+def _names(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
 
 
-def method_overrides(method: str, predictor: str | None, overrides: dict[str, Any]) -> dict[str, Any]:
-    """The make_policy overrides for ``method``: the global ones plus the predictor override
-    (not applied to methods without prediction, e.g. dwa-plain)."""
-    from policies import POLICIES
-
-    kw = dict(overrides)
-    if predictor is not None and POLICIES[method][1].get("predictor") != "none":
-        kw["predictor"] = predictor
-    return kw
-
-
-def run_episode(method: str, env_id: str, seed: int, kw: dict[str, Any], max_steps: int | None,
-                torch_threads: int = 1, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One episode of ``method`` on ``env_id`` with ``reset(seed=seed)``; returns a CSV row."""
-    import gymnasium as gym
-
-    import forte_gym  # noqa: F401  (registers the envs)
-    from forte_gym.threads import set_torch_threads
-    from policies import make_policy
-
-    set_torch_threads(torch_threads)  # torch's pool and the predictors' per-forecast thread use
-    make_kw = dict(env_kwargs or {})
-    if max_steps is not None:
-        make_kw["max_episode_steps"] = max_steps
-    env = gym.make(env_id, **make_kw)
-    policy = make_policy(method, **kw)
-    policy.attach_env(env)
-    t0 = time.perf_counter()
-    obs, info = env.reset(seed=seed)
-    start, steps, min_dist = True, 0, math.inf
-    outcome = None
-    while True:
-        action, _ = policy.predict({k: v[None] for k, v in obs.items()}, episode_start=np.array([start]))
-        start = False
-        obs, _, terminated, truncated, info = env.step(action[0])
-        steps += 1
-        min_dist = min(min_dist, float(info.get("min_dist_pedestrian", math.inf)))
-        if terminated or truncated:
-            outcome = info.get("outcome") or ("timeout" if truncated else "unknown")
-            break
-    env.close()
-    med = policy.timing_summary()
-    success = outcome == "success"
-    row = {
-        "method": method, "env": env_id, "seed": seed, "outcome": outcome, "success": int(success),
-        "time_to_goal": round(float(info["sim_time"]), 3) if success else "",
-        "sim_time": round(float(info["sim_time"]), 3), "steps": steps,
-        "min_dist_pedestrian": round(min_dist, 4) if math.isfinite(min_dist) else "",
-        "wall_s": round(time.perf_counter() - t0, 2),
-    }
-    row.update({f"{s}_ms": round(med[s], 3) for s in STAGE_KEYS})
-    return row
+def resolve_methods(names: list[str]) -> list[NavMethod]:
+    """The registered methods called ``names``; ``SystemExit`` naming the unknown ones and
+    listing the valid ones."""
+    registry = available_methods()
+    unknown = [m for m in names if m not in registry]
+    if unknown:
+        raise SystemExit(f"unknown method(s) {unknown}; valid methods: {', '.join(sorted(registry))}")
+    return [registry[m] for m in names]
 
 
-def _run_task(task: tuple) -> dict[str, Any]:
-    return run_episode(*task)
-
-
-def summarize(rows: list[dict[str, Any]], methods: list[str], envs: list[str]) -> dict[str, Any]:
-    """Per (method, env): n, SR %, TTG mean/std over successes, outcome counts; per method: mean SR."""
-    out: dict[str, Any] = {"methods": {}}
+def resolve_configs(methods: list[NavMethod], predictor: str | None,
+                    overrides: dict[str, Any]) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """Per method: its ``make`` options and the resolved config of the policy they build (each
+    built once here, so a bad override fails before any episode runs)."""
+    options, resolved = {}, {}
     for m in methods:
-        per_env, srs = {}, []
+        options[m.name] = m.options(predictor, overrides)
+        resolved[m.name] = m.describe(m.make(**options[m.name]), options[m.name])
+    return options, json.loads(json.dumps(resolved, default=str))  # as config.json holds it
+
+
+def build_config(args: argparse.Namespace, methods: list[NavMethod], envs: list[str],
+                 resolved: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """This invocation's config.json content (see :mod:`forte_gym.commands.nav.protocol`)."""
+    import forte_gym
+
+    invocation = {"started": datetime.datetime.now().isoformat(timespec="seconds"),
+                  "forte_gym_version": forte_gym.__version__, "methods": [m.name for m in methods], "envs": envs,
+                  "episodes": args.episodes, "predictor": args.predictor, "overrides": json.loads(args.overrides),
+                  "backend": args.backend, "workers": args.workers, "ray_address": args.ray_address,
+                  "torch_threads": args.torch_threads}
+    return {"command": "eval-nav", "methods": [m.name for m in methods], "envs": envs,
+            "seeds": {e: protocol_seeds(e, args.episodes) for e in envs}, "env_kwargs": env_kwargs,
+            "max_steps": args.max_steps, "personal_space_radius": args.personal_space_radius,
+            "resolved": resolved, "invocations": [invocation]}
+
+
+def plan_tasks(methods: list[NavMethod], envs: list[str], seeds: dict[str, list[int]],
+               options: dict[str, dict[str, Any]], args: argparse.Namespace, env_kwargs: dict[str, Any],
+               done: set[tuple[str, str, int]]) -> list[EpisodeTask]:
+    """The episodes still to run, seed-major (a run stopped early holds comparable seeds for
+    every method), without the (method, env, seed) keys in ``done``."""
+    tasks = []
+    for i in range(max(len(s) for s in seeds.values())):
         for e in envs:
-            rs = [r for r in rows if r["method"] == m and r["env"] == e]
-            if not rs:
+            if i >= len(seeds[e]):
                 continue
-            ttg = [float(r["time_to_goal"]) for r in rs if int(r["success"])]
-            outcomes: dict[str, int] = {}
-            for r in rs:
-                outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
-            sr = 100.0 * sum(int(r["success"]) for r in rs) / len(rs)
-            srs.append(sr)
-            per_env[e] = {"n": len(rs), "sr": sr, "ttg_mean": float(np.mean(ttg)) if ttg else None,
-                          "ttg_std": float(np.std(ttg)) if ttg else None, "outcomes": outcomes,
-                          "seeds_failed": sorted(int(r["seed"]) for r in rs if not int(r["success"]))}
-        ms = [r for r in rows if r["method"] == m]
-        timing = {s: float(np.median([float(r[f"{s}_ms"]) for r in ms])) for s in STAGE_KEYS} if ms else {}
-        out["methods"][m] = {"envs": per_env, "mean_sr": float(np.mean(srs)) if srs else None,
-                             "median_timing_ms": timing}
-    return out
+            for m in methods:
+                t = EpisodeTask(m, options[m.name], e, seeds[e][i], env_kwargs, args.max_steps, args.torch_threads,
+                                args.personal_space_radius)
+                if t.key not in done:
+                    tasks.append(t)
+    return tasks
 
 
-def markdown_table(summary: dict[str, Any], methods: list[str], envs: list[str]) -> str:
-    """The paper's Table layout: SR (%) and TTG (s) per scenario, and the mean SR."""
-    def short(e: str) -> str:
-        return e.replace("Forte", "").replace("-v0", "").replace("Scenario", "S")
+def _run_episodes(folder: RunFolder, tasks: list[EpisodeTask], args: argparse.Namespace,
+                  prior_rows: list[dict[str, Any]]) -> None:
+    from forte_gym.commands.nav.progress import Progress
 
-    head = "| Method | " + " | ".join(f"{short(e)} SR % | {short(e)} TTG s" for e in envs) + " | mean SR % |"
-    sep = "|---|" + "---:|---:|" * len(envs) + "---:|"
-    lines = [head, sep]
-    for m in methods:
-        ms = summary["methods"].get(m, {})
-        cells = []
-        for e in envs:
-            r = ms.get("envs", {}).get(e)
-            if r is None:
-                cells += ["-", "-"]
-            else:
-                cells += [f"{r['sr']:.0f}", "-" if r["ttg_mean"] is None else f"{r['ttg_mean']:.1f}"]
-        mean = ms.get("mean_sr")
-        lines.append(f"| {m} | " + " | ".join(cells) + f" | {'-' if mean is None else f'{mean:.1f}'} |")
-    n = {r["n"] for ms in summary["methods"].values() for r in ms.get("envs", {}).values()}
-    lines.append("")
-    lines.append(f"Episodes per cell: {sorted(n)}. TTG is the mean over successful episodes only.")
-    return "\n".join(lines) + "\n"
+    with make_backend(args.backend, args.workers, args.ray_address) as backend, folder.appender() as append:
+        progress = Progress(tasks, prior_rows, backend.parallelism, disable=args.no_progress)
+        try:
+            for result in backend.run(tasks):
+                append(result)
+                progress.update(result.row)
+        finally:
+            progress.close()
+
+
+def _write_report(folder: RunFolder, config: dict[str, Any]) -> str:
+    from forte_gym.commands.nav.report import markdown_table, summarize
+
+    registry = available_methods()
+    methods, envs = config["methods"], config["envs"]
+    summary = summarize(folder.rows(), methods, envs, config["personal_space_radius"])
+    summary["run_dir"] = str(folder.path)
+    (folder.path / "summary.json").write_text(json.dumps(summary, indent=2))
+    table = markdown_table(summary, methods, envs,
+                           planners={m: registry[m].local_planner for m in methods if m in registry},
+                           descriptions={m: registry[m].description for m in methods if m in registry})
+    (folder.path / "table.md").write_text(table)
+    return table
+
+
+def _write_plots(folder: RunFolder, config: dict[str, Any]) -> list[Path]:
+    from forte_gym.commands.nav.plots import plot_paths
+
+    trajectories = list(folder.trajectories().values())
+    return [plot_paths(e, trajectories, config["methods"], folder.path / "plots" / f"paths_{e}.png",
+                       config["env_kwargs"]) for e in config["envs"]]
+
+
+def _write_clips(folder: RunFolder, config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
+    """Rerun each ``--clips`` episode with rendering; check it against its CSV row, if any."""
+    from forte_gym.commands.nav.plots import FrameRecorder, parse_clips, write_gif
+    from forte_gym.commands.nav.report import short_env
+
+    clips = parse_clips(args.clips)
+    methods = {m.name: m for m in resolve_methods(sorted({c[0] for c in clips}))}
+    check_envs([c[1] for c in clips])
+    rows = {row_key(r): r for r in folder.rows()}
+    paths = []
+    for name, env_id, seed in clips:
+        m = methods[name]
+        # the folder's options for a method it holds (so the clip is its row's episode)
+        opts = (config["resolved"][name]["overrides"] if name in config["resolved"]
+                else m.options(args.predictor, json.loads(args.overrides)))
+        task = EpisodeTask(m, opts, env_id, seed, config["env_kwargs"], config["max_steps"], args.torch_threads,
+                           config["personal_space_radius"])
+        recorder = FrameRecorder(args.clip_stride)
+        result = run_episode(task, recorder)
+        path = write_gif(recorder.frames, folder.path / "clips" / f"{name}_{short_env(env_id)}_s{seed}.gif",
+                         seconds_per_frame=recorder.stride * CONTROL_DT)
+        row = rows.get(task.key)
+        same = "" if row is None else (" (as its CSV row)" if row["outcome"] == result.row["outcome"]
+                                       else f" (CSV row: {row['outcome']}!)")
+        print(f"clip {path}: {result.row['outcome']}{same}, {len(recorder.frames)} frames")
+        paths.append(path)
+    return paths
+
+
+def _print_registry() -> None:
+    for name, m in sorted(available_methods().items()):
+        print(f"{name:<16} [{m.local_planner}] {m.description}")
+    print("scenarios:", ", ".join(PROTOCOL_SEEDS))
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from policies import POLICIES, make_policy
-
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    envs = [e.strip() for e in args.envs.split(",") if e.strip()]
-    unknown = [m for m in methods if m not in POLICIES]
-    if unknown:
-        raise SystemExit(f"unknown method(s) {unknown}; available: {sorted(POLICIES)}")
-    overrides = json.loads(args.overrides)
-    env_kwargs = json.loads(args.env_kwargs)
-    kws = {m: method_overrides(m, args.predictor, overrides) for m in methods}
-    resolved = {}
-    for m in methods:  # build once here: validates every override before any episode runs
-        p = make_policy(m, **kws[m])
-        resolved[m] = {"overrides": kws[m], "predictor": p.predictor_name, "config": dataclasses.asdict(p.config)}
-    out = Path(args.out) if args.out else next_run_dir(Path("runs") / "eval_nav")
-    out.mkdir(parents=True, exist_ok=True)
-    seeds = list(range(args.seed0, args.seed0 + args.seeds))
-    config = {"command": "eval-nav", "methods": methods, "envs": envs, "seeds": seeds,
-              "predictor": args.predictor, "env_kwargs": env_kwargs, "max_steps": args.max_steps, "workers": args.workers,
-              "torch_threads": args.torch_threads, "resolved": resolved}
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
-    # seed-major order: a run stopped early still holds comparable seeds for every method
-    tasks = [(m, e, s, kws[m], args.max_steps, args.torch_threads, env_kwargs)
-             for s in seeds for e in envs for m in methods]
-    rows: list[dict[str, Any]] = []
-    csv_path = out / "episodes.csv"
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
-        writer.writeheader()
-        bar = tqdm(total=len(tasks), desc="eval-nav", disable=args.no_progress)
-        if args.workers > 1:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(args.workers) as pool:
-                for row in pool.imap_unordered(_run_task, tasks):
-                    rows.append(row)
-                    writer.writerow(row)
-                    fh.flush()
-                    bar.update(1)
-                    bar.set_postfix_str(f"{row['method']} {row['env']} s{row['seed']}: {row['outcome']}")
-        else:
-            for t in tasks:
-                row = _run_task(t)
-                rows.append(row)
-                writer.writerow(row)
-                fh.flush()
-                bar.update(1)
-                bar.set_postfix_str(f"{row['method']} {row['env']} s{row['seed']}: {row['outcome']}")
-        bar.close()
-    summary = summarize(rows, methods, envs)
-    summary["run_dir"] = str(out)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    table = markdown_table(summary, methods, envs)
-    (out / "table.md").write_text(table)
+    if args.list:
+        _print_registry()
+        return 0
+    methods = resolve_methods(_names(args.methods))
+    envs = _names(args.envs)
+    check_envs(envs)
+    overrides, env_kwargs = json.loads(args.overrides), json.loads(args.env_kwargs)
+    options, resolved = resolve_configs(methods, args.predictor, overrides)
+    folder = RunFolder(Path(args.out) if args.out else next_run_dir(Path("runs") / "eval_nav"))
+    this_run = build_config(args, methods, envs, resolved, env_kwargs)
+    config = folder.adopt_config(this_run)
+    prior = folder.rows()
+    tasks = plan_tasks(methods, envs, this_run["seeds"], options, args, env_kwargs, {row_key(r) for r in prior})
+    if len(prior):
+        print(f"{folder.path}: {len(prior)} episode(s) done, {len(tasks)} to run")
+    if tasks:
+        _run_episodes(folder, tasks, args, prior)
+    table = _write_report(folder, config)
     print(table)
-    print(f"wrote {out}/(config.json, episodes.csv, summary.json, table.md)")
+    written = ["config.json", "episodes.csv", "trajectories.jsonl", "summary.json", "table.md"]
+    if args.plots:
+        written += [str(p.relative_to(folder.path)) for p in _write_plots(folder, config)]
+    if args.clips:
+        written += [str(p.relative_to(folder.path)) for p in _write_clips(folder, config, args)]
+    print(f"wrote {folder.path}/({', '.join(written)})")
     return 0

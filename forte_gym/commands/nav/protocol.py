@@ -1,0 +1,89 @@
+"""The evaluation protocol: which scenarios, which episodes, and what a run folder fixes.
+
+Seeds: every scenario has a fixed list of ``PROTOCOL_EPISODES`` = 50 reset seeds (the paper's
+50 trials per scenario), ``PROTOCOL_SEEDS[env_id]`` = seeds 0 .. 49 for every registered env
+id. An episode is ``env.reset(seed=s)`` with s from that list; ``--episodes N`` takes the
+first N, so every method meets the same episodes and a shorter run is a prefix of the full
+protocol (the README's earlier 20-seed tables are the first 20 episodes of it).
+
+A run folder's ``config.json`` fixes what a row depends on (``PROTOCOL_KEYS`` and each
+method's resolved configuration); a resumed run must agree on all of them
+(:func:`config_differences`), and may add methods, scenarios and episodes.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from forte_gym.registration import ENV_IDS
+
+PROTOCOL_EPISODES = 50  # episodes per (method, scenario), as the paper's Table I
+PROTOCOL_SEEDS: dict[str, tuple[int, ...]] = {env_id: tuple(range(PROTOCOL_EPISODES)) for env_id in ENV_IDS}
+PAPER_SCENARIOS: tuple[str, ...] = tuple(f"ForteScenario{i}-v0" for i in range(1, 7))
+# config.json keys every row depends on (besides each method's "resolved" entry)
+PROTOCOL_KEYS = ("env_kwargs", "max_steps", "personal_space_radius")
+
+__all__ = ["PROTOCOL_EPISODES", "PROTOCOL_SEEDS", "PAPER_SCENARIOS", "PROTOCOL_KEYS", "check_envs",
+           "protocol_seeds", "config_differences", "merge_config"]
+
+
+def check_envs(envs: Sequence[str]) -> None:
+    """Raise ``SystemExit`` naming the unknown env ids and listing the valid ones."""
+    unknown = [e for e in envs if e not in PROTOCOL_SEEDS]
+    if unknown:
+        raise SystemExit(f"unknown scenario(s) {unknown}; valid scenarios: {', '.join(PROTOCOL_SEEDS)}")
+
+
+def protocol_seeds(env_id: str, episodes: int) -> list[int]:
+    """The first ``episodes`` seeds of ``env_id``'s protocol list (at most its length)."""
+    seeds = PROTOCOL_SEEDS[env_id]
+    if not 0 < episodes <= len(seeds):
+        raise SystemExit(f"--episodes must be in 1..{len(seeds)} (the protocol list of {env_id}), got {episodes}")
+    return list(seeds[:episodes])
+
+
+def _diff(old: Any, new: Any, path: str) -> list[str]:
+    if isinstance(old, Mapping) and isinstance(new, Mapping):
+        out = []
+        for k in sorted(set(old) | set(new), key=str):
+            sub = f"{path}.{k}" if path else str(k)
+            if k not in old or k not in new:
+                out.append(f"{sub}: {old.get(k, '<absent>')!r} in the run folder, {new.get(k, '<absent>')!r} now")
+            else:
+                out += _diff(old[k], new[k], sub)
+        return out
+    return [] if old == new else [f"{path}: {old!r} in the run folder, {new!r} now"]
+
+
+def config_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """Where a resumed run's config ``new`` disagrees with the folder's ``old`` on what its rows
+    depend on: ``PROTOCOL_KEYS``, the resolved config of every method in both, and the seed
+    lists of every scenario in both (on their common prefix). One line per difference."""
+    out: list[str] = []
+    for k in PROTOCOL_KEYS:
+        out += _diff(old.get(k), new.get(k), k)
+    for m in set(old["resolved"]) & set(new["resolved"]):
+        out += _diff(old["resolved"][m], new["resolved"][m], f"resolved.{m}")
+    for e in set(old["seeds"]) & set(new["seeds"]):
+        a, b = old["seeds"][e], new["seeds"][e]
+        n = min(len(a), len(b))
+        if a[:n] != b[:n]:
+            out.append(f"seeds.{e}: {a[:n]} in the run folder, {b[:n]} now")
+    return out
+
+
+def _union(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
+    return list(a) + [x for x in b if x not in a]
+
+
+def merge_config(old: Mapping[str, Any], new: Mapping[str, Any]) -> dict[str, Any]:
+    """The folder's config after a compatible resumed run: methods, scenarios, seed lists and
+    resolved configs united (first-seen order), the invocations appended."""
+    merged = dict(old)
+    merged["methods"] = _union(old["methods"], new["methods"])
+    merged["envs"] = _union(old["envs"], new["envs"])
+    merged["seeds"] = {e: max(old["seeds"].get(e, []), new["seeds"].get(e, []), key=len) for e in merged["envs"]}
+    merged["resolved"] = {**old["resolved"],
+                          **{m: r for m, r in new["resolved"].items() if m not in old["resolved"]}}
+    merged["invocations"] = list(old.get("invocations", [])) + list(new.get("invocations", []))
+    return merged
