@@ -38,9 +38,12 @@ def read_rows(folder) -> list[dict[str, str]]:
         return list(reader)
 
 
-def stable(rows) -> dict[tuple[str, str, str], dict[str, str]]:
-    """Rows by (method, env, seed) without the wall-clock columns."""
-    return {(r["method"], r["env"], r["seed"]): {k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows}
+def stable(folder) -> tuple[dict, dict]:
+    """The folder's rows without the wall-clock columns, and its robot paths, by (method, env, seed)."""
+    rows = {(r["method"], r["env"], r["seed"]): {k: v for k, v in r.items() if k not in TIMING_FIELDS}
+            for r in read_rows(folder)}
+    records = (json.loads(line) for line in (folder / "trajectories.jsonl").read_text().splitlines())
+    return rows, {(t["method"], t["env"], str(t["seed"])): t["xy"] for t in records}
 
 
 @pytest.fixture(scope="module")
@@ -115,9 +118,8 @@ def test_eval_nav_interrupted_then_resumed_gives_the_uninterrupted_rows(small_ru
     with open(out / "episodes.csv", "a") as fh:
         fh.write("forte-dwa,ForteScenario6-v0,1,time")  # half a row, cut off by the kill
     assert eval_nav(out, "--episodes", "2", "--workers", "2") == 0
-    rows = read_rows(out)
-    assert len(rows) == 8
-    assert stable(rows) == stable(read_rows(small_run))
+    assert len(read_rows(out)) == 8
+    assert stable(out) == stable(small_run)
 
 
 def test_eval_nav_refuses_to_resume_another_configuration(small_run, tmp_path):
@@ -135,7 +137,7 @@ def test_eval_nav_refuses_to_resume_another_configuration(small_run, tmp_path):
 def test_eval_nav_ray_backend_gives_the_local_rows(small_run, tmp_path):
     out = tmp_path / "ray"
     assert eval_nav(out, "--episodes", "2", "--backend", "ray", "--workers", "2") == 0
-    assert stable(read_rows(out)) == stable(read_rows(small_run))
+    assert stable(out) == stable(small_run)
 
 
 def test_eval_nav_rejects_unknown_methods_listing_the_valid_ones(tmp_path):
@@ -173,6 +175,30 @@ def test_a_registered_method_runs_by_name_with_blank_timings(tmp_path, monkeypat
     assert 0 < float(row["path_length"]) <= 5 * 0.1 * 0.3 + 1e-6  # 0.5 s at most 0.3 m/s
     config = json.loads((tmp_path / "s" / "config.json").read_text())
     assert config["resolved"]["straight"] == {"overrides": {}, "predictor": None, "config": None}
+
+
+_CALLS = {"n": 0}
+
+
+def make_drive_straight_then_stop() -> DriveStraight:
+    """Builds a policy twice (the validation build and one episode), then is "killed"."""
+    _CALLS["n"] += 1
+    if _CALLS["n"] > 2:
+        raise KeyboardInterrupt
+    return DriveStraight()
+
+
+def test_a_killed_run_keeps_its_finished_rows_and_resumes(tmp_path, monkeypatch):
+    monkeypatch.setattr(nav_methods, "_REGISTRY", nav_methods.available_methods())
+    nav_methods.register_method(nav_methods.NavMethod("flaky", make_drive_straight_then_stop))
+    argv = ["eval-nav", "--methods", "flaky", "--envs", "ForteCorridor-v0", "--episodes", "3", "--max-steps", "3",
+            "--out", str(tmp_path / "k"), "--no-progress"]
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    assert [r["seed"] for r in read_rows(tmp_path / "k")] == ["0"]  # flushed before the kill
+    monkeypatch.setitem(_CALLS, "n", -10)
+    assert main(argv) == 0
+    assert [r["seed"] for r in read_rows(tmp_path / "k")] == ["0", "1", "2"]
 
 
 def test_hook_tables_give_methods_and_reject_unknown_keys():

@@ -109,7 +109,8 @@ def rollout(policy: Any, env: Any, seed: int, on_frame: Callable[[Any], None] | 
     if on_frame is not None:
         on_frame(env)
     while True:
-        action, _ = policy.predict({k: v[None] for k, v in obs.items()}, episode_start=np.array([start]))
+        action, _ = policy.predict({k: v[None] for k, v in obs.items()}, episode_start=np.array([start]),
+                                   deterministic=True)  # SB3 agents sample unless told otherwise
         start = False
         obs, _, terminated, truncated, info = env.step(action[0])
         steps += 1

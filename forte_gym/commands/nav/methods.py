@@ -22,6 +22,21 @@ Where methods come from (loaded once, in this order; a later name may not repeat
 
 ``make`` must be picklable (a module-level function or a ``functools.partial`` of one):
 episodes run in worker processes or Ray tasks, which receive the method itself.
+
+A baseline plugs in without touching eval-nav, e.g. ``baselines/nav_methods.py``::
+
+    from functools import partial
+
+    def _make_scope(variant, **options):          # heavy imports inside
+        from baselines.scope import ScopePipeline
+        return ScopePipeline(variant, **options)   # predict(), attach_env(), timings
+
+    NAV_METHODS = {
+        "scope": {"make": partial(_make_scope, "scope"), "description": "SCOPE -> A* -> DWA",
+                  "local_planner": "DWA"},
+    }
+
+and ``forte-gym eval-nav --methods scope,forte-dwa`` runs it.
 """
 from __future__ import annotations
 
