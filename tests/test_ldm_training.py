@@ -224,7 +224,7 @@ class _OracleUNet:
 class _OracleModel:
     def __init__(self, x0: torch.Tensor) -> None:
         self.cfg = LDMConfig()
-        self.unet = _OracleUNet(x0, self.cfg.tau)
+        self.denoiser = _OracleUNet(x0, self.cfg.tau)
 
     def condition(self, past, static):
         return None

@@ -13,6 +13,11 @@ Example (the shipped weights)::
 
     forte-gym collect --out data/ogm
     forte-gym train-ldm --data data/ogm --out runs/ldm --ae-minutes 10 --ldm-minutes 35
+
+The VDT baseline is the same command with ``--denoiser vdt``; with ``--init-autoencoder
+forte_gym/assets/ldm_ogm.safetensors`` it diffuses in FORTE's latent space and only the
+conditioner and the transformer are trained; copy the result to
+``forte_gym/assets/vdt_ogm.safetensors`` (+ ``.json``) for the ``vdt`` predictor.
 """
 from __future__ import annotations
 
@@ -37,6 +42,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--residual", choices=("none", "last", "prior", "cvflow"), default=None,
                    help="what the denoiser generates: the future latents (none, the paper) or their residual over "
                         "the last OGM's latent (last), the motion prior's forecast (prior) or cv-flow's (cvflow); new runs only")
+    p.add_argument("--denoiser", choices=("unet", "vdt"), default=None,
+                   help="the network that predicts v: FORTE's U-Net (unet, the default) or the VDT baseline's "
+                        "diffusion transformer (vdt; its sizes are the config's \"vdt\" section, see --model-config); "
+                        "new runs only")
     p.add_argument("--init-autoencoder", default="",
                    help="take E/D and latent statistics from these LDM weights (e.g. forte_gym/assets/ldm_ogm.safetensors) "
                         "and skip the autoencoder stage; new runs only")
@@ -77,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from forte_gym.data.dataset import OGMWindowDataset
-    from forte_gym.prediction.ldm.config import LDMConfig, ldm_config_from_dict
+    from forte_gym.prediction.ldm.config import LDMConfig, ldm_config_from_dict, with_denoiser
     from forte_gym.prediction.ldm.train import TrainConfig, Trainer
 
     if args.threads:
@@ -85,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     model_cfg = LDMConfig()
     if args.model_config:
         model_cfg = ldm_config_from_dict({**model_cfg.to_dict(), **json.loads(Path(args.model_config).read_text())})
+    if args.denoiser:
+        model_cfg = with_denoiser(model_cfg, args.denoiser)
     if args.residual:
         model_cfg = dataclasses.replace(model_cfg, diffusion=dataclasses.replace(model_cfg.diffusion, residual=args.residual))
     if args.sample_steps:

@@ -54,6 +54,7 @@ PREDICTOR_REGISTRY: dict[str, str] = {
     "oracle": "forte_gym.prediction.simple:OraclePredictor",
     "cv-flow": "forte_gym.prediction.simple:ConstantVelocityFlowPredictor",
     "ldm": "forte_gym.prediction.ldm.predictor:make_ldm_predictor",
+    "vdt": "forte_gym.prediction.ldm.predictor:make_vdt_predictor",  # the LDM with VDT's transformer denoiser
 }
 
 

@@ -1,7 +1,8 @@
 """FORTE's latent diffusion OGM predictor (paper Sec. IV-B).
 
 Split the diffusers way: the denoiser ``LatentSequenceUNet.forward(x, t, cond)``
-(``unet.py``, with temporal shift modules from ``temporal_shift.py``), pure schedule functions
+(``unet.py``, with temporal shift modules from ``temporal_shift.py``; or, for the VDT baseline,
+``DiffusionTransformer`` in ``vdt.py``, picked by ``LDMConfig.denoiser``), pure schedule functions
 (``schedule.py``), and a DDIM sampler with ``set_timesteps / step / add_noise``
 (``sampler.py``). ``autoencoder.py`` holds the KL autoencoder E/D, ``conditioning.py`` the
 ConvLSTM motion encoder and static-map encoder, ``model.py`` ties them together,
@@ -20,10 +21,12 @@ from .config import (
     DiffusionConfig,
     LDMConfig,
     UNetConfig,
+    VDTConfig,
     ldm_config_from_dict,
+    with_denoiser,
 )
 from .model import LatentDiffusionOGM
-from .predictor import LDMPredictor, make_ldm_predictor
+from .predictor import LDMPredictor, VDTPredictor, make_ldm_predictor, make_vdt_predictor
 from .sampler import DDIMSampler
 
 __all__ = [
@@ -37,8 +40,12 @@ __all__ = [
     "LDMWeightsError",
     "LatentDiffusionOGM",
     "UNetConfig",
+    "VDTConfig",
+    "VDTPredictor",
     "ldm_config_from_dict",
     "load_model",
     "make_ldm_predictor",
+    "make_vdt_predictor",
     "save_model",
+    "with_denoiser",
 ]

@@ -62,6 +62,35 @@ class UNetConfig:
 
 
 @dataclass(frozen=True)
+class VDTConfig:
+    """The VDT baseline's denoiser (Lu et al., ICLR 2024; ``vdt.py``): a diffusion transformer over
+    p x p latent patches with spatial attention within each frame, temporal attention across the
+    frames at each patch position, and adaLN-Zero timestep conditioning (as DiT).
+
+    VDT's published sizes are VDT-S/2 (width 384, depth 12, 6 heads of 64) and VDT-L/2 (1152,
+    28, 16 heads of 72), for 32x32 latents. The default is VDT-S/2 at a third of its width,
+    depth and heads (head width 64 kept) for the 16x16 x 4 latents of this LDM: 1.6 M parameters,
+    3.3 times the U-Net's, and several times its cost per forecast on a CPU (it attends over
+    (3 given + 10 future) frames x 64 patches per sample).
+    """
+
+    patch_size: int = 2  # latent patch side: 16x16 latents -> 8x8 = 64 tokens per frame (VDT-*/2)
+    hidden_size: int = 128  # token width D
+    depth: int = 4  # VDT blocks
+    num_heads: int = 2  # attention heads (head width D / num_heads = 64, as VDT-S/2)
+    mlp_ratio: float = 4.0  # MLP hidden width = mlp_ratio * D
+
+    def __post_init__(self) -> None:
+        if self.hidden_size % self.num_heads:
+            raise ConfigError(f"vdt.hidden_size {self.hidden_size} is not a multiple of num_heads {self.num_heads}")
+        if self.hidden_size % 4:
+            raise ConfigError(f"vdt.hidden_size {self.hidden_size} must be a multiple of 4 (2-D sin-cos embedding)")
+
+
+DENOISERS = ("unet", "vdt")
+
+
+@dataclass(frozen=True)
 class DiffusionConfig:
     """Variance-preserving cosine schedule (Nichol & Dhariwal 2021), v-prediction (Salimans & Ho 2022)."""
 
@@ -110,7 +139,12 @@ class PriorConfig:
 
 @dataclass(frozen=True)
 class LDMConfig:
-    """The whole predictor: tau past/future steps, AE, conditioning, U-Net, diffusion."""
+    """The whole predictor: tau past/future steps, AE, conditioning, denoiser, diffusion.
+
+    ``denoiser`` picks the network that predicts v: ``"unet"`` (FORTE's U-Net with temporal
+    shift, sized by ``unet``; the default, so configs written before the switch existed load as
+    before) or ``"vdt"`` (the VDT baseline's diffusion transformer, sized by ``vdt``).
+    """
 
     tau: int = 10
     autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
@@ -118,9 +152,24 @@ class LDMConfig:
     unet: UNetConfig = field(default_factory=UNetConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     prior: PriorConfig = field(default_factory=PriorConfig)
+    denoiser: str = "unet"  # "unet" (FORTE) | "vdt" (the VDT baseline)
+    vdt: VDTConfig = field(default_factory=VDTConfig)
+
+    def __post_init__(self) -> None:
+        if self.denoiser not in DENOISERS:
+            raise ConfigError(f"denoiser must be one of {DENOISERS}, got {self.denoiser!r}")
+        if self.denoiser == "vdt" and self.diffusion.residual != "none":
+            raise ConfigError(f"the VDT denoiser generates the future latents themselves (diffusion.residual "
+                              f"'none'), got {self.diffusion.residual!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return to_dict(self)
+
+
+def with_denoiser(cfg: LDMConfig, denoiser: str) -> LDMConfig:
+    """``cfg`` with the given denoiser and everything else (latent space, condition, diffusion)
+    unchanged, so that the two denoisers receive the same inputs."""
+    return dataclasses.replace(cfg, denoiser=denoiser)
 
 
 _SUB = {
@@ -129,6 +178,7 @@ _SUB = {
     "unet": UNetConfig,
     "diffusion": DiffusionConfig,
     "prior": PriorConfig,
+    "vdt": VDTConfig,
 }
 
 
@@ -156,6 +206,8 @@ def ldm_config_from_dict(data: dict[str, Any]) -> LDMConfig:
             kwargs[name] = _build(cls, top.pop(name))
     if "tau" in top:
         kwargs["tau"] = int(top.pop("tau"))
+    if "denoiser" in top:
+        kwargs["denoiser"] = str(top.pop("denoiser"))
     if top:
         raise ConfigError(f"unknown config key(s) {sorted(top)} for LDMConfig")
     return LDMConfig(**kwargs)

@@ -40,15 +40,15 @@ def distillation_loss(
         return c.view(-1, 1, 1, 1)
 
     with torch.no_grad():
-        cond_t = teacher.unet.prepare_condition(cond_teacher)
-        x_hat = x0_from_v(z, teacher.unet(z, t.to(dev), cond_t).float(), a, s)
+        cond_t = teacher.denoiser.prepare_condition(cond_teacher)
+        x_hat = x0_from_v(z, teacher.denoiser(z, t.to(dev), cond_t).float(), a, s)
         z1 = bc(a1) * x_hat + bc(s1 / s) * (z - bc(a) * x_hat)
-        x_hat1 = x0_from_v(z1, teacher.unet(z1, t1.to(dev), cond_t).float(), a1, s1)
+        x_hat1 = x0_from_v(z1, teacher.denoiser(z1, t1.to(dev), cond_t).float(), a1, s1)
         z2 = bc(a2) * x_hat1 + bc(s2 / s1.clamp_min(1e-8)) * (z1 - bc(a1) * x_hat1)
         ratio = bc(s2 / s)
         x_tilde = (z2 - ratio * z) / (bc(a2) - ratio * bc(a))
         eps_tilde = (z - bc(a) * x_tilde) / bc(s)
         v_tilde = v_target(x_tilde, eps_tilde, a, s)
-    v_pred = student.unet(z, t.to(dev), student.condition(past, static)).float()
+    v_pred = student.denoiser(z, t.to(dev), student.condition(past, static)).float()
     return torch.mean((v_pred - v_tilde) ** 2)
 

@@ -1,4 +1,7 @@
-"""The latent diffusion OGM predictor as one module: E/D, conditioner, U-Net, schedule, sampler.
+"""The latent diffusion OGM predictor as one module: E/D, conditioner, denoiser, schedule, sampler.
+
+The denoiser is FORTE's U-Net (``unet.py``) or, for the VDT baseline, a video diffusion
+transformer (``vdt.py``), picked by ``cfg.denoiser``; both take the same ``(x, t, cond)``.
 
 Shapes (tau = 10, latents (z, h, w) = (4, 16, 16) by default):
   past_ogm (B, tau, 64, 64) aligned to F^_{t+1}; static_map (B, 64, 64) in [0, 1];
@@ -46,22 +49,40 @@ class LatentDiffusionOGM(nn.Module):
         ae = cfg.autoencoder
         self.autoencoder = OGMAutoencoder(ae)
         self.conditioner = Conditioner(cfg.condition)
-        level0 = ae.latent_size // cfg.unet.patch_size
+        patch = cfg.vdt.patch_size if cfg.denoiser == "vdt" else cfg.unet.patch_size
+        level0 = ae.latent_size // patch
         if ae.grid_size // cfg.condition.downsample != level0:
             raise ValueError(
-                f"condition resolution {ae.grid_size // cfg.condition.downsample} must equal the U-Net's "
-                f"level-0 resolution {level0} (latent {ae.latent_size} / patch {cfg.unet.patch_size})"
+                f"condition resolution {ae.grid_size // cfg.condition.downsample} must equal the {cfg.denoiser}'s "
+                f"patch grid {level0} (latent {ae.latent_size} / patch {patch})"
             )
-        # local import keeps unet.py free of the config graph
-        from .unet import LatentSequenceUNet
-
         residual = cfg.diffusion.residual
         self.prior = MotionPrior(cfg.prior, cfg.tau) if residual == "prior" else None
-        self.unet = LatentSequenceUNet(
-            cfg.unet, ae.z_channels, self.conditioner.out_channels, cfg.tau, cfg.diffusion.num_train_timesteps,
-            cond_latent_channels=ae.z_channels * self.n_cond_latents,
-            frame_cond_channels=ae.z_channels if residual != "none" else 0,
-        )
+        # the denoiser lives under its kind's name, so a weights file says which one it holds
+        # ("unet.*" tensors for FORTE, "vdt.*" for the VDT baseline)
+        if cfg.denoiser == "vdt":
+            from .vdt import DiffusionTransformer
+
+            self.vdt = DiffusionTransformer(
+                cfg.vdt, ae.z_channels, ae.latent_size, self.conditioner.out_channels, cfg.tau,
+                cfg.diffusion.num_train_timesteps, past_frames=cfg.condition.latent_frames,
+                static_frame=cfg.condition.latent_static,
+            )
+        else:
+            # local import keeps unet.py free of the config graph
+            from .unet import LatentSequenceUNet
+
+            self.unet = LatentSequenceUNet(
+                cfg.unet, ae.z_channels, self.conditioner.out_channels, cfg.tau, cfg.diffusion.num_train_timesteps,
+                cond_latent_channels=ae.z_channels * self.n_cond_latents,
+                frame_cond_channels=ae.z_channels if residual != "none" else 0,
+            )
+
+    @property
+    def denoiser(self) -> nn.Module:
+        """The network that predicts v, ``forward(x, t, cond)`` and ``prepare_condition(cond)``:
+        FORTE's U-Net (``self.unet``) or the VDT baseline's transformer (``self.vdt``)."""
+        return self.vdt if self.cfg.denoiser == "vdt" else self.unet
 
     @property
     def n_cond_latents(self) -> int:
@@ -174,13 +195,13 @@ class LatentDiffusionOGM(nn.Module):
         a, s = alpha_sigma(t.cpu(), T, self.cfg.diffusion.cosine_s)
         a, s = a.to(dev).repeat_interleave(tau), s.to(dev).repeat_interleave(tau)
         x_t = q_sample(z0, eps, a, s)
-        v_pred = self.unet(x_t, t, cond)
+        v_pred = self.denoiser(x_t, t, cond)
         return F.mse_loss(v_pred.float(), v_target(z0, eps, a, s))
 
     # ----- inference -----------------------------------------------------------------------
     @property
     def dtype(self) -> torch.dtype:
-        return next(self.unet.parameters()).dtype
+        return next(self.denoiser.parameters()).dtype
 
     @torch.no_grad()
     def sample_latents(
@@ -211,10 +232,10 @@ class LatentDiffusionOGM(nn.Module):
         n = b * n_samples * self.cfg.tau
         x = torch.randn((n, *self.latent_shape), generator=generator).to(dev)
         cond = self.condition(past_ogm.to(dt), static_map.to(dt))
-        cond_feats = self.unet.prepare_condition(cond)
+        cond_feats = self.denoiser.prepare_condition(cond)
         for t in sampler.timesteps:
             tb = torch.full((b * n_samples,), float(t), device=dev)
-            v = self.unet(x.to(dt), tb, cond_feats)
+            v = self.denoiser(x.to(dt), tb, cond_feats)
             x = sampler.step(v.float(), t, x, generator=generator).prev_sample
         base = cond[2]
         if base is not None:  # (B * tau) -> (B * N_s * tau), samples of one history contiguous
@@ -249,6 +270,6 @@ class LatentDiffusionOGM(nn.Module):
             "decoder": count(self.autoencoder.decoder),
             "conditioner": count(self.conditioner),
             "prior": count(self.prior) if self.prior is not None else 0,
-            "unet": count(self.unet),
+            self.cfg.denoiser: count(self.denoiser),
             "total": count(self),
         }

@@ -16,7 +16,7 @@ import torch
 from forte_gym.prediction.base import Forecast, History
 from forte_gym.threads import predictor_threads, torch_threads
 
-from .checkpoint import DEFAULT_WEIGHTS, load_model
+from .checkpoint import ASSETS_DIR, DEFAULT_WEIGHTS, LDMWeightsError, load_model, read_config
 from .model import LatentDiffusionOGM
 
 
@@ -140,3 +140,37 @@ def parse_aggregate(aggregate: str) -> float | None:
 def make_ldm_predictor(**kwargs) -> LDMPredictor:
     """Registry factory (``make_predictor("ldm", ...)``)."""
     return LDMPredictor(**kwargs)
+
+
+VDT_WEIGHTS = ASSETS_DIR / "vdt_ogm.safetensors"
+VDT_TRAIN_HINT = (
+    "train them with `forte-gym train-ldm --denoiser vdt --init-autoencoder forte_gym/assets/ldm_ogm.safetensors "
+    "--data data/ogm --out runs/vdt` and pass runs/vdt/ldm_ogm.safetensors as `weights=` (or copy it and its "
+    f".json to {VDT_WEIGHTS})"
+)
+
+
+class VDTPredictor(LDMPredictor):
+    """The VDT baseline (Lu et al., ICLR 2024): the LDM predictor with the VDT diffusion
+    transformer as its denoiser (``vdt.py``), same latent space, inputs and sampler. Loads
+    ``forte_gym/assets/vdt_ogm.safetensors`` by default; the weights must hold a VDT denoiser.
+    Every argument is ``LDMPredictor``'s."""
+
+    name = "vdt"
+
+    def __init__(self, weights: str | Path | None = None, **kwargs) -> None:
+        path = Path(weights) if weights is not None else VDT_WEIGHTS
+        if kwargs.get("model") is None:
+            if not path.is_file():
+                raise LDMWeightsError(f"VDT weights file not found: {path}; {VDT_TRAIN_HINT}")
+            cfg, _ = read_config(path)
+            if cfg.denoiser != "vdt":
+                raise LDMWeightsError(f"{path} holds a {cfg.denoiser!r} denoiser, not VDT; {VDT_TRAIN_HINT}")
+        elif kwargs["model"].cfg.denoiser != "vdt":
+            raise ValueError(f"model has a {kwargs['model'].cfg.denoiser!r} denoiser, not VDT")
+        super().__init__(weights=path, **kwargs)
+
+
+def make_vdt_predictor(**kwargs) -> VDTPredictor:
+    """Registry factory (``make_predictor("vdt", ...)``)."""
+    return VDTPredictor(**kwargs)

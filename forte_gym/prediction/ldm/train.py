@@ -435,7 +435,7 @@ class Trainer:
             for p in model.prior.parameters():
                 p.requires_grad_(False)
             model.prior.eval()
-        params = list(model.conditioner.parameters()) + list(model.unet.parameters())
+        params = list(model.conditioner.parameters()) + list(model.denoiser.parameters())
 
         def loss_fn(np_rng, gen):
             b = self._batch(np_rng, cfg.ldm_batch, gen)
@@ -476,7 +476,7 @@ class Trainer:
             self._freeze_ae(student)
             for p in teacher.parameters():
                 p.requires_grad_(False)
-            params = list(student.conditioner.parameters()) + list(student.unet.parameters())
+            params = list(student.conditioner.parameters()) + list(student.denoiser.parameters())
             stage = f"distill{rounds['round']}"
 
             def loss_fn(np_rng, gen, teacher=teacher, student=student, n_teacher=n_teacher):
