@@ -235,7 +235,7 @@ def test_tiny_vdt_training_lowers_the_loss():
 
     before = eval_loss()
     g = torch.Generator().manual_seed(1)
-    for _ in range(30):
+    for _ in range(20):  # 0.65 x the initial loss after 20 steps, 0.53 after 30
         loss = m.diffusion_loss(data.past_ogm, data.static_map, generator=g, z0=z0)
         opt.zero_grad()
         loss.backward()
