@@ -1,0 +1,27 @@
+"""The baselines' entries in the navigation benchmark's method registry (``forte-gym eval-nav``).
+
+Kept light: everything heavy is imported inside the factories (see
+``forte_gym.commands.nav.methods``).
+"""
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+
+def _scope(predictor: str, n_samples: int, horizon: int, **options: Any):
+    from baselines.scope_pipeline import make_scope_pipeline
+
+    return make_scope_pipeline(predictor, n_samples=n_samples, horizon=horizon, **options)
+
+
+NAV_METHODS: dict[str, dict[str, Any]] = {
+    "scope": {"make": partial(_scope, "scope", 8, 10), "local_planner": "DWA",
+              "description": "SCOPE (N_s = 8, 10 steps) -> A* -> DWA"},
+    "scope++": {"make": partial(_scope, "scope++", 8, 10), "local_planner": "DWA",
+                "description": "SCOPE++ (N_s = 8, 10 steps) -> A* -> DWA"},
+    "so-scope": {"make": partial(_scope, "so-scope", 1, 10), "local_planner": "DWA",
+                 "description": "SO-SCOPE (deterministic, 10 steps) -> A* -> DWA"},
+    "so-scope-6": {"make": partial(_scope, "so-scope", 1, 6), "local_planner": "DWA",
+                   "description": "SO-SCOPE as SCOPE's own stack runs it (1 sample, 6 steps) -> A* -> DWA"},
+}

@@ -1,0 +1,37 @@
+"""The SCOPE navigation pipeline: OGM prediction -> A* to the goal -> DWA (Xie & Dames, SCOPE).
+
+The paper (Sec. VI-B): "Following SCOPE, the SCOPE-based methods used a conventional
+hierarchical planning pipeline in which an A* planner generated a path to the navigation goal
+and a local planner followed it." One policy with the predictor as a parameter gives the
+SCOPE, SCOPE++ and SO-SCOPE rows. It is the planner-as-policy of ``policies.forte`` with the
+same A* and DWA code (``forte_gym.planning.registry``: guidance ``astar``, local ``dwa``):
+
+- A*: the current OGM with the forecast flattened in (cells with p >= 0.5 over any step
+  block), inflated by the robot radius, with the Nav2-style clearance cost near obstacles
+  (SCOPE's stack turns predicted cells into Gaussian proxemic costs in its costmaps; the
+  clearance cost plays that part here, and SO-SCOPE's uncertain cells are not added);
+- DWA with a 1 s simulation (10 steps of 0.1 s), rollouts checked against the time-matched
+  forecast layer, on the robot-centred local costmap like every method here; no TSR, no
+  risk-aware speed, none of FORTE's DWA extensions.
+
+``n_samples`` / ``horizon``: the paper ran every predictor with 8 samples over 10 steps; SCOPE's
+own stack runs SO-SCOPE with 1 sample over 6 steps at 10 Hz.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["SCOPE_DWA", "make_scope_pipeline"]
+
+SCOPE_DWA: dict[str, Any] = {"n_steps": 10, "use_forecast": True}  # 1 s rollouts against the forecast
+
+
+def make_scope_pipeline(predictor: str = "scope", n_samples: int = 8, horizon: int = 10, seed: int = 0,
+                        name: str | None = None, **predictor_kwargs: Any):
+    """A ``policies.FortePolicy`` running ``predictor`` -> A* -> DWA (see the module docstring)."""
+    from policies.forte import ForteConfig, FortePolicy
+
+    cfg = ForteConfig(predictor=predictor, guidance="astar", local_planner="dwa", n_samples=n_samples, tau=horizon,
+                      risk_speed_span=None, dwa=dict(SCOPE_DWA), astar={},
+                      predictor_kwargs={"tau": horizon, **predictor_kwargs}, seed=seed)
+    return FortePolicy(cfg, name=name or predictor)
