@@ -3,14 +3,18 @@ terms with known answers, a learn(256) smoke run, save/load, and evaluate_policy
 registered env through the loaded HeightPolicy."""
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.evaluation import evaluate_policy
 
 import forte_gym  # noqa: F401  (registers the envs)
 from baselines.height import (
+    DEFAULT_WEIGHTS,
     HeightConfig,
     HeightExtractor,
     HeightIncrementActions,
@@ -219,3 +223,13 @@ def test_missing_weights_name_the_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="nope.zip"):
         make_height(weights=missing)
 
+
+def test_evaluate_policy_runs_the_shipped_model_on_a_registered_env():
+    assert DEFAULT_WEIGHTS.is_file(), f"shipped weights missing: {DEFAULT_WEIGHTS}"
+    env = gym.make("ForteScenario6-v0", max_episode_steps=10)
+    policy = make_height().attach_env(env)
+    rewards, lengths = evaluate_policy(policy, env, n_eval_episodes=2, return_episode_rewards=True, warn=False)
+    assert len(rewards) == 2 and all(n <= 10 for n in lengths) and all(math.isfinite(r) for r in rewards)
+    summary = policy.timing_summary()
+    assert summary["total"] > 0 and summary["prediction"] == 0.0
+    env.close()

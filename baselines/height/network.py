@@ -14,9 +14,16 @@ Branches, with HEIGHT's sizes (B = batch, N = max_humans):
   the human embeddings as keys and values, dot-product scores times HEIGHT's temperature
   (N_tokens / sqrt(128)), padding masked, softmax-weighted sum (B, 64);
 - the node inputs of ``EndRNNLidar``: robot Linear 32, attended humans Linear 32, LiDAR
-  Linear 64 (ReLU), concatenated: the (B, 128) features. HEIGHT runs them through a GRU of
-  128; here PPO is feed-forward and the features go straight to the actor and critic MLPs
-  (256-256 tanh, set by ``net_arch``).
+  Linear 64 (ReLU), concatenated (128); HEIGHT runs them through a GRU of 128 whose output
+  the actor and critic MLPs (256-256 tanh, set by ``net_arch``) read. Here PPO is
+  feed-forward: ``node_embedding`` (Linear 128, LayerNorm, tanh) stands in for the GRU and
+  keeps its bounded (-1, 1) output without saturating. (Measured: with the bare ReLU
+  features they grew to a mean |x| of 10 within 50k steps, driven by the value loss, and
+  saturated 96 % of the actor's first tanh units; a Linear + tanh alone saturated 96 % of
+  its own units by 50k steps.)
+
+Inputs are first brought to order one by fixed factors (``INPUT_SCALE``): positions and
+distances in units of 5 m, scan ranges in units of 10 m, velocities as they are.
 
 Padding: a learned **null human** token is prepended to the human set and is always valid, so
 no attention row is ever fully masked (torch's all-masked softmax is NaN): with 0 detections
@@ -33,6 +40,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 OBS_KEYS = ("robot_node", "humans", "humans_mask", "obstacles")
+# fixed input factors: robot node (v, omega, g_x, g_y, |g|), humans (p_x, p_y, v_x, v_y), obstacles
+INPUT_SCALE = {"robot_node": (1.0, 1.0, 0.2, 0.2, 0.2), "humans": (0.2, 0.2, 1.0, 1.0), "obstacles": 0.1}
 
 
 def lidar_cnn(n_rays: int, embed: int = 64) -> nn.Sequential:
@@ -91,7 +100,7 @@ class HeightExtractor(BaseFeaturesExtractor):
     """HEIGHT's robot / human / obstacle branches for SB3 (see the module docstring).
 
     Input: the Dict of :func:`baselines.height.observation.height_observation_space`; output
-    (B, 128) features (robot 32 + attended humans 32 + LiDAR 64).
+    (B, 128) features in (-1, 1): the node embedding of robot 32 + attended humans 32 + LiDAR 64.
     """
 
     def __init__(self, observation_space: spaces.Dict, robot_embed: int = 64, human_embed: int = 64,
@@ -115,6 +124,10 @@ class HeightExtractor(BaseFeaturesExtractor):
             "humans": nn.Sequential(nn.Linear(human_embed, human_embed // 2), nn.ReLU()),
             "lidar": nn.Sequential(nn.Linear(lidar_embed, lidar_embed), nn.ReLU()),
         })
+        n_node = robot_embed // 2 + human_embed // 2 + lidar_embed
+        self.node_embedding = nn.Sequential(nn.Linear(n_node, n_node), nn.LayerNorm(n_node), nn.Tanh())
+        for key in ("robot_node", "humans"):
+            self.register_buffer(f"scale_{key}", torch.tensor(INPUT_SCALE[key]), persistent=False)
         self.last_rh_weights: torch.Tensor | None = None  # (B, 1 + N), null token first
 
     def human_tokens(self, humans: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -127,11 +140,12 @@ class HeightExtractor(BaseFeaturesExtractor):
         return torch.cat([null, emb], 1), torch.cat([ones, valid], 1)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        robot = self.robot_embed(observations["robot_node"])
-        lidar = self.lidar_embed(observations["obstacles"][:, None, :])
-        tokens, valid = self.human_tokens(observations["humans"], observations["humans_mask"])
+        robot = self.robot_embed(observations["robot_node"] * self.scale_robot_node)
+        lidar = self.lidar_embed(observations["obstacles"][:, None, :] * INPUT_SCALE["obstacles"])
+        tokens, valid = self.human_tokens(observations["humans"] * self.scale_humans, observations["humans_mask"])
         humans = self.spatial_linear(self.hh_attn(tokens, valid))
         attended, weights = self.rh_attn(robot, humans, valid)
         self.last_rh_weights = weights.detach()
         n = self.node_inputs
-        return torch.cat([n["robot"](robot), n["humans"](attended), n["lidar"](lidar)], dim=-1)
+        node = torch.cat([n["robot"](robot), n["humans"](attended), n["lidar"](lidar)], dim=-1)
+        return self.node_embedding(node)

@@ -5,7 +5,12 @@ clip 0.2, value coefficient 0.5, entropy 0.01, GAE 0.95, gamma 0.99, Adam 5e-5 l
 decayed, gradient clip 0.5, 2e8 steps) scaled to a small CPU machine: ``n_envs`` processes
 (``SubprocVecEnv``) x ``n_steps`` rollouts, the same epochs, minibatch count, clip, loss
 coefficients, GAE, gamma and gradient clip, and a larger learning rate (``lr``, linearly
-decayed to 0 over ``total_steps``) because the budget is about 1/200 of HEIGHT's steps.
+decayed to 0 over ``total_steps``) because the budget is about 1/1000 of HEIGHT's steps.
+Changed from HEIGHT: 28 -> 2 envs, 30 -> 128 rollout steps (256 samples per update instead of
+840, minibatches of 128), lr 5e-5 -> 3e-4, 2e8 -> a few 1e5 steps, no GRU (feed-forward PPO;
+see ``network.py``). The action space is HEIGHT's increments: in two 20k-step runs side by
+side (1 env each, same seed) the held-out return of the increment agent rose from -47.0 to
+-21.6 while the continuous-box agent's fell from -20.1 to -28.4 (neither succeeded yet).
 
 A run folder holds ``config.json``, SB3's ``progress.csv`` (the logger's CSV), ``eval_log.csv``
 (one row per held-out evaluation, the first at step 0 = the untrained policy) and its plot
