@@ -15,7 +15,15 @@ def _scope(predictor: str, n_samples: int, horizon: int, **options: Any):
     return make_scope_pipeline(predictor, n_samples=n_samples, horizon=horizon, **options)
 
 
+def _height(**options: Any):
+    from baselines.height import make_height
+
+    return make_height(**options)
+
+
 NAV_METHODS: dict[str, dict[str, Any]] = {
+    "height": {"make": _height, "local_planner": "--",
+               "description": "HEIGHT-style PPO agent (SB3, shipped baselines/height/assets/height_ppo.zip)"},
     "scope": {"make": partial(_scope, "scope", 8, 10), "local_planner": "DWA",
               "description": "SCOPE (N_s = 8, 10 steps) -> A* -> DWA"},
     "scope++": {"make": partial(_scope, "scope++", 8, 10), "local_planner": "DWA",
