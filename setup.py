@@ -12,7 +12,8 @@ setup(
     long_description_content_type="text/markdown",
     python_requires=">=3.10",
     packages=find_packages(include=["forte_gym*", "envs*", "policies*", "baselines*"]),
-    package_data={"forte_gym": ["assets/*.safetensors", "assets/*.json"]},
+    package_data={"forte_gym": ["assets/*.safetensors", "assets/*.json"],
+                  "baselines": ["assets/*.safetensors", "assets/*.json"]},
     install_requires=[
         # torch first in the Makefile (pinned there to the CPU build on disk); any 2.x works.
         "torch>=2.1",

@@ -27,6 +27,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench-mapping": ("forte_gym.commands.bench_mapping", "speed of OGM construction, alignment, static map, grid transform, loader"),
     "predict-bench": ("forte_gym.commands.predict_bench", "prediction benchmark: IoU/SSIM/NMI per step and latency"),
     "train-ldm": ("forte_gym.commands.train_ldm", "train the LDM predictor (autoencoder, then denoiser)"),
+    "train-scope": ("forte_gym.commands.train_scope",
+                    "train a SCOPE-family predictor (scope, scope++ or so-scope, distilled from a SCOPE teacher)"),
     "bench-planning": ("forte_gym.commands.bench_planning", "speed of TSR, DWA and TEB-like planners"),
     "bench-step": ("forte_gym.commands.bench_step",
                    "FORTE control-step median from a plain Python script vs the CLI, side by side"),

@@ -54,6 +54,10 @@ PREDICTOR_REGISTRY: dict[str, str] = {
     "oracle": "forte_gym.prediction.simple:OraclePredictor",
     "cv-flow": "forte_gym.prediction.simple:ConstantVelocityFlowPredictor",
     "ldm": "forte_gym.prediction.ldm.predictor:make_ldm_predictor",
+    # the SCOPE family (baselines/scope); named by string, so forte_gym never imports baselines
+    "scope": "baselines.scope.predictor:make_scope_predictor",
+    "scope++": "baselines.scope.predictor:make_scope_plus_plus_predictor",
+    "so-scope": "baselines.scope.predictor:make_so_scope_predictor",
 }
 
 

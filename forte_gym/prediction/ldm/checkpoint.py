@@ -46,24 +46,26 @@ def save_tensors(tensors: dict[str, torch.Tensor], path: str | Path, metadata: d
     tmp.replace(path)  # atomic: a crash never leaves a half-written checkpoint
 
 
-def load_tensors(path: str | Path, what: str = "LDM weights") -> dict[str, torch.Tensor]:
-    """Read a safetensors file, turning every failure into an LDMWeightsError with a hint."""
+def load_tensors(path: str | Path, what: str = "LDM weights", hint: str = TRAIN_HINT) -> dict[str, torch.Tensor]:
+    """Read a safetensors file, turning every failure into an LDMWeightsError naming the file,
+    with ``hint`` (how to make new weights)."""
     from safetensors.torch import load_file
 
     path = Path(path)
     if not path.is_file():
-        raise LDMWeightsError(f"{what} file not found: {path}; {TRAIN_HINT}")
+        raise LDMWeightsError(f"{what} file not found: {path}; {hint}")
     try:
         tensors = load_file(str(path))
     except Exception as exc:  # safetensors raises SafetensorError / OSError / ValueError
         raise LDMWeightsError(
-            f"{what} file {path} is corrupt or truncated ({type(exc).__name__}: {exc}); {TRAIN_HINT}"
+            f"{what} file {path} is corrupt or truncated ({type(exc).__name__}: {exc}); {hint}"
         ) from exc
-    check_finite(tensors, path, what)
+    check_finite(tensors, path, what, hint)
     return tensors
 
 
-def check_finite(tensors: dict[str, torch.Tensor], path: str | Path, what: str = "LDM weights") -> None:
+def check_finite(tensors: dict[str, torch.Tensor], path: str | Path, what: str = "LDM weights",
+                 hint: str = TRAIN_HINT) -> None:
     """Raise :class:`LDMWeightsError` naming ``path`` and the first floating-point tensor that
     holds a NaN or inf (a structurally valid file can still hold a diverged network)."""
     for name, t in tensors.items():
@@ -71,7 +73,7 @@ def check_finite(tensors: dict[str, torch.Tensor], path: str | Path, what: str =
             n_bad = int((~torch.isfinite(t)).sum())
             raise LDMWeightsError(
                 f"{what} file {path}: tensor {name!r} holds {n_bad} non-finite value(s) (NaN or inf) "
-                f"of {t.numel()}; {TRAIN_HINT}"
+                f"of {t.numel()}; {hint}"
             )
 
 

@@ -20,7 +20,6 @@ import dataclasses
 import json
 import sys
 import time
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,9 +34,9 @@ from .data import get_batch, mirror_batch
 from .distill import distillation_loss
 from .ema import EMA
 from .evaluate import forecast_iou, forecast_scores, reconstruction_iou, residual_scale
-from .logs import CSVLog, progress_bar
+from .logs import CSVLog
+from .loop import BudgetedLoop, LoopSettings
 from .model import LatentDiffusionOGM
-from .optim import lr_at
 from .train_state import load_train_state, save_train_state
 
 __all__ = [
@@ -137,8 +136,11 @@ class Trainer:
         nv = min(cfg.val_windows, len(val_ds))
         self.val_idx = np.sort(rs.choice(len(val_ds), nv, replace=False)) if nv else np.zeros(0, np.int64)
         self.paused = False
-        self._session_start = time.perf_counter()
-        self._session_steps = 0
+        self.loop = BudgetedLoop(self.out, LoopSettings(
+            seed=cfg.seed, warmup_steps=cfg.warmup_steps, weight_decay=cfg.weight_decay, ema_decay=cfg.ema_decay,
+            grad_clip=cfg.grad_clip, log_every=cfg.log_every, val_every_s=cfg.val_every_s,
+            ckpt_every_s=cfg.ckpt_every_s, progress=cfg.progress, session_minutes=cfg.session_minutes,
+            session_max_steps=cfg.session_max_steps))
 
     # -- bookkeeping -----------------------------------------------------------------------
     def _save_state(self) -> None:
@@ -243,74 +245,17 @@ class Trainer:
         self, stage: str, params: list[nn.Parameter], module: nn.Module, loss_fn, budget_s: float,
         max_steps: int, lr: float, log_fields: list[str], on_val=None, extra_info: dict | None = None,
     ) -> EMA:
-        """Generic budgeted loop: AdamW, warm-up + cosine-by-elapsed-time LR, EMA, CSV, checkpoints."""
-        cfg = self.cfg
-        opt = torch.optim.AdamW(params, lr=lr, weight_decay=cfg.weight_decay)
-        ema = EMA(module, cfg.ema_decay)
-        gen = torch.Generator().manual_seed(cfg.seed + zlib.crc32(stage.encode()) % 100_000)
-        np_rng = np.random.default_rng([cfg.seed, zlib.crc32(stage.encode())])
-        ckpt = self.out / f"{stage}_train.safetensors"
-        info = {"step": 0, "elapsed_s": 0.0}
-        if ckpt.is_file():
-            info = load_train_state(ckpt, module, ema, opt, gen, np_rng)
-            print(f"[{stage}] resumed at step {info['step']} ({info['elapsed_s']:.0f}s done)", flush=True)
-        log = CSVLog(self.out / f"{stage}_log.csv", ["step", "elapsed_s", "lr", *log_fields])
-        step, elapsed = int(info["step"]), float(info["elapsed_s"])
-        bar = progress_bar(budget_s, stage, cfg.progress)
-        bar.update(round(min(elapsed, budget_s)))
-        last_ckpt = last_val = time.perf_counter()
-        start = time.perf_counter() - elapsed
-        module.train()
-        while elapsed < budget_s and (max_steps <= 0 or step < max_steps):
-            if self._session_over():
-                self.paused = True
-                break
-            # with a step cap the schedule follows the steps, so a resumed run is bit-for-bit
-            frac = step / max_steps if max_steps > 0 else elapsed / budget_s
-            cur_lr = lr_at(step, frac, lr, cfg.warmup_steps)
-            for grp in opt.param_groups:
-                grp["lr"] = cur_lr
-            loss, stats = loss_fn(np_rng, gen)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            gn = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-            opt.step()
-            ema.update(module, step)
-            step += 1
-            self._session_steps += 1
-            now = time.perf_counter()
-            new_elapsed = now - start
-            bar.update(round(min(new_elapsed, budget_s)) - bar.n)
-            elapsed = new_elapsed
-            if step % cfg.log_every == 0 or step == 1:
-                row = {"step": step, "elapsed_s": elapsed, "lr": cur_lr, "loss": float(loss.detach()), "grad_norm": float(gn), **stats}
-                log.write(row)
-                bar.set_postfix(loss=f"{float(loss.detach()):.4g}")
-            if on_val is not None and now - last_val > cfg.val_every_s:
-                on_val(ema.module, step, elapsed)
-                module.train()
-                last_val = time.perf_counter()
-            if now - last_ckpt > cfg.ckpt_every_s:
-                save_train_state(ckpt, module, ema, opt, gen, np_rng, {"step": step, "elapsed_s": elapsed, **(extra_info or {})}, self.model_cfg)
-                last_ckpt = time.perf_counter()
-        bar.close()
-        save_train_state(ckpt, module, ema, opt, gen, np_rng, {"step": step, "elapsed_s": elapsed, **(extra_info or {})}, self.model_cfg)
-        log.close()
-        if self.paused:
-            self.state.setdefault("paused_at", {})[stage] = {"step": step, "elapsed_s": elapsed}
+        """One stage on the shared budgeted loop (``loop.py``); records its wall clock and steps."""
+        res = self.loop.run(stage, params, module, loss_fn, budget_s, max_steps, lr, log_fields, self.model_cfg,
+                            on_val=on_val, extra_info=extra_info)
+        if res.paused:
+            self.paused = True
+            self.state.setdefault("paused_at", {})[stage] = {"step": res.step, "elapsed_s": res.elapsed_s}
             self._save_state()
-            print(f"[{stage}] session limit reached at step {step} ({elapsed:.0f}s of {budget_s:.0f}s); "
-                  "run the same command again to continue", flush=True)
-            return ema
-        self.state["wall_s"][stage] = elapsed
-        self.state.setdefault("steps", {})[stage] = step
-        return ema
-
-    def _session_over(self) -> bool:
-        cfg = self.cfg
-        if cfg.session_max_steps > 0 and self._session_steps >= cfg.session_max_steps:
-            return True
-        return cfg.session_minutes > 0 and time.perf_counter() - self._session_start > cfg.session_minutes * 60
+            return res.ema
+        self.state["wall_s"][stage] = res.elapsed_s
+        self.state.setdefault("steps", {})[stage] = res.step
+        return res.ema
 
     def _batch(self, np_rng: np.random.Generator, n: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
         idx = np.sort(np_rng.integers(0, len(self.train_ds), n))

@@ -11,16 +11,16 @@ import torch
 from torch import nn
 
 from .checkpoint import load_tensors, save_tensors, write_json
-from .config import LDMConfig
 from .ema import EMA
 from .optim import flatten_optimizer, unflatten_optimizer
 
 
 def save_train_state(
     path: Path, model: nn.Module, ema: EMA, opt: torch.optim.Optimizer, gen: torch.Generator,
-    np_rng: np.random.Generator, info: dict[str, Any], cfg: LDMConfig,
+    np_rng: np.random.Generator, info: dict[str, Any], cfg: Any,
 ) -> None:
-    """Full resumable state: ``path`` (.safetensors) + ``path.json``. Nothing is pickled."""
+    """Full resumable state: ``path`` (.safetensors) + ``path.json``. Nothing is pickled.
+    ``cfg``: the model config (anything with ``to_dict()``: ``LDMConfig``, ``ScopeConfig``)."""
     tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
     tensors.update({f"ema.{k}": v for k, v in ema.module.state_dict().items()})
     opt_t, opt_meta = flatten_optimizer(opt)
