@@ -233,3 +233,14 @@ def test_run_convlstm_continues_from_a_state():
         whole = run_convlstm(cell, x)
         split = run_convlstm(cell, x[:, 3:], run_convlstm(cell, x[:, :3]))
     torch.testing.assert_close(whole[0], split[0])
+
+
+@pytest.mark.parametrize("method", ["scope", "scope++", "so-scope"])
+def test_shipped_weights_load_with_their_training_record(method):
+    """The default weights (baselines/assets) load, are finite, have the published sizes and say
+    how they were trained; SO-SCOPE's carry its entropy table."""
+    p = make_predictor(method)
+    assert p.net.num_parameters() == {"scope": 730_245, "scope++": 731_269, "so-scope": 38_177}[method]
+    assert p.meta["command"].startswith(f"forte-gym train-scope --method {method}") and p.meta["steps"] > 0
+    if method == "so-scope":
+        assert np.asarray(p.meta["entropy_table"]).shape == (10, 15)

@@ -8,7 +8,8 @@ state (model, EMA, optimizer, RNG, elapsed time) as safetensors + JSON every
 is ``<out>/ldm_ogm.safetensors`` + ``<out>/ldm_ogm.json`` (EMA weights, float32).
 
 This module holds the configuration and the :class:`Trainer` (the stages and the budgeted
-loop); its parts live beside it: ``ema.py`` (EMA), ``logs.py`` (CSV logs, progress bar),
+loop); its parts live beside it: ``loop.py`` (the budgeted loop, shared with the SCOPE
+family's trainer), ``ema.py`` (EMA), ``logs.py`` (CSV logs, progress bar),
 ``optim.py`` (learning-rate schedule, optimizer state), ``train_state.py`` (resumable
 state), ``evaluate.py`` (validation scores, residual scale) and ``distill.py``
 (the distillation loss).
