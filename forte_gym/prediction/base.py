@@ -49,19 +49,15 @@ class Predictor(Protocol):
 
 PREDICTOR_REGISTRY: dict[str, str] = {
     # name -> "module:factory"; factories take **kwargs and return a Predictor.
-    # Filled in as predictors land (copy-last, oracle, ldm, scope, scope++, so-scope).
     "copy-last": "forte_gym.prediction.simple:CopyLastPredictor",
     "oracle": "forte_gym.prediction.simple:OraclePredictor",
     "cv-flow": "forte_gym.prediction.simple:ConstantVelocityFlowPredictor",
     "ldm": "forte_gym.prediction.ldm.predictor:make_ldm_predictor",
-<<<<<<< HEAD
     "vdt": "forte_gym.prediction.ldm.predictor:make_vdt_predictor",  # the LDM with VDT's transformer denoiser
-=======
     # the SCOPE family (baselines/scope); named by string, so forte_gym never imports baselines
     "scope": "baselines.scope.predictor:make_scope_predictor",
     "scope++": "baselines.scope.predictor:make_scope_plus_plus_predictor",
     "so-scope": "baselines.scope.predictor:make_so_scope_predictor",
->>>>>>> scope
 }
 
 
