@@ -8,7 +8,6 @@ non-finite or mismatched raises :class:`ScopeWeightsError` naming the file.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ from forte_gym.prediction.ldm.checkpoint import (
     LDMWeightsError,
     config_path_for,
     load_tensors,
+    read_json_config,
     save_tensors,
     write_json,
 )
@@ -53,16 +53,7 @@ def save_network(net: ScopeNet | SOScopeNet, path: str | Path, meta: dict[str, A
 
 
 def read_config(path: str | Path, method: str = "scope") -> tuple[ScopeConfig, dict[str, Any]]:
-    cpath = config_path_for(path)
-    hint = train_hint(method)
-    if not cpath.is_file():
-        raise ScopeWeightsError(f"SCOPE config file not found: {cpath} (expected next to {path}); {hint}")
-    try:
-        data = json.loads(cpath.read_text())
-        cfg = scope_config_from_dict(data["config"])
-    except Exception as exc:
-        raise ScopeWeightsError(f"SCOPE config file {cpath} is invalid ({type(exc).__name__}: {exc}); {hint}") from exc
-    return cfg, dict(data.get("meta", {}))
+    return read_json_config(path, scope_config_from_dict, ScopeWeightsError, "SCOPE", train_hint(method))
 
 
 def load_network(path: str | Path, method: str = "scope") -> tuple[ScopeNet | SOScopeNet, dict[str, Any]]:

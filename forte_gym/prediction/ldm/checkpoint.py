@@ -84,16 +84,22 @@ def write_json(data: dict[str, Any], path: str | Path) -> None:
     tmp.replace(path)
 
 
-def read_config(weights: str | Path) -> tuple[LDMConfig, dict[str, Any]]:
+def read_json_config(weights: str | Path, parse: Any, error: type[Exception], what: str, hint: str) -> tuple[Any, dict[str, Any]]:
+    """``(parse(json["config"]), json["meta"])`` of the JSON beside ``weights``; a missing or
+    invalid file raises ``error`` naming it (``what``: the model's name, ``hint``: how to train one)."""
     cpath = config_path_for(weights)
     if not cpath.is_file():
-        raise LDMWeightsError(f"LDM config file not found: {cpath} (expected next to {weights}); {TRAIN_HINT}")
+        raise error(f"{what} config file not found: {cpath} (expected next to {weights}); {hint}")
     try:
         data = json.loads(cpath.read_text())
-        cfg = ldm_config_from_dict(data["config"])
+        cfg = parse(data["config"])
     except Exception as exc:
-        raise LDMWeightsError(f"LDM config file {cpath} is invalid ({type(exc).__name__}: {exc}); {TRAIN_HINT}") from exc
+        raise error(f"{what} config file {cpath} is invalid ({type(exc).__name__}: {exc}); {hint}") from exc
     return cfg, dict(data.get("meta", {}))
+
+
+def read_config(weights: str | Path) -> tuple[LDMConfig, dict[str, Any]]:
+    return read_json_config(weights, ldm_config_from_dict, LDMWeightsError, "LDM", TRAIN_HINT)
 
 
 def save_model(model: LatentDiffusionOGM, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
