@@ -137,13 +137,11 @@ class ForteConfig:
         if self.tau < 1:
             raise ConfigError(f"tau must be >= 1, got {self.tau}")
         # validate the planner names and overrides now (strict keys), not at the first step
-        for name in ("tsr", "astar", "dwa", "teb"):
-            kind = "local" if name in ("dwa", "teb") else "guidance"
-            check_planner_overrides(kind, name, getattr(self, name), DEFAULT_ROBOT, CONTROL_DT, self.tau)
-        check_planner_overrides("guidance", self.guidance, self.planner_overrides(self.guidance), DEFAULT_ROBOT,
-                                CONTROL_DT, self.tau)
-        check_planner_overrides("local", self.local_planner, self.planner_overrides(self.local_planner),
-                                DEFAULT_ROBOT, CONTROL_DT, self.tau)
+        # (every planner dict, and the chosen planners, each once)
+        planners = {("guidance", "tsr"), ("guidance", "astar"), ("local", "dwa"), ("local", "teb"),
+                    ("guidance", self.guidance), ("local", self.local_planner)}
+        for kind, name in sorted(planners):
+            check_planner_overrides(kind, name, self.planner_overrides(name), DEFAULT_ROBOT, CONTROL_DT, self.tau)
 
     def planner_overrides(self, name: str) -> dict[str, Any]:
         """The overrides dict of planner ``name`` (``tsr``, ``dwa``, ...; {} for one without a field)."""

@@ -19,6 +19,7 @@ from forte_gym.prediction.ldm.checkpoint import (
     load_tensors,
     read_json_config,
     save_tensors,
+    state_dict_mismatch,
     write_json,
 )
 
@@ -70,12 +71,9 @@ def load_network(path: str | Path, method: str = "scope") -> tuple[ScopeNet | SO
         raise ScopeWeightsError(f"{path} holds {cfg.method!r} weights (its {config_path_for(path)}), not {method!r}")
     net = build_network(cfg)
     expected = net.state_dict()
-    missing = sorted(set(expected) - set(tensors))
-    unexpected = sorted(set(tensors) - set(expected))
-    bad_shape = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)
-    if missing or unexpected or bad_shape:
-        raise ScopeWeightsError(f"{method} weights {path} do not match {config_path_for(path)}: missing {missing[:5]}, "
-                                f"unexpected {unexpected[:5]}, wrong shape {bad_shape[:5]}; {hint}")
+    mismatch = state_dict_mismatch(expected, tensors)
+    if mismatch:
+        raise ScopeWeightsError(f"{method} weights {path} do not match {config_path_for(path)}: {mismatch}; {hint}")
     net.load_state_dict({k: v.to(expected[k].dtype) for k, v in tensors.items()}, strict=True)
     return net.eval(), meta
 

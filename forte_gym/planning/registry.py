@@ -143,7 +143,9 @@ class DWALocal:
 
 
 class TEBLocal:
-    """The TEB-like band on the guidance path, warm-started through ``PlanContext.delta_pose``."""
+    """The TEB-like band on the guidance path, warm-started through ``PlanContext.delta_pose``
+    (``risk_speed_span`` is accepted for the shared factory signature; the band has no
+    risk-aware speed)."""
 
     def __init__(self, params: TEBParams, risk_speed_span: float | None = None) -> None:
         self.planner = TEBPlanner(params)

@@ -111,6 +111,17 @@ def save_model(model: LatentDiffusionOGM, path: str | Path, meta: dict[str, Any]
     return path
 
 
+def state_dict_mismatch(expected: dict[str, torch.Tensor], tensors: dict[str, torch.Tensor]) -> str | None:
+    """None when ``tensors`` has exactly the keys and shapes of ``expected``, else a description
+    (the first missing, unexpected and wrong-shape keys)."""
+    missing = sorted(set(expected) - set(tensors))
+    unexpected = sorted(set(tensors) - set(expected))
+    bad_shape = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)
+    if not (missing or unexpected or bad_shape):
+        return None
+    return f"missing {missing[:5]}, unexpected {unexpected[:5]}, wrong shape {bad_shape[:5]}"
+
+
 def load_model(path: str | Path | None = None, device: str | torch.device = "cpu") -> tuple[LatentDiffusionOGM, dict[str, Any]]:
     """Rebuild the model from ``path``'s JSON config and load its tensors strictly (eval mode)."""
     path = Path(path) if path is not None else DEFAULT_WEIGHTS
@@ -118,13 +129,8 @@ def load_model(path: str | Path | None = None, device: str | torch.device = "cpu
     tensors = load_tensors(path)
     model = LatentDiffusionOGM(cfg)
     expected = model.state_dict()
-    missing = sorted(set(expected) - set(tensors))
-    unexpected = sorted(set(tensors) - set(expected))
-    bad_shape = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)
-    if missing or unexpected or bad_shape:
-        raise LDMWeightsError(
-            f"LDM weights {path} do not match its config {config_path_for(path)}: missing {missing[:5]}, "
-            f"unexpected {unexpected[:5]}, wrong shape {bad_shape[:5]}; {TRAIN_HINT}"
-        )
+    mismatch = state_dict_mismatch(expected, tensors)
+    if mismatch:
+        raise LDMWeightsError(f"LDM weights {path} do not match its config {config_path_for(path)}: {mismatch}; {TRAIN_HINT}")
     model.load_state_dict(tensors, strict=True)
     return model.to(device).eval(), meta
