@@ -74,6 +74,16 @@ FORTE_DWA: dict[str, Any] = {"forecast_margin": 0.1, "w_forecast_clearance": 0.5
 # S1 4/3/2, S2 4/2/1, S3 3/3/3, S6 1/7/8 successes of 8 (slowing hurts the head-on corridor).
 DEFAULT_RISK_SPEED_SPAN = 10.0
 
+# How the N_s forecast samples of a sampling predictor (the LDM, VDT) become the one forecast the
+# planners read (our choice, measured; the paper averages them, "mean", still available): the
+# per-cell max marks a cell that any sample puts a walker in, so DWA's 0.5 threshold sees the
+# motion that the mean spreads thin. FORTE (DWA) with the shipped LDM, seeds 0-4 of the six
+# scenarios (`forte-gym eval-nav --methods forte-dwa --episodes 5 --overrides
+# '{"predictor_kwargs": {"aggregate": A}}'`): mean 3 of 22 (run stopped), max 12 of 30 (cv-flow
+# 10, oracle 17). README "Navigation results" has the 20-seed table.
+FORTE_SAMPLE_AGGREGATE = "max"
+SAMPLING_PREDICTORS = ("ldm", "vdt")
+
 
 def resolve_default_predictor() -> str:
     """"ldm" when its shipped weights exist (and it is importable), else "copy-last" (warned)."""
@@ -94,11 +104,15 @@ class ForteConfig:
     """One FORTE configuration (a named variant is one of these; see ``policies.make_policy``).
 
     predictor: "default" (ldm if its weights exist, else copy-last), "ldm", "copy-last",
-        "oracle", "cv-flow" or "none" (no forecast: planners see o_t only)
+        "oracle", "cv-flow", "cv-track" (any registered name) or "none" (no forecast:
+        planners see o_t only)
     guidance: "tsr" (the TSR planner), "astar" (A* to the goal on the flattened forecast,
         the w/o-TSR ablation) or "straight" (the straight line robot -> goal)
     local_planner: "dwa" or "teb"
-    n_samples: N_s, stochastic forecast samples averaged per cycle
+    n_samples: N_s, stochastic forecast samples per cycle
+    sample_aggregate: how a sampling predictor's (ldm, vdt) N_s samples become the planners'
+        forecast: "max" (default, see FORTE_SAMPLE_AGGREGATE), "mean" (the paper) or "q<percent>";
+        an "aggregate" in predictor_kwargs wins
     risk_speed_span: with TSR guidance and DWA, the chosen path's J_risk above eta scales
         DWA's preference for slow rollouts by r = clip((J_risk - eta) / span, 0, 1)
         (``DWAPlanner.plan(risk_speed=r)``); None: off (the paper's pipeline). This is our
@@ -118,6 +132,7 @@ class ForteConfig:
     guidance: str = "tsr"
     local_planner: str = "dwa"
     n_samples: int = 8
+    sample_aggregate: str = FORTE_SAMPLE_AGGREGATE
     local_costmap: bool = True
     risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
     tau: int = 10  # forecast layers
@@ -136,6 +151,12 @@ class ForteConfig:
                               f"{sorted(PREDICTOR_REGISTRY) + ['default', 'none']}")
         if self.tau < 1:
             raise ConfigError(f"tau must be >= 1, got {self.tau}")
+        from forte_gym.prediction.ldm.predictor import parse_aggregate
+
+        try:
+            parse_aggregate(self.sample_aggregate)
+        except ValueError as e:
+            raise ConfigError(f"sample_aggregate: {e}") from None
         # validate the planner names and overrides now (strict keys), not at the first step
         # (every planner dict, and the chosen planners, each once)
         planners = {("guidance", "tsr"), ("guidance", "astar"), ("local", "dwa"), ("local", "teb"),
@@ -235,8 +256,10 @@ class FortePolicy:
         from forte_gym.prediction.base import make_predictor
 
         kw = dict(self.config.predictor_kwargs)
-        if self.predictor_name in ("copy-last", "oracle", "cv-flow"):
+        if self.predictor_name in ("copy-last", "oracle", "cv-flow", "cv-track"):
             kw.setdefault("tau", self.config.tau)
+        if self.predictor_name in SAMPLING_PREDICTORS:
+            kw.setdefault("aggregate", self.config.sample_aggregate)
         return make_predictor(self.predictor_name, **kw)
 
     def attach_env(self, env: Any) -> FortePolicy:

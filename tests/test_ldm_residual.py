@@ -134,7 +134,7 @@ def test_prior_loss_weight_marks_cells_that_become_occupied():
     assert float(w[0, 0, 20, 30]) == 1.0  # a cell occupied before and after: weight 1
 
 
-@pytest.mark.parametrize("residual", ["none", "last", "prior", "cvflow"])
+@pytest.mark.parametrize("residual", ["none", "last", "prior", "cvflow", "cvtrack"])
 def test_sampling_shapes_and_round_trip(tmp_path, residual):
     torch.manual_seed(0)
     m = LatentDiffusionOGM(_with_residual(TINY, residual, 1.7)).eval()
@@ -272,3 +272,18 @@ def test_cvflow_base_is_the_cv_flow_forecast():
     # the last blob (rows 19-20) has moved on by k = 5 (nearest-cell matching over 3 steps
     # reads 2-3 cells: rows 22-25), none of it is left where it was
     assert float(base[0, 4, 22:26, 30:32].sum()) >= 4 and float(base[0, 4, 19:21, 30:32].sum()) == 0.0
+
+
+def test_cvtrack_base_is_the_cv_track_forecast():
+    """Known answer: residual "cvtrack" encodes exactly what the cv-track predictor forecasts
+    (a 2 x 2 blob moving one row per step is 5 rows on at k = 5, nothing left behind)."""
+    from forte_gym.prediction.ldm.model import cvtrack_forecast
+    from forte_gym.prediction.track import track_forecast
+
+    past = torch.zeros(1, 10, 64, 64)
+    for k in range(10):
+        past[0, k, 10 + k : 12 + k, 30:32] = 1.0
+    static = torch.zeros(1, 64, 64)
+    base = cvtrack_forecast(past, static, 10)
+    assert torch.equal(base[0], torch.as_tensor(track_forecast(past[0].numpy(), static[0].numpy() > 0.5, 10)))
+    assert float(base[0, 4, 24:26, 30:32].sum()) == 4 and float(base[0, 4].sum()) == 4

@@ -51,3 +51,44 @@ def test_shipped_ldm_latency_budget():
         pred.forecast_from_inputs(past, static, 8, g)
         ts.append(time.perf_counter() - t0)
     assert np.median(ts) <= 0.080, f"median {1000 * np.median(ts):.1f} ms"
+
+
+def test_shipped_ldm_moves_a_walking_arc():
+    """Known answer for the shipped weights: a 2 x 4 arc (a pedestrian as the LiDAR sees it)
+    crossing 3 m ahead at one cell per step (1 m/s), in an empty scene. The mean forecast at
+    k = 5 marks it about five cells on, and the cells it leaves behind fade."""
+    from forte_gym.prediction.base import make_predictor
+
+    pred = make_predictor("ldm")
+    past = np.zeros((10, 64, 64), np.float32)
+    for t in range(10):
+        past[t, 30:32, 40 - t:44 - t] = 1.0  # columns 31-34 at t, one column less per step
+    static = np.zeros((64, 64), np.float32)
+    mean, _ = pred.forecast_from_inputs(past, static, 8, torch.Generator().manual_seed(0))
+    ahead = mean[4, 29:33, 25:31].max()  # k = 5: columns 26-29 (a row and a column of slack)
+    now = mean[4, 28:34, 31:36].max()  # where it is at t: left behind
+    assert ahead > 0.5 and now < 0.05, (ahead, now)
+
+
+def test_committed_training_state_matches_the_shipped_weights():
+    """train-ldm --resume-from forte_gym/assets/train_state/ldm_ogm continues the shipped model:
+    the committed state's config is the shipped config (but for the DDIM steps, chosen after
+    training) and its EMA is the shipped weights."""
+    from safetensors import safe_open
+
+    from forte_gym.prediction.ldm.checkpoint import read_config
+
+    state_dir = DEFAULT_WEIGHTS.parent / "train_state" / "ldm_ogm"
+    state = json.loads((state_dir / "state.json").read_text())
+    cfg, _ = read_config(DEFAULT_WEIGHTS)
+    trained, shipped_cfg = state["model_config"], json.loads(json.dumps(cfg.to_dict()))
+    for c in (trained, shipped_cfg):
+        c["diffusion"].pop("sample_steps")
+    assert trained == shipped_cfg and state["stage"] == "done"
+    assert (state_dir / "prior.safetensors").is_file()  # the autoencoder the denoiser stage starts from
+    with safe_open(str(state_dir / "ldm_train.safetensors"), "pt") as ckpt, \
+            safe_open(str(DEFAULT_WEIGHTS), "pt") as shipped:
+        ema = [k for k in ckpt.keys() if k.startswith("ema.")]
+        assert len(ema) > 50
+        for k in ema:
+            assert torch.equal(ckpt.get_tensor(k), shipped.get_tensor(k[len("ema."):])), k

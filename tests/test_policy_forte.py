@@ -180,3 +180,17 @@ def test_oracle_with_vec_env_attaches_per_index():
     rewards, lengths = evaluate_policy(policy, venv, n_eval_episodes=2, return_episode_rewards=True, warn=False)
     assert len(lengths) == 2
     assert policy._states[1].predictor.env is venv.envs[1]
+
+
+def test_sample_aggregate_reaches_the_sampling_predictor():
+    """FORTE hands the LDM its sample aggregation (default "max", the paper's "mean" a switch);
+    an explicit predictor_kwargs aggregate wins; a bad value fails at construction."""
+    from policies.forte import FORTE_SAMPLE_AGGREGATE
+
+    assert make_policy("forte-dwa", predictor="ldm")._new_predictor().aggregate == FORTE_SAMPLE_AGGREGATE == "max"
+    assert make_policy("forte-dwa", predictor="ldm", sample_aggregate="mean")._new_predictor().aggregate == "mean"
+    p = make_policy("forte-dwa", predictor="ldm", predictor_kwargs={"aggregate": "q75"})
+    assert p._new_predictor().aggregate == "q75"
+    assert not hasattr(make_policy("forte-dwa", predictor="cv-track")._new_predictor(), "aggregate")
+    with pytest.raises(ConfigError, match="sample_aggregate"):
+        make_policy("forte-dwa", sample_aggregate="median")

@@ -28,6 +28,7 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from forte_gym.prediction.ldm.config import RESIDUAL_BASES
     from forte_gym.prediction.ldm.train import TrainConfig
 
     d = TrainConfig()
@@ -39,9 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ae-minutes", type=float, default=d.ae_minutes, help="wall-clock budget of the autoencoder stage")
     p.add_argument("--prior-minutes", type=float, default=d.prior_minutes,
                    help="wall-clock budget of the motion prior (with --residual prior)")
-    p.add_argument("--residual", choices=("none", "last", "prior", "cvflow"), default=None,
+    p.add_argument("--residual", choices=RESIDUAL_BASES, default=None,
                    help="what the denoiser generates: the future latents (none, the paper) or their residual over "
-                        "the last OGM's latent (last), the motion prior's forecast (prior) or cv-flow's (cvflow); new runs only")
+                        "the last OGM's latent (last), the motion prior's forecast (prior), cv-flow's (cvflow) or cv-track's (cvtrack); new runs only")
     p.add_argument("--denoiser", choices=("unet", "vdt"), default=None,
                    help="the network that predicts v: FORTE's U-Net (unet, the default) or the VDT baseline's "
                         "diffusion transformer (vdt; its sizes are the config's \"vdt\" section, see --model-config); "

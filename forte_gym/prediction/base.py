@@ -52,6 +52,7 @@ PREDICTOR_REGISTRY: dict[str, str] = {
     "copy-last": "forte_gym.prediction.simple:CopyLastPredictor",
     "oracle": "forte_gym.prediction.simple:OraclePredictor",
     "cv-flow": "forte_gym.prediction.simple:ConstantVelocityFlowPredictor",
+    "cv-track": "forte_gym.prediction.track:ConstantVelocityTrackPredictor",
     "ldm": "forte_gym.prediction.ldm.predictor:make_ldm_predictor",
     "vdt": "forte_gym.prediction.ldm.predictor:make_vdt_predictor",  # the LDM with VDT's transformer denoiser
     # the SCOPE family (baselines/scope); named by string, so forte_gym never imports baselines

@@ -108,7 +108,9 @@ class DiffusionConfig:
     # the latent of the last aligned past OGM; "prior": b_k is the latent of the motion prior's
     # deterministic forecast (``PriorConfig``); "cvflow": b_k is the latent of the no-learning
     # constant-velocity occupancy flow (``forte_gym.prediction.simple.flow_forecast``, the cv-flow
-    # predictor's defaults). With a base, b_k also conditions the U-Net per step.
+    # predictor's defaults); "cvtrack": b_k is the latent of the no-learning constant-velocity
+    # object tracks (``forte_gym.prediction.track.track_forecast``, the cv-track predictor's
+    # defaults). With a base, b_k also conditions the U-Net per step.
     residual: str = "none"
     residual_scale: float = 1.0  # 1 / std of (z_{t+k} - b_k) over training windows (set before the denoiser stage)
 
@@ -119,7 +121,7 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.residual_scale must be > 0, got {self.residual_scale}")
 
 
-RESIDUAL_BASES = ("none", "last", "prior", "cvflow")
+RESIDUAL_BASES = ("none", "last", "prior", "cvflow", "cvtrack")
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,21 @@ def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) 
     return torch.as_tensor(np.stack([cv.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
 
 
+def cvtrack_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
+    """The cv-track predictor's forecast (B, tau, 64, 64) of each window (its defaults; m_t
+    thresholded as the static-map pipeline does), on the CPU (numpy, no gradient)."""
+    from forte_gym.mapping.static_map import StaticMapParams
+    from forte_gym.prediction.track import ConstantVelocityTrackPredictor
+
+    tr = ConstantVelocityTrackPredictor(tau=tau)
+    past = past_ogm.detach().float().cpu().numpy()
+    static = static_map.detach().float().cpu().numpy() > StaticMapParams().threshold
+    return torch.as_tensor(np.stack([tr.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
+
+
+NO_LEARNING_BASES = {"cvflow": cvflow_forecast, "cvtrack": cvtrack_forecast}
+
+
 class LatentDiffusionOGM(nn.Module):
     """FORTE's LDM predictor network (Sec. IV-B); see the module docstring for shapes."""
 
@@ -124,7 +139,8 @@ class LatentDiffusionOGM(nn.Module):
     @torch.no_grad()
     def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
         """b_k (B * tau, z, 16, 16) in scaled latent units: E of the last aligned past OGM
-        (``"last"``), of the prior's forecast (``"prior"``) or of cv-flow's (``"cvflow"``);
+        (``"last"``), of the prior's forecast (``"prior"``), of cv-flow's (``"cvflow"``) or of
+        cv-track's (``"cvtrack"``);
         None for ``"none"``."""
         residual, tau = self.cfg.diffusion.residual, self.cfg.tau
         if residual == "none":
@@ -132,8 +148,9 @@ class LatentDiffusionOGM(nn.Module):
         if residual == "last":
             z = self.encode_latents(past_ogm[:, -1:])
             return z.repeat_interleave(tau, dim=0)
-        if residual == "cvflow":
-            return self.encode_latents(cvflow_forecast(past_ogm, static_map, tau).to(past_ogm.device, past_ogm.dtype))
+        if residual in NO_LEARNING_BASES:
+            base = NO_LEARNING_BASES[residual](past_ogm, static_map, tau)
+            return self.encode_latents(base.to(past_ogm.device, past_ogm.dtype))
         return self.encode_latents(self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype))
 
     def diffusion_target(self, z_future: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
