@@ -168,7 +168,7 @@ def test_default_config_builds_the_unet_and_the_shipped_weights_load_as_before()
     m = LatentDiffusionOGM(LDMConfig())
     assert LDMConfig().denoiser == "unet" and isinstance(m.denoiser, LatentSequenceUNet) and not hasattr(m, "vdt")
     shipped = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())["config"]
-    assert "denoiser" not in shipped  # written before the switch existed
+    assert shipped.get("denoiser", "unet") == "unet"  # configs written before the switch have no key
     model, _ = load_model(DEFAULT_WEIGHTS)  # strict: every tensor name and shape as before
     assert model.cfg.denoiser == "unet" and isinstance(model.denoiser, LatentSequenceUNet)
     assert all(not k.startswith("vdt.") for k in model.state_dict())
