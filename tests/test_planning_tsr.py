@@ -178,6 +178,28 @@ def test_select_guidance_path_rule():
     assert select_guidance_path(np.zeros(0), None, None, eta=1.0) == (-1, "argmin")
 
 
+def test_same_class_selection_reads_the_previous_class_representative():
+    """Known answer: representatives listed in an order different from their classes
+    (candidate 0 represents class 2, candidate 1 class 0, candidate 2 class 1). pi_prev* is too
+    risky, pi_prev's class in this cycle is 1 and its representative (candidate 2) is safe:
+    TSR keeps class 1 (candidate 2), not the candidate at position 1."""
+    from forte_gym.planning.tsr import Candidate, PreviousPath
+
+    def cand(cls: int, risk: float) -> Candidate:
+        pts = np.array([[0.0, 0.0], [1.0, 0.1 * cls]])
+        return Candidate(goal_index=cls, cells=np.zeros((2, 2), np.int64), path=pts, length=1.0,
+                         topology_class=cls, is_representative=True, J_risk=risk)
+
+    candidates = [cand(2, 0.2), cand(0, 3.0), cand(1, 0.9)]
+    prev = PreviousPath(np.array([[0.0, 0.0], [1.0, 0.0]]), None, 1.5)  # J_risk above eta
+    planner = TSRPlanner(TSRParams(eta=1.0))
+    path, risk, mode, chosen, chosen_class = planner._select(candidates, prev, 1, None, None)
+    assert (mode, chosen, chosen_class, risk) == ("same_class", 2, 1, 0.9)
+    # without a previous class: the least risky representative, whatever its position
+    _, risk, mode, chosen, chosen_class = planner._select(candidates, prev, -1, None, None)
+    assert (mode, chosen, chosen_class, risk) == ("argmin", 0, 2, 0.2)
+
+
 def test_hysteresis_keeps_class_until_risk_exceeds_eta():
     o = block(np.zeros((64, 64)), 1.0, 1.3, -0.4, 0.4)
     planner = TSRPlanner(TSRParams(d_g=2.0, n_occupied_samples=200, eta=1.0))

@@ -571,11 +571,11 @@ class TSRPlanner:
     ) -> tuple[np.ndarray, float, str, int, int]:
         """Path selection with hysteresis (Sec. V-D), :func:`select_guidance_path`; with no
         candidate, :meth:`_fallback`. Returns ``(path, J_risk, status, chosen, chosen_class)``."""
-        reps_idx = [i for i, c in enumerate(candidates) if c.is_representative]
+        # one representative per class, in class order, so that position k is class k and
+        # prev_class (pi_prev's class in this cycle) indexes its own class's representative pi_h
+        reps_idx = sorted((i for i, c in enumerate(candidates) if c.is_representative),
+                          key=lambda i: candidates[i].topology_class)
         risks = np.array([candidates[i].J_risk for i in reps_idx])
-        # NOTE: prev_class is a class id, but it is used as a position in reps_idx (ordered by
-        # candidate index, not by class), so "same_class" may test another class's
-        # representative; kept as is (behaviour-preserving refactor), see the planners report
         rep_of_prev = prev_class if prev_class >= 0 else None
         prev_risk = prev.J_risk if prev.path is not None else None
         k, mode = select_guidance_path(risks, prev_risk, rep_of_prev, self.params.eta)
