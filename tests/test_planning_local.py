@@ -110,7 +110,11 @@ def _teb_scene():
     o = block(np.zeros((64, 64)), 0.8, 1.1, -0.4, 0.4)
     o[:, :2] = 1
     o[:, 62:] = 1
-    path = TSRPlanner(TSRParams(d_g=1.5)).plan(o, np.zeros((TAU, 64, 64)), 0.3, np.array([5.0, 0.0])).path
+    # the guidance path passes the block on the right (-y): a forecast walker in the left gap
+    # makes that class the least risky (with no forecast both classes tie at J_risk = 0)
+    f = np.zeros((TAU, 64, 64))
+    f[:] = block(np.zeros((64, 64)), 0.7, 1.2, 0.5, 0.9)
+    path = TSRPlanner(TSRParams(d_g=1.5)).plan(o, f, 0.3, np.array([5.0, 0.0])).path
     return o, path
 
 
