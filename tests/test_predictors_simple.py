@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from forte_gym.data import DatasetWriter
 from forte_gym.data.synthetic import cast_scan, synthetic_episode
@@ -205,7 +206,8 @@ def test_flow_forecast_continues_motion_and_keeps_static():
     assert np.flatnonzero(fast[1][:, 20:22].any(axis=1)).tolist() == [19]
 
 
-def test_cv_flow_predictor_is_registered_and_deterministic():
+@pytest.mark.parametrize("name", ["cv-flow", "cv-track"])
+def test_no_learning_motion_predictor_is_registered_and_deterministic(name):
     import gymnasium as gym
 
     import forte_gym  # noqa: F401
@@ -217,7 +219,7 @@ def test_cv_flow_predictor_is_registered_and_deterministic():
     for _ in range(12):
         hist.push(obs["scan"], obs["pose"], obs["velocity"])
         obs, *_ = env.step(np.array([0.3, 0.0], np.float32))
-    p = make_predictor("cv-flow")
-    a, b = p.forecast(hist.as_history()), p.forecast(hist.as_history())
+    p = make_predictor(name)
+    a, b = p.forecast(hist.as_history()), p.forecast(hist.as_history(), generator=torch.Generator())
     assert a.probs.shape == (10, 64, 64) and np.array_equal(a.probs, b.probs)
-    assert np.allclose(a.frames, a.frames[0])
+    assert np.allclose(a.frames, a.frames[0]) and a.n_samples == 1

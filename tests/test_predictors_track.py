@@ -1,9 +1,7 @@
 """cv-track: constant-velocity object tracks on aligned OGMs (forte_gym.prediction.track)."""
 import numpy as np
 import pytest
-import torch
 
-from forte_gym.prediction.base import make_predictor
 from forte_gym.prediction.track import TrackParams, blob_velocity, dynamic_blobs, track_forecast
 
 T, H = 10, 64
@@ -70,21 +68,3 @@ def test_params_are_validated():
         TrackParams(gate_cells=0)
     with pytest.raises(ValueError):
         TrackParams(min_track=1)
-
-
-def test_cv_track_predictor_is_registered_and_deterministic():
-    import gymnasium as gym
-
-    import forte_gym  # noqa: F401
-    from forte_gym.mapping.history import HistoryBuffer
-
-    env = gym.make("ForteScenario5-v0")
-    obs, _ = env.reset(seed=0)
-    hist = HistoryBuffer(10, 0.1)
-    for _ in range(12):
-        hist.push(obs["scan"], obs["pose"], obs["velocity"])
-        obs, *_ = env.step(np.array([0.3, 0.0], np.float32))
-    p = make_predictor("cv-track")
-    a, b = p.forecast(hist.as_history()), p.forecast(hist.as_history(), generator=torch.Generator())
-    assert a.probs.shape == (10, 64, 64) and np.array_equal(a.probs, b.probs)
-    assert np.allclose(a.frames, a.frames[0]) and a.n_samples == 1

@@ -57,7 +57,27 @@ def flow_forecast(past_ogm: np.ndarray, static: np.ndarray, tau: int, lag: int, 
     return out.astype(np.float32)
 
 
-class ConstantVelocityFlowPredictor:
+class ForteInputsPredictor:
+    """A deterministic predictor computed from the FORTE inputs (aligned past OGMs and the
+    static map's binary mask, ``prepare_forte_inputs``): subclasses set ``tau`` and ``grid``
+    and implement ``forecast_from_inputs(past_ogm, static_binary, dt) -> (tau, H, W)``."""
+
+    tau: int
+    grid: GridSpec
+
+    def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
+        raise NotImplementedError
+
+    def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
+        from forte_gym.mapping.pipeline import prepare_forte_inputs
+
+        inp = prepare_forte_inputs(history, self.grid)
+        probs = self.forecast_from_inputs(inp.past_ogm, inp.static_binary, history.dt)
+        return Forecast(probs=probs, frames=np.tile(np.asarray(inp.frame, dtype=np.float64), (self.tau, 1)),
+                        n_samples=1)
+
+
+class ConstantVelocityFlowPredictor(ForteInputsPredictor):
     """Occupancy moves on at the velocity it had: a no-learning baseline that predicts motion.
 
     From the FORTE inputs (past scans aligned to F^_{t+1}, Bayesian static map; see
@@ -77,13 +97,6 @@ class ConstantVelocityFlowPredictor:
         max_cells = self.max_speed * self.lag * dt / self.grid.resolution
         return flow_forecast(past_ogm, static_binary, self.tau, self.lag, max_cells)
 
-    def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
-        from forte_gym.mapping.pipeline import prepare_forte_inputs
-
-        inp = prepare_forte_inputs(history, self.grid)
-        probs = self.forecast_from_inputs(inp.past_ogm, inp.static_binary, history.dt)
-        return Forecast(probs=probs, frames=np.tile(np.asarray(inp.frame, dtype=np.float64), (self.tau, 1)),
-                        n_samples=1)
 
 
 class OraclePredictor:

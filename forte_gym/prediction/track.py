@@ -21,11 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 from scipy import ndimage
 
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
-from forte_gym.prediction.base import Forecast, History
+from forte_gym.prediction.simple import ForteInputsPredictor
 from forte_gym.spec import CONTROL_DT
 
 __all__ = ["TrackParams", "dynamic_blobs", "blob_velocity", "track_forecast", "ConstantVelocityTrackPredictor"]
@@ -106,7 +105,7 @@ def track_forecast(past_ogm: np.ndarray, static: np.ndarray, tau: int = 10,
     st = np.asarray(static) >= 0.5
     h, w = st.shape
     out = np.broadcast_to(past[-1] & st, (tau, h, w)).copy()
-    blobs = [dynamic_blobs(o, st) for o in past]
+    blobs = [dynamic_blobs(o, st) for o in past[-params.fit_frames:]]  # the frames a track can reach
     centroids = [np.array([b.mean(0) for b in bs]).reshape(-1, 2) for bs in blobs]
     ks = np.arange(1, tau + 1, dtype=np.float64)
     for cells, c0 in zip(blobs[-1], centroids[-1]):
@@ -118,7 +117,7 @@ def track_forecast(past_ogm: np.ndarray, static: np.ndarray, tau: int = 10,
     return out.astype(np.float32)
 
 
-class ConstantVelocityTrackPredictor:
+class ConstantVelocityTrackPredictor(ForteInputsPredictor):
     """cv-track: blobs of non-static occupancy tracked over the aligned past and moved on at
     their fitted constant velocity (module docstring); a no-learning baseline, deterministic.
 
@@ -138,11 +137,3 @@ class ConstantVelocityTrackPredictor:
     def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
         """Aligned (T, H, W) past OGMs + (H, W) static mask -> (tau, H, W) float32 forecast."""
         return track_forecast(past_ogm, static_binary, self.tau, self.params(dt))
-
-    def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
-        from forte_gym.mapping.pipeline import prepare_forte_inputs
-
-        inp = prepare_forte_inputs(history, self.grid)
-        probs = self.forecast_from_inputs(inp.past_ogm, inp.static_binary, history.dt)
-        return Forecast(probs=probs, frames=np.tile(np.asarray(inp.frame, dtype=np.float64), (self.tau, 1)),
-                        n_samples=1)

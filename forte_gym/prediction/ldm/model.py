@@ -28,28 +28,28 @@ from .sampler import DDIMSampler
 from .schedule import alpha_sigma, q_sample, v_target
 
 
-def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
-    """The cv-flow predictor's forecast (B, tau, 64, 64) of each window (its defaults; m_t
-    thresholded as the static-map pipeline does), on the CPU (numpy, no gradient)."""
+def _no_learning_forecast(predictor, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor:
+    """``predictor.forecast_from_inputs`` of each window (B, tau, 64, 64), with m_t thresholded
+    as the static-map pipeline does, on the CPU (numpy, no gradient)."""
     from forte_gym.mapping.static_map import StaticMapParams
-    from forte_gym.prediction.simple import ConstantVelocityFlowPredictor
 
-    cv = ConstantVelocityFlowPredictor(tau=tau)
     past = past_ogm.detach().float().cpu().numpy()
     static = static_map.detach().float().cpu().numpy() > StaticMapParams().threshold
-    return torch.as_tensor(np.stack([cv.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
+    return torch.as_tensor(np.stack([predictor.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
+
+
+def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
+    """The cv-flow predictor's forecast (B, tau, 64, 64) of each window (its defaults)."""
+    from forte_gym.prediction.simple import ConstantVelocityFlowPredictor
+
+    return _no_learning_forecast(ConstantVelocityFlowPredictor(tau=tau), past_ogm, static_map)
 
 
 def cvtrack_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
-    """The cv-track predictor's forecast (B, tau, 64, 64) of each window (its defaults; m_t
-    thresholded as the static-map pipeline does), on the CPU (numpy, no gradient)."""
-    from forte_gym.mapping.static_map import StaticMapParams
+    """The cv-track predictor's forecast (B, tau, 64, 64) of each window (its defaults)."""
     from forte_gym.prediction.track import ConstantVelocityTrackPredictor
 
-    tr = ConstantVelocityTrackPredictor(tau=tau)
-    past = past_ogm.detach().float().cpu().numpy()
-    static = static_map.detach().float().cpu().numpy() > StaticMapParams().threshold
-    return torch.as_tensor(np.stack([tr.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
+    return _no_learning_forecast(ConstantVelocityTrackPredictor(tau=tau), past_ogm, static_map)
 
 
 NO_LEARNING_BASES = {"cvflow": cvflow_forecast, "cvtrack": cvtrack_forecast}
