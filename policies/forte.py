@@ -30,12 +30,17 @@ import torch
 
 from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.geometry import inverse_transform_points, se2_relative, transform_points
-from forte_gym.mapping.grid import DEFAULT_GRID
+from forte_gym.mapping.grid import DEFAULT_GRID, WIDE_GRID, GridSpec, sub_grid_slices
 from forte_gym.mapping.history import HistoryBuffer
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 from forte_gym.mapping.transform import transform_grids
 from forte_gym.planning.protocol import PlanContext
-from forte_gym.planning.registry import check_planner_overrides, make_guidance, make_local
+from forte_gym.planning.registry import (
+    TEBWithFallback,
+    check_planner_overrides,
+    make_guidance,
+    make_local,
+)
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT, DEFAULT_SENSOR, RobotSpec, SensorSpec
 
 __all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES"]
@@ -84,6 +89,15 @@ DEFAULT_RISK_SPEED_SPAN = 10.0
 FORTE_SAMPLE_AGGREGATE = "max"
 SAMPLING_PREDICTORS = ("ldm", "vdt")
 
+# The grid the forecast is made on (ForteConfig.forecast_grid). "forward" is the paper's (and
+# OGM-Turtlebot2's) 6.4 m x 6.4 m grid ahead of the robot; "wide" (our extension, issue 14)
+# also covers the robot's sides and the rear-side sectors its 270 deg LiDAR sees, so a walker
+# closing from beside or behind is in the forecast the local planner checks. TSR still plans on
+# the forward sub-block. Only predictors that build their grids from the scans (GRID_PREDICTORS)
+# can make it; the shipped LDM and VDT were trained on the forward grid.
+FORECAST_GRIDS: dict[str, GridSpec] = {"forward": DEFAULT_GRID, "wide": WIDE_GRID}
+GRID_PREDICTORS = ("copy-last", "oracle", "cv-flow", "cv-track")
+
 
 def resolve_default_predictor() -> str:
     """"ldm" when its shipped weights exist (and it is importable), else "copy-last" (warned)."""
@@ -120,7 +134,13 @@ class ForteConfig:
     local_costmap: DWA (and TEB) check static collisions and clearance on a robot-centred grid of the
         current scan (``forte_gym.planning.dwa.LOCAL_GRID``, the LiDAR's full 270 deg) instead
         of the forward OGM o_t, like Nav2's local costmap; the forecast stays forward
+    teb_fallback: with the TEB-like local planner, DWA (``dwa`` overrides, risk-aware speed)
+        drives the cycles where the band is infeasible or meets the time-matched forecast
+        (``forte_gym.planning.registry.TEBWithFallback``; our extension, off: the band alone)
     tau: forecast layers (the horizon every planner reads)
+    forecast_grid: "forward" (the paper's grid ahead of the robot) or "wide" (our extension:
+        ``WIDE_GRID``, which also covers the sides and rear; the local planner checks the whole
+        of it, TSR its forward sub-block); "wide" needs a predictor of ``GRID_PREDICTORS``
     tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys;
         planner-specific knobs only: the robot's limits, the control period and tau come from
         the robot spec, the env and ``tau``)
@@ -134,8 +154,10 @@ class ForteConfig:
     n_samples: int = 8
     sample_aggregate: str = FORTE_SAMPLE_AGGREGATE
     local_costmap: bool = True
+    teb_fallback: bool = False
     risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
     tau: int = 10  # forecast layers
+    forecast_grid: str = "forward"
     tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
     dwa: dict[str, Any] = field(default_factory=lambda: dict(FORTE_DWA))
     teb: dict[str, Any] = field(default_factory=dict)
@@ -151,6 +173,12 @@ class ForteConfig:
                               f"{sorted(PREDICTOR_REGISTRY) + ['default', 'none']}")
         if self.tau < 1:
             raise ConfigError(f"tau must be >= 1, got {self.tau}")
+        if self.forecast_grid not in FORECAST_GRIDS:
+            raise ConfigError(f"unknown forecast_grid {self.forecast_grid!r}; one of {sorted(FORECAST_GRIDS)}")
+        if self.forecast_grid != "forward" and self.predictor not in GRID_PREDICTORS:
+            raise ConfigError(f"forecast_grid={self.forecast_grid!r} needs a predictor that builds its grids from the "
+                              f"scans ({', '.join(GRID_PREDICTORS)}), not {self.predictor!r}: the shipped LDM and VDT "
+                              f"were trained on the forward grid")
         from forte_gym.prediction.ldm.predictor import parse_aggregate
 
         try:
@@ -198,6 +226,9 @@ class _IndexState:
         self.guidance = make_guidance(cfg.guidance, cfg.planner_overrides(cfg.guidance), robot, dt, cfg.tau)
         self.local = make_local(cfg.local_planner, cfg.planner_overrides(cfg.local_planner), robot, dt, cfg.tau,
                                 risk_speed_span=cfg.risk_speed_span)
+        if cfg.teb_fallback and cfg.local_planner == "teb":
+            self.local = TEBWithFallback(self.local, make_local("dwa", cfg.planner_overrides("dwa"), robot, dt, cfg.tau,
+                                                                risk_speed_span=cfg.risk_speed_span))
         self.prev_path_world: np.ndarray | None = None  # guidance path in the odometry frame
         self.prev_pose: np.ndarray | None = None
         self.last: StepRecord | None = None
@@ -256,8 +287,9 @@ class FortePolicy:
         from forte_gym.prediction.base import make_predictor
 
         kw = dict(self.config.predictor_kwargs)
-        if self.predictor_name in ("copy-last", "oracle", "cv-flow", "cv-track"):
+        if self.predictor_name in GRID_PREDICTORS:
             kw.setdefault("tau", self.config.tau)
+            kw.setdefault("grid", FORECAST_GRIDS[self.config.forecast_grid])
         if self.predictor_name in SAMPLING_PREDICTORS:
             kw.setdefault("aggregate", self.config.sample_aggregate)
         return make_predictor(self.predictor_name, **kw)
@@ -357,10 +389,15 @@ class FortePolicy:
         t1 = time.perf_counter()
         tm["prediction"] = t1 - t0
 
-        # grid transform into the current robot frame F_cur, and o_t from the current scan
-        forecast = None
+        # grid transform into the current robot frame F_cur, and o_t from the current scan;
+        # a wide forecast goes to the local planner whole, and to TSR as its forward sub-block
+        forecast = local_forecast = None
+        fc_grid = FORECAST_GRIDS[cfg.forecast_grid]
         if fc_probs is not None:
-            forecast = transform_grids(fc_probs, fc_frames, pose, g)
+            forecast = transform_grids(fc_probs, fc_frames, pose, fc_grid)
+            if fc_grid != g:
+                rows, cols = sub_grid_slices(fc_grid, g)
+                local_forecast, forecast = forecast, np.ascontiguousarray(forecast[:, rows, cols])
         # beam endpoints once, for both grids, at the sensor's angles and no-return range
         pts = scan_to_points(np.asarray(scan, dtype=np.float32), self.sensor.angles, self.sensor.max_range)
         o_t = points_to_ogm(pts, g)
@@ -373,7 +410,8 @@ class FortePolicy:
             o_t=o_t, forecast=forecast, goal=np.asarray(goal, dtype=np.float64), v=v_t, omega=w_t,
             previous_path=None if st.prev_path_world is None else inverse_transform_points(pose, st.prev_path_world),
             delta_pose=None if st.prev_pose is None else se2_relative(st.prev_pose, pose),
-            local_map=local_map,
+            local_map=local_map, local_forecast=local_forecast,
+            local_forecast_grid=None if local_forecast is None else fc_grid,
         )
         # guidance path (robot frame)
         guid = st.guidance.plan(ctx)

@@ -220,6 +220,21 @@ def test_protocol_seeds_are_a_fixed_prefix():
     assert protocol_seeds("ForteScenario3-v0", 20) == list(range(20))
     with pytest.raises(SystemExit, match="1..50"):
         protocol_seeds("ForteScenario3-v0", 51)
+    # held-out episodes: positions 40-49
+    assert protocol_seeds("ForteScenario3-v0", 10, first=40) == list(range(40, 50))
+    with pytest.raises(SystemExit, match="1..10"):
+        protocol_seeds("ForteScenario3-v0", 11, first=40)
+    with pytest.raises(SystemExit, match="first-episode"):
+        protocol_seeds("ForteScenario3-v0", 1, first=50)
+
+
+def test_table_caption_names_the_seed_range():
+    from forte_gym.commands.nav.report import seeds_caption
+
+    assert seeds_caption({"a": range(40, 50), "b": range(40, 50)}) == "seeds 40-49 of each scenario's protocol list"
+    assert seeds_caption({"a": range(20)}).startswith("the first N seeds")
+    assert seeds_caption({"a": [40, 42]}).startswith("the first N seeds")  # not one contiguous range
+    assert seeds_caption(None).startswith("the first N seeds")
 
 
 def test_config_differences_name_the_changed_keys():

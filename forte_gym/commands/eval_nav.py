@@ -69,6 +69,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", "--seeds", dest="episodes", type=int, default=PROTOCOL_EPISODES,
                         help=f"episodes per (method, scenario): the first N seeds of each scenario's protocol list "
                              f"(default {PROTOCOL_EPISODES}; --seeds is the old name)")
+    parser.add_argument("--first-episode", type=int, default=0,
+                        help="position in each scenario's protocol list of the first episode (default 0; e.g. 40 with "
+                             "--episodes 10 for held-out seeds 40-49)")
     parser.add_argument("--predictor", default=None,
                         help="override the predictor of every method that uses one (e.g. oracle, copy-last, ldm)")
     parser.add_argument("--overrides", default="{}",
@@ -122,11 +125,11 @@ def build_config(args: argparse.Namespace, methods: list[NavMethod], envs: list[
 
     invocation = {"started": datetime.datetime.now().isoformat(timespec="seconds"),
                   "forte_gym_version": forte_gym.__version__, "methods": [m.name for m in methods], "envs": envs,
-                  "episodes": args.episodes, "predictor": args.predictor, "overrides": json.loads(args.overrides),
+                  "episodes": args.episodes, "first_episode": args.first_episode, "predictor": args.predictor, "overrides": json.loads(args.overrides),
                   "backend": args.backend, "workers": args.workers, "ray_address": args.ray_address,
                   "torch_threads": args.torch_threads}
     return {"command": "eval-nav", "methods": [m.name for m in methods], "envs": envs,
-            "seeds": {e: protocol_seeds(e, args.episodes) for e in envs}, "env_kwargs": env_kwargs,
+            "seeds": {e: protocol_seeds(e, args.episodes, args.first_episode) for e in envs}, "env_kwargs": env_kwargs,
             "max_steps": args.max_steps, "personal_space_radius": args.personal_space_radius,
             "resolved": resolved, "invocations": [invocation]}
 
@@ -173,7 +176,8 @@ def _write_report(folder: RunFolder, config: dict[str, Any]) -> str:
     (folder.path / "summary.json").write_text(json.dumps(summary, indent=2))
     table = markdown_table(summary, methods, envs,
                            planners={m: registry[m].local_planner for m in methods if m in registry},
-                           descriptions={m: registry[m].description for m in methods if m in registry})
+                           descriptions={m: registry[m].description for m in methods if m in registry},
+                           seeds=config.get("seeds"))
     (folder.path / "table.md").write_text(table)
     return table
 

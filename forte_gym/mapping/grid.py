@@ -63,3 +63,23 @@ DEFAULT_GRID = GridSpec()
 
 LOCAL_GRID = GridSpec(size=64, resolution=0.1, x_min=-3.2, y_min=-3.2)
 """The robot-centred local costmap window of the local planners: x, y in [-3.2, 3.2) m."""
+
+WIDE_GRID = GridSpec(size=96, resolution=0.1, x_min=-3.2, y_min=-4.8)
+"""A forecast grid that covers what the 270 deg LiDAR sees beside and behind the robot as well:
+x in [-3.2, 6.4), y in [-4.8, 4.8) m (96 x 96 cells of 0.1 m). The forward grid
+(:data:`DEFAULT_GRID`) is its sub-block rows 32..95, columns 16..79 (:func:`sub_grid_slices`)."""
+
+
+def sub_grid_slices(outer: GridSpec, inner: GridSpec) -> tuple[slice, slice]:
+    """(rows, cols) slices of ``outer`` that are exactly ``inner``'s cells (same resolution,
+    ``inner`` on ``outer``'s cell lattice and inside it); anything else is a ``ValueError``."""
+    if not np.isclose(outer.resolution, inner.resolution):
+        raise ValueError(f"grids differ in resolution: {outer.resolution} vs {inner.resolution}")
+    di = (inner.x_min - outer.x_min) / outer.resolution
+    dj = (inner.y_min - outer.y_min) / outer.resolution
+    i0, j0 = int(round(di)), int(round(dj))
+    if not (np.isclose(di, i0) and np.isclose(dj, j0)):
+        raise ValueError("the inner grid is not on the outer grid's cell lattice")
+    if i0 < 0 or j0 < 0 or i0 + inner.size > outer.size or j0 + inner.size > outer.size:
+        raise ValueError("the inner grid is not inside the outer grid")
+    return slice(i0, i0 + inner.size), slice(j0, j0 + inner.size)

@@ -284,12 +284,13 @@ def static_check(pts: np.ndarray, o_t: np.ndarray, local_map: np.ndarray | None,
     return c_pts, (c_pts >= p.robot_radius + 0.5 * sg.resolution).all(axis=1)
 
 
-def forecast_occupancy(forecast: np.ndarray, p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
+def forecast_occupancy(forecast: np.ndarray, p: DWAParams, grid: GridSpec | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Occupied forecast layers and the layer each rollout step is checked against:
     ``(occupied (L, H, W) bool, layer (n,) int)``. Step k (time k * sim_dt) meets layer k;
     with ``forecast_hold`` the steps past the horizon meet its last layer (TSR's clipping
     k = min(tau, ...)), or with ``forecast_extrapolate`` layers continued by
-    :func:`extrapolate_layers`."""
+    :func:`extrapolate_layers`. ``grid``: the forecast's geometry (None: ``p.grid``)."""
+    g = p.grid if grid is None else grid
     f = planner_forecast(forecast)
     n_layers = min(p.n_steps, f.shape[0])
     n = p.n_steps if p.forecast_hold else n_layers
@@ -298,16 +299,18 @@ def forecast_occupancy(forecast: np.ndarray, p: DWAParams) -> tuple[np.ndarray, 
     if p.forecast_hold and p.forecast_extrapolate and n > n_layers and n_layers > p.extrapolate_lag:
         occ_f = np.concatenate([occ_f, extrapolate_layers(
             occ_f[-1 - p.extrapolate_lag], occ_f[-1], p.extrapolate_lag, n - n_layers,
-            p.extrapolate_max_shift / p.grid.resolution)])
+            p.extrapolate_max_shift / g.resolution)])
         layer = np.arange(n)
     return occ_f, layer
 
 
-def forecast_check(pts: np.ndarray, forecast: np.ndarray, p: DWAParams) -> ForecastCheck:
+def forecast_check(pts: np.ndarray, forecast: np.ndarray, p: DWAParams, grid: GridSpec | None = None) -> ForecastCheck:
     """Rollout poses (S, T, 2) m against the time-matched forecast layers inflated by
-    r_f = robot_radius + forecast_margin + half a cell (:func:`forecast_occupancy`)."""
-    g = p.grid
-    occ_f, layer = forecast_occupancy(forecast, p)
+    r_f = robot_radius + forecast_margin + half a cell (:func:`forecast_occupancy`); ``grid`` is
+    the forecast's geometry (None: the forward grid ``p.grid``; e.g. ``WIDE_GRID``, which also
+    covers the robot's sides and rear). Poses off the forecast grid are free of it."""
+    g = p.grid if grid is None else grid
+    occ_f, layer = forecast_occupancy(forecast, p, g)
     n = len(layer)
     # distance (m) of every cell to the nearest occupied cell of each forecast layer;
     # "blocked" (the disc footprint of radius r_f, as in inflate_layers) is c < r_f
@@ -413,11 +416,13 @@ class DWAPlanner:
         omega_t: float,
         local_map: np.ndarray | None = None,
         risk_speed: float = 0.0,
+        forecast_grid: GridSpec | None = None,
     ) -> DWAResult:
         """One DWA cycle: ``o_t`` (H, W), ``forecast`` (tau, H, W) / None,
         guidance path (n, 2) m in the robot frame, current (v_t m/s, omega_t rad/s), and
         optionally the robot-centred ``local_map`` (on ``params.local_grid``) of the same scan,
-        which then replaces o_t in the static collision and clearance checks.
+        which then replaces o_t in the static collision and clearance checks. ``forecast_grid``
+        is the forecast's geometry when it is not the forward grid (e.g. ``WIDE_GRID``).
 
         ``risk_speed`` in [0, 1] (0: off) adds the cost ``w_risk_speed * risk_speed * v / v_max``:
         when the guidance path is risky (the policy derives it from TSR's J_risk) slower
@@ -429,7 +434,7 @@ class DWAPlanner:
         samples, traj = rollouts(v_t, window, p)
         pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
         c_pts, ok_static = static_check(pts, o_t, local_map, p)
-        check = forecast_check(pts, forecast, p) if p.use_forecast and forecast is not None else None
+        check = forecast_check(pts, forecast, p, forecast_grid) if p.use_forecast and forecast is not None else None
         admissible, status = admissible_set(ok_static, check, p.fallback)
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
         S = len(samples)

@@ -35,6 +35,11 @@ class PlanContext:
     previous_path: (n, 2) the last cycle's guidance path brought into this frame, or None
     delta_pose: (3,) motion (dx, dy, dyaw) since the last cycle in the last cycle's frame, or None
     local_map: (H', W') robot-centred OGM on the local planner's ``local_grid``, or None
+    local_forecast: (tau, H'', W'') the same forecast on a grid that also covers the robot's sides
+        and rear (``local_forecast_grid``, e.g. :data:`~forte_gym.mapping.grid.WIDE_GRID`) for
+        the local planner, or None (the local planner reads ``forecast``); ``forecast`` is then
+        its forward sub-block
+    local_forecast_grid: the geometry of ``local_forecast``
     """
 
     o_t: np.ndarray
@@ -45,6 +50,15 @@ class PlanContext:
     previous_path: np.ndarray | None = None
     delta_pose: np.ndarray | None = None
     local_map: np.ndarray | None = None
+    local_forecast: np.ndarray | None = None
+    local_forecast_grid: GridSpec | None = None
+
+    def local_planner_forecast(self) -> tuple[np.ndarray | None, GridSpec | None]:
+        """(forecast, its grid) the local planner checks: ``local_forecast`` when given, else
+        ``forecast`` (grid None: the planner's own forward grid)."""
+        if self.local_forecast is not None:
+            return self.local_forecast, self.local_forecast_grid
+        return self.forecast, None
 
 
 @dataclass

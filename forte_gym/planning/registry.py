@@ -23,12 +23,12 @@ from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.planning.dwa import DWAParams, DWAPlanner
 from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
 from forte_gym.planning.reference import AStarParams, AStarReferencePlanner
-from forte_gym.planning.teb import TEBParams, TEBPlanner
+from forte_gym.planning.teb import TEBParams, TEBPlanner, band_forecast_check
 from forte_gym.planning.tsr import TSRParams, TSRPlanner
 from forte_gym.spec import RobotSpec
 
 __all__ = ["make_guidance", "make_local", "check_planner_overrides", "derived_limits", "register_guidance",
-           "register_local", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path"]
+           "register_local", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "TEBWithFallback"]
 
 
 def derived_limits(params_cls: type, robot: RobotSpec, dt: float, tau: int) -> dict[str, Any]:
@@ -137,8 +137,9 @@ class DWALocal:
         return float(np.clip(guidance.risk / self.risk_speed_span, 0.0, 1.0))
 
     def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
-        res = self.planner.plan(ctx.o_t, ctx.forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
-                                risk_speed=self.risk_speed(guidance))
+        forecast, forecast_grid = ctx.local_planner_forecast()
+        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
+                                risk_speed=self.risk_speed(guidance), forecast_grid=forecast_grid)
         return LocalCommand(res.v, res.omega, res)
 
 
@@ -155,9 +156,45 @@ class TEBLocal:
         self.planner.reset()
 
     def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
-        res = self.planner.plan(ctx.o_t, ctx.forecast, guidance.path, ctx.v, ctx.omega, delta_pose=ctx.delta_pose,
-                                local_map=ctx.local_map)
+        forecast, forecast_grid = ctx.local_planner_forecast()
+        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, delta_pose=ctx.delta_pose,
+                                local_map=ctx.local_map, forecast_grid=forecast_grid)
         return LocalCommand(res.v, res.omega, res)
+
+
+class TEBWithFallback:
+    """The TEB-like band, with DWA as its least-overlap fallback (our extension; the FORTE
+    policy's ``teb_fallback`` switch): when the band is infeasible on o_t, or meets the
+    time-matched forecast (:func:`~forte_gym.planning.teb.band_forecast_check`), the cycle's
+    command is DWA's on the same guidance (forecast check, least-penetration fallback and
+    risk-aware speed included). The band keeps its warm start either way. The result is the
+    band's ``TEBResult`` with ``status`` ``"fallback"``, the DWA command and ``fallback`` set to
+    DWA's result and the band's forecast check."""
+
+    def __init__(self, primary: TEBLocal, fallback: DWALocal) -> None:
+        self.primary, self.fallback = primary, fallback
+        self.local_grid = primary.local_grid
+
+    def reset(self) -> None:
+        self.primary.reset()
+        self.fallback.reset()
+
+    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
+        cmd = self.primary.plan(ctx, guidance)
+        band = cmd.result
+        if band.status == "no_path":
+            return cmd
+        forecast, grid = ctx.local_planner_forecast()
+        check = None
+        if forecast is not None and self.primary.planner.params.use_forecast:
+            check = band_forecast_check(band.poses, band.dts, forecast, self.primary.planner.params, grid)
+        if band.status == "ok" and (check is None or not check.hit):
+            return cmd
+        dwa = self.fallback.plan(ctx, guidance)
+        band.v, band.omega, band.status = dwa.v, dwa.omega, "fallback"
+        band.fallback = {"dwa": dwa.result, "band_check": check}
+        self.primary.planner.note_command(dwa.v, dwa.omega)  # the band's warm start follows what was driven
+        return LocalCommand(dwa.v, dwa.omega, band)
 
 
 # -- registries --------------------------------------------------------------------------------

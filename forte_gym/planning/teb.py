@@ -24,6 +24,13 @@ frame; it re-initialises from the guidance path when the path's end moved by mor
 segment's (v_0, omega_0), clipped to the velocity limits and to the dynamic window reachable
 from (v_t, omega_t) in one control period. When the first ``n_check`` poses of the band
 collide with o_t the planner brakes (status ``"infeasible"``).
+
+:func:`band_forecast_check` reads a solved band against the time-matched forecast: pose i, at
+the band's time t_i, against layer k = clip(round(t_i / dt), 1, tau), inflated by
+``robot_radius + forecast_check_margin`` (poses past the horizon are not checked). The FORTE
+policy's ``teb_fallback`` switch (``forte_gym.planning.registry.TEBWithFallback``) hands the
+cycle to DWA, with its least-penetration fallback, when the band meets the forecast there or is
+infeasible: the soft forecast term alone lets the band run through predicted occupancy.
 """
 from __future__ import annotations
 
@@ -51,7 +58,7 @@ from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["TEBParams", "TEBState", "TEBResult", "TEBPlanner", "init_band_from_path", "teb_sparsity", "warm_start",
            "static_layer", "forecast_clearance", "build_problem", "initial_guess", "solve_band", "band_velocities",
-           "collides_ahead"]
+           "collides_ahead", "BandForecastCheck", "band_forecast_check"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +95,7 @@ class TEBParams:
     sparse_jacobian: bool = True  # analytic Jacobian as scipy.sparse CSR + LSMR; False: dense + exact
     reinit_distance: float = 0.3  # m, path-end jump that discards the warm start
     n_check: int = 5  # poses checked against o_t before the command is issued
+    forecast_check_margin: float = 0.1  # m beyond robot_radius, band_forecast_check's inflation
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
@@ -117,7 +125,7 @@ class TEBState:
 class TEBResult:
     v: float  # m/s command
     omega: float  # rad/s command
-    status: str  # ok | infeasible | no_path
+    status: str  # ok | infeasible | no_path | fallback (TEBWithFallback drove DWA's command)
     poses: np.ndarray  # (n, 3) optimised band
     dts: np.ndarray  # (n - 1,) s
     velocities: np.ndarray  # (n - 1, 2) band (v_i, omega_i)
@@ -125,6 +133,7 @@ class TEBResult:
     nfev: int
     cost: float
     timings: dict[str, float] = field(default_factory=dict)
+    fallback: dict | None = None  # TEBWithFallback: DWA's result and the band's forecast check
 
 
 def _resample(path: np.ndarray, n: int, horizon: float) -> tuple[np.ndarray, np.ndarray]:
@@ -249,13 +258,15 @@ def forecast_clearance(forecast: np.ndarray, cap: float, p: TEBParams) -> np.nda
 
 
 def build_problem(ref: np.ndarray, ref_yaw: np.ndarray, static_clearance: np.ndarray, static_grid: GridSpec,
-                  forecast: np.ndarray | None, v_t: float, omega_t: float, p: TEBParams) -> TEBProblem:
-    """The fixed part of one cycle's band optimisation; clearance fields are capped at 2 d_min."""
+                  forecast: np.ndarray | None, v_t: float, omega_t: float, p: TEBParams,
+                  forecast_grid: GridSpec | None = None) -> TEBProblem:
+    """The fixed part of one cycle's band optimisation; clearance fields are capped at 2 d_min.
+    ``forecast_grid``: the forecast's geometry (None: the forward grid ``p.grid``)."""
     d_min = p.robot_radius + p.min_obstacle_dist
     dyn = forecast_clearance(forecast, 2.0 * d_min, p) if p.use_forecast and forecast is not None else None
     return TEBProblem(
         ref=ref, ref_yaw=ref_yaw, clearance=np.minimum(static_clearance, 2.0 * d_min), static_grid=static_grid,
-        dynamic=dyn, grid=p.grid, d_min=d_min, v_t=v_t, omega_t=omega_t, params=p,
+        dynamic=dyn, grid=p.grid if forecast_grid is None else forecast_grid, d_min=d_min, v_t=v_t, omega_t=omega_t, params=p,
         sqrt_weights={k: np.sqrt(getattr(p, k)) for k in WEIGHTS}, index=band_index(p.n_poses - 1),
     )
 
@@ -292,6 +303,44 @@ def collides_ahead(poses: np.ndarray, static_clearance: np.ndarray, static_grid:
     return bool(np.any(c_at < p.robot_radius + 0.5 * static_grid.resolution))
 
 
+@dataclass(frozen=True)
+class BandForecastCheck:
+    """A band against the time-matched forecast layers (see :func:`band_forecast_check`)."""
+
+    clearance: np.ndarray  # (m,) m, pose i's distance to the nearest occupied cell of its layer (inf: unchecked)
+    layer: np.ndarray  # (m,) int, the layer each free pose meets (0-based)
+    hit: bool  # some checked pose lies within robot_radius + forecast_check_margin of its layer
+    penetration: float  # m, worst depth max_i max(0, r_f - c_i)
+    first_hit: int  # index of the first free pose that hits (m if none)
+
+
+def band_forecast_check(poses: np.ndarray, dts: np.ndarray, forecast: np.ndarray, p: TEBParams,
+                        grid: GridSpec | None = None) -> BandForecastCheck:
+    """Free poses s_1..s_m (``poses[1:]``, robot frame) of a band with intervals ``dts`` against the
+    forecast (tau, H, W) on ``grid`` (None: ``p.grid``): pose i at t_i = sum(dT_0..dT_{i-1}) meets
+    layer k = clip(round(t_i / dt), 1, L) - 1 (the same rule as the band's forecast term); poses
+    with t_i past the horizon L * dt are not checked. r_f = robot_radius + forecast_check_margin
+    + half a cell, as DWA's inflation; off the grid is free."""
+    from forte_gym.planning.teb_problem import _forecast_layer
+
+    g = p.grid if grid is None else grid
+    f = planner_forecast(forecast)
+    n_layers = min(p.tau, f.shape[0])
+    dts = np.asarray(dts, dtype=np.float64)
+    k = _forecast_layer(dts, n_layers, p.dt)
+    checked = np.cumsum(dts) <= n_layers * p.dt + 1e-9
+    fields = np.stack([obstacle_clearance(f[j] >= p.forecast_threshold, g.resolution) for j in range(n_layers)])
+    cells = g.point_to_cell(np.asarray(poses, dtype=np.float64)[1:, :2])
+    inb = g.in_bounds(cells) & checked
+    ci = np.clip(cells, 0, g.size - 1)
+    c = np.where(inb, fields[k, ci[:, 0], ci[:, 1]], np.inf)
+    r_f = p.robot_radius + p.forecast_check_margin + 0.5 * g.resolution
+    hits = c < r_f
+    return BandForecastCheck(clearance=c, layer=k, hit=bool(hits.any()),
+                             penetration=float(np.clip(r_f - c, 0.0, None).max()) if len(c) else 0.0,
+                             first_hit=int(hits.argmax()) if hits.any() else len(c))
+
+
 class TEBPlanner:
     """TEB-like planner; keeps the last band for warm starting (``reset`` drops it)."""
 
@@ -314,11 +363,13 @@ class TEBPlanner:
         omega_t: float,
         delta_pose: np.ndarray | None = None,
         local_map: np.ndarray | None = None,
+        forecast_grid: GridSpec | None = None,
     ) -> TEBResult:
         """One cycle. ``delta_pose`` (3,) is the current robot pose in the previous cycle's
         robot frame (odometry); None assumes the last command was executed for ``dt``.
         ``local_map`` (on ``params.local_grid``, robot-centred, as in DWA) replaces o_t in the
-        static clearance term and the final feasibility check when given."""
+        static clearance term and the final feasibility check when given. ``forecast_grid`` is the
+        forecast's geometry when it is not the forward grid (e.g. ``WIDE_GRID``)."""
         p = self.params
         t0 = time.perf_counter()
         n = p.n_poses
@@ -333,7 +384,7 @@ class TEBPlanner:
         warm = warm_start(self.state, path, delta_pose, self._last_cmd, p)
         st = warm if warm is not None else init_band_from_path(path, p)
         clearance, sgrid = static_layer(o_t, local_map, p)
-        objective = BandObjective(build_problem(ref, ref_yaw, clearance, sgrid, forecast, v_t, omega_t, p))
+        objective = BandObjective(build_problem(ref, ref_yaw, clearance, sgrid, forecast, v_t, omega_t, p, forecast_grid))
         z0, bounds = initial_guess(st, p)
         self.last_problem = (objective, z0.copy(), bounds)  # residuals+Jacobian, for tests/debugging
         t1 = time.perf_counter()
@@ -353,6 +404,11 @@ class TEBPlanner:
         self._last_cmd = (v, w)
         return TEBResult(v, w, status, poses, dts, vel, warm is not None, int(sol.nfev), float(sol.cost),
                          {"setup": t1 - t0, "solve": t2 - t1, "total": time.perf_counter() - t0})
+
+    def note_command(self, v: float, w: float) -> None:
+        """The command actually driven this cycle when another planner issued it (a fallback),
+        for the next warm start without odometry."""
+        self._last_cmd = (float(v), float(w))
 
     def _window(self, v: float, w: float, v_t: float, omega_t: float) -> tuple[float, float]:
         """Clip a command to the limits and to what one period of acceleration reaches."""

@@ -4,7 +4,9 @@ Seeds: every scenario has a fixed list of ``PROTOCOL_EPISODES`` = 50 reset seeds
 50 trials per scenario), ``PROTOCOL_SEEDS[env_id]`` = seeds 0 .. 49 for every registered env
 id. An episode is ``env.reset(seed=s)`` with s from that list; ``--episodes N`` takes the
 first N, so every method meets the same episodes and a shorter run is a prefix of the full
-protocol (the README's earlier 20-seed tables are the first 20 episodes of it).
+protocol (the README's earlier 20-seed tables are the first 20 episodes of it);
+``--first-episode K`` starts at position K instead (held-out episodes: the README's fresh-seed
+rows are positions 40-49, which no tuning run met).
 
 A run folder's ``config.json`` fixes what a row depends on (``PROTOCOL_KEYS`` and each
 method's resolved configuration); a resumed run must agree on all of them
@@ -34,12 +36,16 @@ def check_envs(envs: Sequence[str]) -> None:
         raise SystemExit(f"unknown scenario(s) {unknown}; valid scenarios: {', '.join(PROTOCOL_SEEDS)}")
 
 
-def protocol_seeds(env_id: str, episodes: int) -> list[int]:
-    """The first ``episodes`` seeds of ``env_id``'s protocol list (at most its length)."""
+def protocol_seeds(env_id: str, episodes: int, first: int = 0) -> list[int]:
+    """``episodes`` seeds of ``env_id``'s protocol list from position ``first`` (default: the
+    first ones; ``first`` > 0 gives held-out episodes that a study on the first ones never met)."""
     seeds = PROTOCOL_SEEDS[env_id]
-    if not 0 < episodes <= len(seeds):
-        raise SystemExit(f"--episodes must be in 1..{len(seeds)} (the protocol list of {env_id}), got {episodes}")
-    return list(seeds[:episodes])
+    if not 0 <= first < len(seeds):
+        raise SystemExit(f"--first-episode must be in 0..{len(seeds) - 1} (the protocol list of {env_id}), got {first}")
+    if not 0 < episodes <= len(seeds) - first:
+        raise SystemExit(f"--episodes must be in 1..{len(seeds) - first} (the protocol list of {env_id} from "
+                         f"position {first}), got {episodes}")
+    return list(seeds[first:first + episodes])
 
 
 def _diff(old: Any, new: Any, path: str) -> list[str]:

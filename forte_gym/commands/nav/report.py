@@ -160,15 +160,27 @@ def _compute_table(summary: Mapping[str, Any], methods: Sequence[str]) -> list[s
     return lines
 
 
+def seeds_caption(seeds: Mapping[str, Sequence[int]] | None) -> str:
+    """How the run's episodes were drawn, for the caption: ``"the first N seeds ..."`` or, for
+    one contiguous range shared by every scenario, ``"seeds a-b ..."``."""
+    lists = {tuple(s) for s in (seeds or {}).values()}
+    if len(lists) == 1:
+        (s,) = lists
+        if s and s[0] != 0 and list(s) == list(range(s[0], s[0] + len(s))):
+            return f"seeds {s[0]}-{s[-1]} of each scenario's protocol list"
+    return "the first N seeds of each scenario's protocol list"
+
+
 def markdown_table(summary: Mapping[str, Any], methods: Sequence[str], envs: Sequence[str],
                    planners: Mapping[str, str] | None = None,
-                   descriptions: Mapping[str, str] | None = None) -> str:
+                   descriptions: Mapping[str, str] | None = None,
+                   seeds: Mapping[str, Sequence[int]] | None = None) -> str:
     """``table.md``: Table I (SR and TTG per scenario), the safety table and the compute table
     per method, with their captions; ``planners``: method -> local-planner column,
     ``descriptions``: method -> legend line."""
     n = sorted({s["n"] for ms in summary["methods"].values() for s in ms.get("envs", {}).values()})
     lines = _table_one(summary, methods, envs, planners or {})
-    lines += ["", f"Episodes per cell: {n} (the first N seeds of each scenario's protocol list). SR: % of "
+    lines += ["", f"Episodes per cell: {n} ({seeds_caption(seeds)}). SR: % of "
               "episodes reaching the goal, [Wilson 95 % interval]. TTG is the mean over successful episodes only.", ""]
     lines += _safety_table(summary, methods)
     lines += ["", "All scenarios pooled. Distances are surface to surface; personal space: within "
