@@ -137,6 +137,8 @@ class ForteConfig:
     teb_fallback: with the TEB-like local planner, DWA (``dwa`` overrides, risk-aware speed)
         drives the cycles where the band is infeasible or meets the time-matched forecast
         (``forte_gym.planning.registry.TEBWithFallback``; our extension, off: the band alone)
+    teb_risk_speed: the TEB-like band reads ``risk_speed_span`` too: a risky guidance path lowers
+        its speed limit to v_max * (1 - 0.8 r) (``TEBParams.risk_speed_cut``; our extension, off)
     tau: forecast layers (the horizon every planner reads)
     forecast_grid: "forward" (the paper's grid ahead of the robot) or "wide" (our extension:
         ``WIDE_GRID``, which also covers the sides and rear; the local planner checks the whole
@@ -155,6 +157,7 @@ class ForteConfig:
     sample_aggregate: str = FORTE_SAMPLE_AGGREGATE
     local_costmap: bool = True
     teb_fallback: bool = False
+    teb_risk_speed: bool = False
     risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
     tau: int = 10  # forecast layers
     forecast_grid: str = "forward"
@@ -224,8 +227,9 @@ class _IndexState:
         self.predictor = policy._new_predictor()
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.guidance = make_guidance(cfg.guidance, cfg.planner_overrides(cfg.guidance), robot, dt, cfg.tau)
+        span = cfg.risk_speed_span if cfg.local_planner != "teb" or cfg.teb_risk_speed else None
         self.local = make_local(cfg.local_planner, cfg.planner_overrides(cfg.local_planner), robot, dt, cfg.tau,
-                                risk_speed_span=cfg.risk_speed_span)
+                                risk_speed_span=span)
         if cfg.teb_fallback and cfg.local_planner == "teb":
             self.local = TEBWithFallback(self.local, make_local("dwa", cfg.planner_overrides("dwa"), robot, dt, cfg.tau,
                                                                 risk_speed_span=cfg.risk_speed_span))

@@ -213,3 +213,32 @@ def test_teb_fallback_switch_builds_the_wrapper():
     pol = make_policy("forte-teb", predictor="copy-last", teb_fallback=True)
     assert isinstance(pol._states[0].local, TEBWithFallback)
     assert not isinstance(make_policy("forte-teb", predictor="copy-last")._states[0].local, TEBWithFallback)
+
+
+def test_teb_risk_speed_lowers_the_bands_speed_limit():
+    from forte_gym.planning.protocol import Guidance
+    from forte_gym.planning.registry import make_local
+    from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
+
+    path = np.column_stack([np.linspace(0, 3, 31), np.zeros(31)])
+    v_t = 0.3  # the window reaches 0.3 +- acc_v * dt from here
+
+    def speed(span, risk, cycles=6):
+        ctx = PlanContext(o_t=np.zeros((64, 64)), forecast=np.zeros((TAU, 64, 64)), goal=np.array([3.0, 0.0]),
+                          v=v_t, omega=0.0)
+        teb = make_local("teb", {}, DEFAULT_ROBOT, CONTROL_DT, TAU, risk_speed_span=span)
+        for _ in range(cycles):
+            cmd = teb.plan(ctx, Guidance(path, risk=risk))
+        return cmd.v
+
+    step = DEFAULT_ROBOT.acc_v * CONTROL_DT
+    cut = TEBParams().risk_speed_cut
+    v_free = speed(None, 10.0)  # no span: the band speeds up on a free path
+    assert v_free == pytest.approx(v_t + step, abs=1e-6)
+    assert speed(10.0, -1.0) == pytest.approx(v_free)  # J_risk under eta: no slowing
+    # r = 0.5: limit v_max (1 - 0.8 * 0.5) = 0.3 m/s; r = 1: 0.1 m/s, braking as fast as allowed
+    assert speed(10.0, 5.0) == pytest.approx(min(v_t + step, DEFAULT_ROBOT.v_max * (1 - cut * 0.5)), abs=1e-6)
+    assert speed(10.0, 20.0) == pytest.approx(max(v_t - step, DEFAULT_ROBOT.v_max * (1 - cut)), abs=1e-6)
+    # the switch: only teb_risk_speed hands the TEB-like band the span
+    assert make_policy("forte-teb", predictor="copy-last")._states[0].local.risk_speed_span is None
+    assert make_policy("forte-teb", predictor="copy-last", teb_risk_speed=True)._states[0].local.risk_speed_span == 10.0

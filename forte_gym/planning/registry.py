@@ -28,7 +28,8 @@ from forte_gym.planning.tsr import TSRParams, TSRPlanner
 from forte_gym.spec import RobotSpec
 
 __all__ = ["make_guidance", "make_local", "check_planner_overrides", "derived_limits", "register_guidance",
-           "register_local", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "TEBWithFallback"]
+           "register_local", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "TEBWithFallback",
+           "risk_speed_weight"]
 
 
 def derived_limits(params_cls: type, robot: RobotSpec, dt: float, tau: int) -> dict[str, Any]:
@@ -132,9 +133,7 @@ class DWALocal:
 
     def risk_speed(self, guidance: Guidance) -> float:
         """r in [0, 1], the weight of DWA's slow-rollout preference for this guidance."""
-        if self.risk_speed_span is None or guidance.risk is None:
-            return 0.0
-        return float(np.clip(guidance.risk / self.risk_speed_span, 0.0, 1.0))
+        return risk_speed_weight(guidance, self.risk_speed_span)
 
     def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
         forecast, forecast_grid = ctx.local_planner_forecast()
@@ -143,14 +142,22 @@ class DWALocal:
         return LocalCommand(res.v, res.omega, res)
 
 
+def risk_speed_weight(guidance: Guidance, span: float | None) -> float:
+    """r = clip(risk / span, 0, 1) of a guidance path (0 without a span or a risk estimate)."""
+    if span is None or guidance.risk is None:
+        return 0.0
+    return float(np.clip(guidance.risk / span, 0.0, 1.0))
+
+
 class TEBLocal:
-    """The TEB-like band on the guidance path, warm-started through ``PlanContext.delta_pose``
-    (``risk_speed_span`` is accepted for the shared factory signature; the band has no
-    risk-aware speed)."""
+    """The TEB-like band on the guidance path, warm-started through ``PlanContext.delta_pose``.
+    With ``risk_speed_span`` (the FORTE policy passes it only with its ``teb_risk_speed`` switch)
+    a risky guidance path lowers the band's speed limit (``TEBPlanner.plan(risk_speed=r)``)."""
 
     def __init__(self, params: TEBParams, risk_speed_span: float | None = None) -> None:
         self.planner = TEBPlanner(params)
         self.local_grid = params.local_grid
+        self.risk_speed_span = risk_speed_span
 
     def reset(self) -> None:
         self.planner.reset()
@@ -158,7 +165,8 @@ class TEBLocal:
     def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
         forecast, forecast_grid = ctx.local_planner_forecast()
         res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, delta_pose=ctx.delta_pose,
-                                local_map=ctx.local_map, forecast_grid=forecast_grid)
+                                local_map=ctx.local_map, forecast_grid=forecast_grid,
+                                risk_speed=risk_speed_weight(guidance, self.risk_speed_span))
         return LocalCommand(res.v, res.omega, res)
 
 

@@ -35,7 +35,7 @@ infeasible: the soft forecast term alone lets the band run through predicted occ
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -96,6 +96,7 @@ class TEBParams:
     reinit_distance: float = 0.3  # m, path-end jump that discards the warm start
     n_check: int = 5  # poses checked against o_t before the command is issued
     forecast_check_margin: float = 0.1  # m beyond robot_radius, band_forecast_check's inflation
+    risk_speed_cut: float = 0.8  # plan(risk_speed=r): the band's v_max becomes v_max * (1 - cut * r)
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
@@ -364,19 +365,27 @@ class TEBPlanner:
         delta_pose: np.ndarray | None = None,
         local_map: np.ndarray | None = None,
         forecast_grid: GridSpec | None = None,
+        risk_speed: float = 0.0,
     ) -> TEBResult:
         """One cycle. ``delta_pose`` (3,) is the current robot pose in the previous cycle's
         robot frame (odometry); None assumes the last command was executed for ``dt``.
         ``local_map`` (on ``params.local_grid``, robot-centred, as in DWA) replaces o_t in the
         static clearance term and the final feasibility check when given. ``forecast_grid`` is the
-        forecast's geometry when it is not the forward grid (e.g. ``WIDE_GRID``)."""
+        forecast's geometry when it is not the forward grid (e.g. ``WIDE_GRID``).
+
+        ``risk_speed`` r in [0, 1] (0: off; the policy derives it from TSR's J_risk as for DWA)
+        lowers the band's speed limit to ``v_max * (1 - risk_speed_cut * r)`` for this cycle (the
+        soft velocity residual and the command clip), so the band approaches a risky passage slowly."""
         p = self.params
+        r = float(np.clip(risk_speed, 0.0, 1.0))
+        if r > 0.0:
+            p = replace(p, v_max=max(p.v_min + 1e-3, p.v_max * (1.0 - p.risk_speed_cut * r)))
         t0 = time.perf_counter()
         n = p.n_poses
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
         if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
             self.state = None
-            v, w = self._window(0.0, 0.0, v_t, omega_t)
+            v, w = self._window(0.0, 0.0, v_t, omega_t, p)
             self._last_cmd = (v, w)
             return TEBResult(v, w, "no_path", np.zeros((n, 3)), np.full(n - 1, p.dT_max),
                              np.zeros((n - 1, 2)), False, 0, np.nan)
@@ -397,10 +406,10 @@ class TEBPlanner:
         status = "ok"
         if collides_ahead(poses, clearance, sgrid, p):
             status = "infeasible"
-            v, w = self._window(0.0, 0.0, v_t, omega_t)
+            v, w = self._window(0.0, 0.0, v_t, omega_t, p)
             self.state = None
         else:
-            v, w = self._window(float(vel[0, 0]), float(vel[0, 1]), v_t, omega_t)
+            v, w = self._window(float(vel[0, 0]), float(vel[0, 1]), v_t, omega_t, p)
         self._last_cmd = (v, w)
         return TEBResult(v, w, status, poses, dts, vel, warm is not None, int(sol.nfev), float(sol.cost),
                          {"setup": t1 - t0, "solve": t2 - t1, "total": time.perf_counter() - t0})
@@ -410,9 +419,16 @@ class TEBPlanner:
         for the next warm start without odometry."""
         self._last_cmd = (float(v), float(w))
 
-    def _window(self, v: float, w: float, v_t: float, omega_t: float) -> tuple[float, float]:
-        """Clip a command to the limits and to what one period of acceleration reaches."""
-        p = self.params
-        v = float(np.clip(v, max(p.v_min, v_t - p.acc_v * p.dt), min(p.v_max, v_t + p.acc_v * p.dt)))
-        w = float(np.clip(w, max(-p.omega_max, omega_t - p.acc_omega * p.dt), min(p.omega_max, omega_t + p.acc_omega * p.dt)))
-        return v, w
+    def _window(self, v: float, w: float, v_t: float, omega_t: float,
+                p: TEBParams | None = None) -> tuple[float, float]:
+        """Clip a command to the limits (``p``, default this planner's) and to what one period of
+        acceleration reaches."""
+        p = self.params if p is None else p
+
+        def clip(x: float, x_t: float, a: float, lo: float, hi: float) -> float:
+            # a limit outside the reachable window (e.g. a risk-lowered v_max): as close as reachable
+            r_lo, r_hi = max(lo, x_t - a), min(hi, x_t + a)
+            return float(np.clip(x, r_lo, r_hi)) if r_lo <= r_hi else (r_hi if x_t < lo else r_lo)
+
+        return (clip(v, v_t, p.acc_v * p.dt, p.v_min, p.v_max),
+                clip(w, omega_t, p.acc_omega * p.dt, -p.omega_max, p.omega_max))
