@@ -52,6 +52,7 @@ from forte_gym.planning.teb_problem import (
     BandObjective,
     TEBProblem,
     band_index,
+    forecast_layer,
     unpack_band,
 )
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
@@ -322,13 +323,11 @@ def band_forecast_check(poses: np.ndarray, dts: np.ndarray, forecast: np.ndarray
     layer k = clip(round(t_i / dt), 1, L) - 1 (the same rule as the band's forecast term); poses
     with t_i past the horizon L * dt are not checked. r_f = robot_radius + forecast_check_margin
     + half a cell, as DWA's inflation; off the grid is free."""
-    from forte_gym.planning.teb_problem import _forecast_layer
-
     g = p.grid if grid is None else grid
     f = planner_forecast(forecast)
     n_layers = min(p.tau, f.shape[0])
     dts = np.asarray(dts, dtype=np.float64)
-    k = _forecast_layer(dts, n_layers, p.dt)
+    k = forecast_layer(dts, n_layers, p.dt)
     checked = np.cumsum(dts) <= n_layers * p.dt + 1e-9
     fields = np.stack([obstacle_clearance(f[j] >= p.forecast_threshold, g.resolution) for j in range(n_layers)])
     cells = g.point_to_cell(np.asarray(poses, dtype=np.float64)[1:, :2])

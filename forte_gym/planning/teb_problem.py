@@ -31,7 +31,7 @@ from forte_gym.mapping.grid import GridSpec
 if TYPE_CHECKING:
     from forte_gym.planning.teb import TEBParams
 
-__all__ = ["TEBProblem", "BandIndex", "band_index", "unpack_band", "interpolate_field", "band_residuals",
+__all__ = ["TEBProblem", "BandIndex", "band_index", "unpack_band", "forecast_layer", "interpolate_field", "band_residuals",
            "BandObjective", "WEIGHTS"]
 
 WEIGHTS = ("w_path", "w_goal", "w_goal_heading", "w_obstacle", "w_dynamic", "w_velocity", "w_acceleration",
@@ -198,7 +198,7 @@ def _clearance_residuals(field: np.ndarray, xy: np.ndarray, k: np.ndarray | None
     return sq * np.maximum(0.0, pb.d_min - dval)
 
 
-def _forecast_layer(dts: np.ndarray, n_layers: int, dt: float) -> np.ndarray:
+def forecast_layer(dts: np.ndarray, n_layers: int, dt: float) -> np.ndarray:
     """Layer (0-based) of each free pose: k = clip(round(t_i / dt), 1, L) - 1, t_i the band time."""
     return np.clip(np.floor(np.cumsum(dts) / dt + 0.5).astype(np.int64), 1, n_layers) - 1
 
@@ -303,7 +303,7 @@ def band_residuals(z: np.ndarray, pb: TEBProblem) -> tuple[np.ndarray, np.ndarra
     r_path, r_gh = _path_residuals(xy, poses[-1, 2], pb, J)
     r_obs = _clearance_residuals(pb.clearance, xy, None, pb.static_grid, "w_obstacle", ix.r_obs0, pb, J)
     if pb.dynamic is not None:
-        k = _forecast_layer(dts, len(pb.dynamic), pb.params.dt)
+        k = forecast_layer(dts, len(pb.dynamic), pb.params.dt)
         r_dyn = _clearance_residuals(pb.dynamic, xy, k, pb.grid, "w_dynamic", ix.r_dyn0, pb, J)
     else:
         r_dyn = np.zeros(ix.m)
