@@ -32,4 +32,10 @@ NAV_METHODS: dict[str, dict[str, Any]] = {
                  "description": "SO-SCOPE (deterministic, 10 steps) -> A* -> DWA"},
     "so-scope-6": {"make": partial(_scope, "so-scope", 1, 6), "local_planner": "DWA",
                    "description": "SO-SCOPE as SCOPE's own stack runs it (1 sample, 6 steps) -> A* -> DWA"},
+    # the stochastic models in the setting SCOPE's own stack runs SO-SCOPE in: what 2 CPU cores
+    # can evaluate (N_s = 8, 10 steps is about 8 s per forecast on one thread)
+    "scope-6": {"make": partial(_scope, "scope", 1, 6), "local_planner": "DWA",
+                "description": "SCOPE, 1 sample, 6 steps (SCOPE's stack setting) -> A* -> DWA"},
+    "scope++-6": {"make": partial(_scope, "scope++", 1, 6), "local_planner": "DWA",
+                  "description": "SCOPE++, 1 sample, 6 steps (SCOPE's stack setting) -> A* -> DWA"},
 }

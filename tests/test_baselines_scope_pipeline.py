@@ -46,4 +46,4 @@ def test_baselines_are_in_the_benchmark_registry():
     from forte_gym.commands.nav.methods import available_methods
 
     names = set(available_methods())
-    assert {"scope", "scope++", "so-scope", "so-scope-6"} <= names
+    assert {"scope", "scope++", "so-scope", "so-scope-6", "scope-6", "scope++-6"} <= names
