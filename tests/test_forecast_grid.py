@@ -159,16 +159,21 @@ def test_band_forecast_check_is_time_matched():
 
     p = TEBParams()
     poses, dts = _straight_band(p)
+
+    def check(poses, dts, forecast, p):  # the band's problem holds the forecast's clearance fields
+        return band_forecast_check(poses, dts, build_problem(poses[:, :2], np.zeros(len(poses)), np.full((64, 64), 2.0),
+                                                             DEFAULT_GRID, forecast, 0.0, 0.0, p))
+
     late = np.zeros((TAU, 64, 64))
     late[TAU - 1, 5, 32] = 1.0  # cell centre (0.55, 0.05), where pose 10 is at t = 1.0 s
-    chk = band_forecast_check(poses, dts, late, p)
+    chk = check(poses, dts, late, p)
     assert chk.hit and chk.first_hit == 9 and chk.layer[9] == 9
     assert chk.penetration == pytest.approx(p.robot_radius + p.forecast_check_margin + 0.05)  # same cell
     early = np.zeros((TAU, 64, 64))
     early[0, 5, 32] = 1.0  # the same cell at k = 1: the band is 0.5 m short of it then
-    assert not band_forecast_check(poses, dts, early, p).hit
+    assert not check(poses, dts, early, p).hit
     # pose 11 (t = 1.1 s) is past the 1 s horizon: not checked
-    assert not np.isfinite(band_forecast_check(poses, dts, late, p).clearance[10])
+    assert not np.isfinite(check(poses, dts, late, p).clearance[10])
 
 
 def _walled_context(blocked: bool) -> PlanContext:

@@ -192,10 +192,7 @@ class TEBWithFallback:
         band = cmd.result
         if band.status == "no_path":
             return cmd
-        forecast, grid = ctx.local_planner_forecast()
-        check = None
-        if forecast is not None and self.primary.planner.params.use_forecast:
-            check = band_forecast_check(band.poses, band.dts, forecast, self.primary.planner.params, grid)
+        check = band_forecast_check(band.poses, band.dts, self.primary.planner.problem)
         if band.status == "ok" and (check is None or not check.hit):
             return cmd
         dwa = self.fallback.plan(ctx, guidance)

@@ -108,6 +108,9 @@ class TEBParams:
             raise ValueError("TEBParams: need v_max > v_min and positive omega_max, acc_v, acc_omega")
         if not 0 < self.dT_min < self.dT_max:
             raise ValueError("TEBParams: need 0 < dT_min < dT_max")
+        if self.forecast_check_margin + 0.5 * self.grid.resolution > self.robot_radius + 2 * self.min_obstacle_dist:
+            raise ValueError("TEBParams: forecast_check_margin + half a cell must stay within the forecast fields' "
+                             "cap 2 (robot_radius + min_obstacle_dist) - robot_radius")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> TEBParams:
@@ -316,20 +319,20 @@ class BandForecastCheck:
     first_hit: int  # index of the first free pose that hits (m if none)
 
 
-def band_forecast_check(poses: np.ndarray, dts: np.ndarray, forecast: np.ndarray, p: TEBParams,
-                        grid: GridSpec | None = None) -> BandForecastCheck:
+def band_forecast_check(poses: np.ndarray, dts: np.ndarray, problem: TEBProblem) -> BandForecastCheck | None:
     """Free poses s_1..s_m (``poses[1:]``, robot frame) of a band with intervals ``dts`` against the
-    forecast (tau, H, W) on ``grid`` (None: ``p.grid``): pose i at t_i = sum(dT_0..dT_{i-1}) meets
-    layer k = clip(round(t_i / dt), 1, L) - 1 (the same rule as the band's forecast term); poses
-    with t_i past the horizon L * dt are not checked. r_f = robot_radius + forecast_check_margin
-    + half a cell, as DWA's inflation; off the grid is free."""
-    g = p.grid if grid is None else grid
-    f = planner_forecast(forecast)
-    n_layers = min(p.tau, f.shape[0])
+    forecast clearance fields of the cycle's ``problem`` (``build_problem``; None when it has no
+    forecast): pose i at t_i = sum(dT_0..dT_{i-1}) meets layer k = clip(round(t_i / dt), 1, L) - 1
+    (the same rule as the band's forecast term); poses with t_i past the horizon L * dt are not
+    checked. r_f = robot_radius + forecast_check_margin + half a cell, as DWA's inflation; off
+    the grid is free. The fields are capped at 2 d_min >= r_f (``TEBParams`` checks it), so
+    the hit test and the depth are exact."""
+    if problem.dynamic is None:
+        return None
+    p, g, fields = problem.params, problem.grid, problem.dynamic
     dts = np.asarray(dts, dtype=np.float64)
-    k = forecast_layer(dts, n_layers, p.dt)
-    checked = np.cumsum(dts) <= n_layers * p.dt + 1e-9
-    fields = np.stack([obstacle_clearance(f[j] >= p.forecast_threshold, g.resolution) for j in range(n_layers)])
+    k = forecast_layer(dts, len(fields), p.dt)
+    checked = np.cumsum(dts) <= len(fields) * p.dt + 1e-9
     cells = g.point_to_cell(np.asarray(poses, dtype=np.float64)[1:, :2])
     inb = g.in_bounds(cells) & checked
     ci = np.clip(cells, 0, g.size - 1)
@@ -394,7 +397,7 @@ class TEBPlanner:
         clearance, sgrid = static_layer(o_t, local_map, p)
         objective = BandObjective(build_problem(ref, ref_yaw, clearance, sgrid, forecast, v_t, omega_t, p, forecast_grid))
         z0, bounds = initial_guess(st, p)
-        self.last_problem = (objective, z0.copy(), bounds)  # residuals+Jacobian, for tests/debugging
+        self.last_problem = (objective, z0.copy(), bounds)  # residuals+Jacobian: the fallback check, tests
         t1 = time.perf_counter()
         sol = solve_band(objective, z0, bounds, p)
         t2 = time.perf_counter()
@@ -412,6 +415,11 @@ class TEBPlanner:
         self._last_cmd = (v, w)
         return TEBResult(v, w, status, poses, dts, vel, warm is not None, int(sol.nfev), float(sol.cost),
                          {"setup": t1 - t0, "solve": t2 - t1, "total": time.perf_counter() - t0})
+
+    @property
+    def problem(self) -> TEBProblem | None:
+        """The last cycle's band problem (its clearance fields), None before the first solve."""
+        return None if self.last_problem is None else self.last_problem[0].problem
 
     def note_command(self, v: float, w: float) -> None:
         """The command actually driven this cycle when another planner issued it (a fallback),
