@@ -77,7 +77,7 @@ class ConvLSTMCell(nn.Module):
         """Zero (h, c), each (B, hidden, H, W), for a batch x (B, C, H, W).
 
         The state is channels-last, so the gate convolution and everything downstream run in
-        oneDNN's channels-last layout (same values; 1.7x faster a training step on this CPU)."""
+        oneDNN's channels-last layout (the same values up to float rounding; 1.7x faster a training step on this CPU)."""
         z = x.new_zeros(x.shape[0], self.hidden_channels, *x.shape[-2:]).contiguous(memory_format=torch.channels_last)
         return z, z
 
