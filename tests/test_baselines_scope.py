@@ -55,6 +55,18 @@ def test_one_step_shapes():
     assert pred.shape == (1, 64, 64) and float(kl) == 0.0
 
 
+@torch.no_grad()
+def test_so_scope_starts_from_the_occupancy_prior():
+    """An untrained SO-SCOPE predicts about the data's occupied-cell rate (2.7 %) everywhere, not
+    0.5: its read-out bias is the prior logit, so training does not first spend its steps there."""
+    from baselines.scope.model import OCCUPANCY_PRIOR_LOGIT
+
+    net = _net("so-scope", small=False)
+    assert float(net.head.bias) == pytest.approx(OCCUPANCY_PRIOR_LOGIT)
+    pred, _ = net(torch.zeros(4, 10, 64, 64))
+    assert 0.01 < float(pred.mean()) < 0.06 and float(pred.max()) < 0.1
+
+
 # ------------------------------------------------------------------------------------------
 # the rollout
 

@@ -50,14 +50,14 @@ def stable(folder) -> tuple[dict, dict]:
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval_nav") / "run"
     assert eval_nav(out, "--episodes", "2", "--workers", "1", "--plots",
-                    "--clips", "forte-dwa:ForteScenario6-v0:1") == 0
+                    "--clips", "forte-dwa:ForteScenario6-v0:1", "--stills", "forte-dwa:ForteScenario6-v0:1") == 0
     return out
 
 
 def test_eval_nav_writes_its_run_folder(small_run):
     out = small_run
     assert {p.name for p in out.iterdir()} >= {"config.json", "episodes.csv", "trajectories.jsonl", "summary.json",
-                                               "table.md", "plots", "clips"}
+                                               "table.md", "plots", "clips", "stills"}
     rows = read_rows(out)
     assert len(rows) == 2 * 2 * 2
     assert {(r["method"], r["env"], r["seed"]) for r in rows} == {
@@ -101,6 +101,30 @@ def test_eval_nav_plots_and_clips_are_valid_images(small_run):
     assert gif.read_bytes()[:6] in GIF_MAGIC
     frames = imageio.mimread(gif)
     assert len(frames) == 8 and frames[0].ndim == 3  # 16 frames (reset + 15 steps), every 2nd
+
+
+def test_eval_nav_still_is_a_png_and_its_tracks_are_the_envs(small_run):
+    import gymnasium as gym
+    import imageio.v2 as imageio
+
+    from forte_gym.commands.nav.plots import TrackRecorder
+
+    png = small_run / "stills" / "forte-dwa_S6_s1.png"
+    assert png.read_bytes()[:8] == PNG_MAGIC and imageio.imread(png).ndim == 3
+    env = gym.make("ForteScenario6-v0")
+    rec = TrackRecorder()
+    env.reset(seed=1)
+    rec(env)
+    for _ in range(3):
+        env.step(np.array([0.5, 0.0], dtype=np.float32))
+        rec(env)
+    u = env.unwrapped
+    robot, peds = np.asarray(rec.robot), np.asarray(rec.peds)
+    assert robot.shape == (4, 2) and peds.shape == (4, u.crowd.n, 2) and rec.radius.shape == (u.crowd.n,)
+    np.testing.assert_allclose(robot[0], u.start_pose[:2], atol=1e-9)
+    np.testing.assert_allclose(robot[-1], u.robot.pose[:2])
+    np.testing.assert_allclose(peds[-1], u.crowd.pos)
+    assert np.linalg.norm(robot[-1] - robot[0]) > 0.05  # it moved forward, and the record with it
 
 
 def test_eval_nav_rerun_skips_finished_episodes(small_run, tmp_path, capsys):

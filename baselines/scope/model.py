@@ -27,6 +27,14 @@ from forte_gym.config import from_kwargs, to_dict
 
 METHODS = ("scope", "scope++", "so-scope")
 
+# SO-SCOPE's read-out bias starts at the logit of the training data's occupied-cell rate
+# (2.7 % of the cells of data/ogm's next OGMs: log(0.027 / 0.973) = -3.6), the prior
+# initialization of Lin et al. (RetinaNet, 2017). From a zero bias the summed BCE first spends
+# its steps pulling every cell down to that rate, and in the ~130 steps of a CPU budget the
+# student never left the constant prediction (val IoU 0); from the prior it passes copy-last's
+# one-step IoU within ~250 steps (batch 16, lr 3e-3).
+OCCUPANCY_PRIOR_LOGIT = -3.6
+
 
 @dataclass(frozen=True)
 class ScopeConfig:
@@ -223,6 +231,7 @@ class SOScopeNet(nn.Module):
         self.cfg = cfg
         self.convlstm = ConvLSTMCell(1, cfg.lstm_channels)
         self.head = nn.Conv2d(cfg.lstm_channels, 1, 1)
+        nn.init.constant_(self.head.bias, OCCUPANCY_PRIOR_LOGIT)
 
     def motion_features(self, past: torch.Tensor) -> torch.Tensor:
         return run_convlstm(self.convlstm, past)[0]

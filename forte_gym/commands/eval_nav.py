@@ -13,7 +13,8 @@ unless ``--out``):
 * ``summary.json`` and ``table.md``: Table I (SR % with its Wilson 95 % interval and TTG s over
   successes only, per scenario) plus collision / timeout rates, personal-space intrusion and
   compute time per method;
-* with ``--plots``: ``plots/paths_<scenario>.png``; with ``--clips``: ``clips/*.gif``.
+* with ``--plots``: ``plots/paths_<scenario>.png``; with ``--clips``: ``clips/*.gif``; with
+  ``--stills``: ``stills/*.png`` (one episode, robot and pedestrian tracks coloured by time).
 
 Protocol: ``--episodes N`` (default 50, the paper's) takes the first N seeds of each
 scenario's fixed list (``forte_gym.commands.nav.protocol.PROTOCOL_SEEDS``: seeds 0..49), so
@@ -40,6 +41,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +90,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="run folder (default: the next runs/eval_nav/NNN); reuse one to resume")
     parser.add_argument("--plots", action="store_true", help="write plots/paths_<scenario>.png from the run folder")
     parser.add_argument("--clips", default="", help="comma-separated METHOD:ENV:SEED episodes to rerun into clips/*.gif")
+    parser.add_argument("--stills", default="", help="comma-separated METHOD:ENV:SEED episodes to rerun into "
+                        "stills/*.png (robot and pedestrian tracks, time as colour)")
+    parser.add_argument("--still-last", type=float, default=None, help="stills: draw only the last so many seconds")
     parser.add_argument("--clip-stride", type=int, default=2, help="keep every k-th frame in clips (played at real time)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
     parser.add_argument("--list", action="store_true", help="print the valid methods and scenarios and exit")
@@ -190,33 +195,59 @@ def _write_plots(folder: RunFolder, config: dict[str, Any]) -> list[Path]:
                        config["env_kwargs"]) for e in config["envs"]]
 
 
-def _write_clips(folder: RunFolder, config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
-    """Rerun each ``--clips`` episode with rendering; check it against its CSV row, if any."""
-    from forte_gym.commands.nav.plots import FrameRecorder, parse_clips, write_gif
-    from forte_gym.commands.nav.report import short_env
+def _rerun_episodes(folder: RunFolder, config: dict[str, Any], args: argparse.Namespace, spec: str,
+                    make_recorder: Callable[[], Any], write: Callable[[str, str, int, Any, str], Path]) -> list[Path]:
+    """Rerun each METHOD:ENV:SEED episode of ``spec`` with ``make_recorder()`` as its frame
+    callback, with the folder's options for a method it holds (so the rerun is its row's
+    episode), ``write(name, env_id, seed, recorder, outcome)`` its file; check the outcome
+    against the episode's CSV row, if any."""
+    from forte_gym.commands.nav.plots import parse_clips
 
-    clips = parse_clips(args.clips)
-    methods = {m.name: m for m in resolve_methods(sorted({c[0] for c in clips}))}
-    check_envs([c[1] for c in clips])
+    episodes = parse_clips(spec)
+    methods = {m.name: m for m in resolve_methods(sorted({c[0] for c in episodes}))}
+    check_envs([c[1] for c in episodes])
     rows = {row_key(r): r for r in folder.rows()}
     paths = []
-    for name, env_id, seed in clips:
+    for name, env_id, seed in episodes:
         m = methods[name]
-        # the folder's options for a method it holds (so the clip is its row's episode)
         opts = (config["resolved"][name]["overrides"] if name in config["resolved"]
                 else m.options(args.predictor, json.loads(args.overrides)))
         task = EpisodeTask(m, opts, env_id, seed, config["env_kwargs"], config["max_steps"], args.torch_threads,
                            config["personal_space_radius"])
-        recorder = FrameRecorder(args.clip_stride)
+        recorder = make_recorder()
         result = run_episode(task, recorder)
-        path = write_gif(recorder.frames, folder.path / "clips" / f"{name}_{short_env(env_id)}_s{seed}.gif",
-                         seconds_per_frame=recorder.stride * CONTROL_DT)
+        path = write(name, env_id, seed, recorder, result.row["outcome"])
         row = rows.get(task.key)
         same = "" if row is None else (" (as its CSV row)" if row["outcome"] == result.row["outcome"]
                                        else f" (CSV row: {row['outcome']}!)")
-        print(f"clip {path}: {result.row['outcome']}{same}, {len(recorder.frames)} frames")
+        print(f"{path}: {result.row['outcome']}{same}")
         paths.append(path)
     return paths
+
+
+def _write_clips(folder: RunFolder, config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
+    """Rerun each ``--clips`` episode with rendering into ``clips/<method>_<env>_s<seed>.gif``."""
+    from forte_gym.commands.nav.plots import FrameRecorder, write_gif
+    from forte_gym.commands.nav.report import short_env
+
+    def write(name: str, env_id: str, seed: int, rec: FrameRecorder, outcome: str) -> Path:
+        return write_gif(rec.frames, folder.path / "clips" / f"{name}_{short_env(env_id)}_s{seed}.gif",
+                         seconds_per_frame=rec.stride * CONTROL_DT)
+
+    return _rerun_episodes(folder, config, args, args.clips, lambda: FrameRecorder(args.clip_stride), write)
+
+
+def _write_stills(folder: RunFolder, config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
+    """Rerun each ``--stills`` episode into ``stills/<method>_<env>_s<seed>.png``."""
+    from forte_gym.commands.nav.plots import TrackRecorder, plot_episode_still
+    from forte_gym.commands.nav.report import short_env
+
+    def write(name: str, env_id: str, seed: int, rec: TrackRecorder, outcome: str) -> Path:
+        return plot_episode_still(env_id, rec, outcome, f"{name}, {short_env(env_id)} seed {seed}",
+                                  folder.path / "stills" / f"{name}_{short_env(env_id)}_s{seed}.png", CONTROL_DT,
+                                  config["env_kwargs"], last_s=args.still_last)
+
+    return _rerun_episodes(folder, config, args, args.stills, TrackRecorder, write)
 
 
 def _print_registry() -> None:
@@ -250,5 +281,7 @@ def run(args: argparse.Namespace) -> int:
         written += [str(p.relative_to(folder.path)) for p in _write_plots(folder, config)]
     if args.clips:
         written += [str(p.relative_to(folder.path)) for p in _write_clips(folder, config, args)]
+    if args.stills:
+        written += [str(p.relative_to(folder.path)) for p in _write_stills(folder, config, args)]
     print(f"wrote {folder.path}/({', '.join(written)})")
     return 0

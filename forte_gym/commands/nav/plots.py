@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["plot_paths", "FrameRecorder", "write_gif", "parse_clips", "END_MARKERS"]
+__all__ = ["plot_paths", "FrameRecorder", "TrackRecorder", "plot_episode_still", "write_gif", "parse_clips",
+           "END_MARKERS"]
 
 END_MARKERS = {"collision_pedestrian": "x", "collision_static": "x", "timeout": "o"}
 
@@ -100,6 +101,78 @@ class FrameRecorder:
         if self._calls % self.stride == 0:
             self.frames.append(env.unwrapped.render_frame())
         self._calls += 1
+
+
+class TrackRecorder:
+    """``on_frame`` callback for :func:`~.episode.rollout` keeping the robot's and every
+    pedestrian's position after the reset and after each step (no rendering): ``robot`` (T, 2),
+    ``peds`` (T, N, 2), ``radius`` (N,) in world metres, T = steps + 1."""
+
+    def __init__(self) -> None:
+        self.robot: list[np.ndarray] = []
+        self.peds: list[np.ndarray] = []
+        self.radius = np.zeros(0)
+
+    def __call__(self, env: Any) -> None:
+        u = env.unwrapped
+        self.robot.append(np.array(u.robot.pose[:2], dtype=np.float64))
+        crowd = u.crowd
+        self.peds.append(np.array(crowd.pos, dtype=np.float64).reshape(-1, 2) if crowd is not None else np.zeros((0, 2)))
+        if crowd is not None:
+            self.radius = np.asarray(crowd.radius, dtype=np.float64).reshape(-1)
+
+
+def plot_episode_still(env_id: str, rec: TrackRecorder, outcome: str, title: str, path: Path, dt: float,
+                       env_kwargs: Mapping[str, Any] | None = None, mark_every_s: float = 2.0,
+                       last_s: float | None = None) -> Path:
+    """Write ``path`` (PNG): one episode over its scene, time as colour (viridis, 0 s dark to the
+    end bright). The robot's path is a thick line; every pedestrian a thin track; robot and
+    pedestrians are drawn as disks of their true radius every ``mark_every_s`` s and at the end,
+    so positions at the same time share a colour. ``last_s``: draw only the final seconds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Circle
+
+    env = _scene(env_id, env_kwargs or {})
+    robot, peds = np.asarray(rec.robot), np.asarray(rec.peds)
+    n_t = len(robot)
+    t0 = 0 if last_s is None else max(0, n_t - 1 - int(round(last_s / dt)))
+    t = np.arange(n_t) * dt
+    norm = plt.Normalize(t[t0], max(t[-1], t[t0] + dt))
+    cmap = plt.get_cmap("viridis")
+    x0, y0, x1, y1 = env.world.bounds
+    fig, ax = plt.subplots(figsize=(10.0, max(2.5, 10.0 * (y1 - y0) / max(x1 - x0, 1e-6)) + 1.0))
+    _draw_scene(ax, env)
+    r_robot = float(env.robot_spec.radius)
+    step = max(1, int(round(mark_every_s / dt)))
+    marks = sorted(set(range(t0, n_t, step)) | {n_t - 1})
+    for j in range(peds.shape[1] if peds.ndim == 3 else 0):
+        seg = np.stack([peds[t0:-1, j], peds[t0 + 1:, j]], 1)
+        ax.add_collection(LineCollection(seg, colors=cmap(norm(t[t0 + 1:])), linewidths=0.8, alpha=0.6, zorder=2))
+        for k in marks:
+            ax.add_patch(Circle(tuple(peds[k, j]), float(rec.radius[j]), facecolor=cmap(norm(t[k])), edgecolor="none",
+                                alpha=0.35 if k < n_t - 1 else 0.9, zorder=2))
+    seg = np.stack([robot[t0:-1], robot[t0 + 1:]], 1)
+    ax.add_collection(LineCollection(seg, colors=cmap(norm(t[t0 + 1:])), linewidths=3.0, zorder=3))
+    for k in marks:
+        ax.add_patch(Circle(tuple(robot[k]), r_robot, facecolor="none", edgecolor=cmap(norm(t[k])), lw=1.8, zorder=3))
+    if outcome != "success":
+        ax.plot(*robot[-1], marker=END_MARKERS.get(outcome, "s"), color="crimson", mfc="none", ms=14, mew=2.5, zorder=5)
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(sm, ax=ax, fraction=0.03, pad=0.01, label="time (s)")
+    ax.set_xlim(x0 - 0.3, x1 + 0.3)
+    ax.set_ylim(y0 - 0.3, y1 + 0.3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{title}: {outcome} at {t[-1]:.1f} s (robot thick, disks every {mark_every_s:g} s)", fontsize=9)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return path
 
 
 def write_gif(frames: Sequence[np.ndarray], path: Path, seconds_per_frame: float) -> Path:
