@@ -15,6 +15,12 @@ def _scope(predictor: str, n_samples: int, horizon: int, **options: Any):
     return make_scope_pipeline(predictor, n_samples=n_samples, horizon=horizon, **options)
 
 
+def _scope_realtime(predictor: str, **options: Any):
+    from baselines.scope_pipeline import REALTIME_SCOPE, make_scope_pipeline
+
+    return make_scope_pipeline(predictor, **{**REALTIME_SCOPE, **options})
+
+
 def _height(**options: Any):
     from baselines.height import make_height
 
@@ -38,4 +44,10 @@ NAV_METHODS: dict[str, dict[str, Any]] = {
                 "description": "SCOPE, 1 sample, 6 steps (SCOPE's stack setting) -> A* -> DWA"},
     "scope++-6": {"make": partial(_scope, "scope++", 1, 6), "local_planner": "DWA",
                   "description": "SCOPE++, 1 sample, 6 steps (SCOPE's stack setting) -> A* -> DWA"},
+    # the same at the rate this CPU sustains (baselines.scope_pipeline.REALTIME_SCOPE): the rows
+    # the 2-core machine can afford at 20 seeds per scenario
+    **{f"{m}-rt": {"make": partial(_scope_realtime, m), "local_planner": "DWA",
+                   "description": f"{label}, 1 sample, 6 steps, bf16, a forecast every 0.6 s (1.7 Hz, the rate one "
+                                  f"core here sustains) -> A* -> DWA"}
+       for m, label in (("scope", "SCOPE"), ("scope++", "SCOPE++"), ("so-scope", "SO-SCOPE"))},
 }

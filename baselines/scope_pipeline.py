@@ -15,23 +15,31 @@ same A* and DWA code (``forte_gym.planning.registry``: guidance ``astar``, local
   risk-aware speed, none of FORTE's DWA extensions.
 
 ``n_samples`` / ``horizon``: the paper ran every predictor with 8 samples over 10 steps; SCOPE's
-own stack runs SO-SCOPE with 1 sample over 6 steps at 10 Hz.
+own stack runs SO-SCOPE with 1 sample over 6 steps at 10 Hz. ``forecast_every``: a new forecast
+every so many 0.1 s control cycles, the last one aged in between (``ForteConfig.forecast_every``):
+the rate a predictor that cannot keep 10 Hz on this CPU runs at (``REALTIME_SCOPE``).
 """
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["SCOPE_DWA", "make_scope_pipeline"]
+__all__ = ["SCOPE_DWA", "REALTIME_SCOPE", "make_scope_pipeline"]
 
 SCOPE_DWA: dict[str, Any] = {"n_steps": 10, "use_forecast": True}  # 1 s rollouts against the forecast
 
+# SCOPE's stack setting (1 sample, 6 steps) at the rate one core of this 2-core Xeon sustains:
+# bfloat16 (AMX; the same IoU as float32 to 0.002 on 30 test windows), 0.60 s per SCOPE forecast
+# and 0.48 s per SO-SCOPE one on one thread (idle machine), so a new forecast every 6 cycles
+# (0.6 s, 1.7 Hz), which its 6 steps still cover. At 10 Hz one 20-seed row would take ~6 h here.
+REALTIME_SCOPE: dict[str, Any] = {"n_samples": 1, "horizon": 6, "forecast_every": 6, "dtype": "bfloat16"}
+
 
 def make_scope_pipeline(predictor: str = "scope", n_samples: int = 8, horizon: int = 10, seed: int = 0,
-                        name: str | None = None, **predictor_kwargs: Any):
+                        name: str | None = None, forecast_every: int = 1, **predictor_kwargs: Any):
     """A ``policies.FortePolicy`` running ``predictor`` -> A* -> DWA (see the module docstring)."""
     from policies.forte import ForteConfig, FortePolicy
 
     cfg = ForteConfig(predictor=predictor, guidance="astar", local_planner="dwa", n_samples=n_samples, tau=horizon,
-                      risk_speed_span=None, dwa=dict(SCOPE_DWA), astar={},
+                      forecast_every=forecast_every, risk_speed_span=None, dwa=dict(SCOPE_DWA), astar={},
                       predictor_kwargs={"tau": horizon, **predictor_kwargs}, seed=seed)
     return FortePolicy(cfg, name=name or predictor)

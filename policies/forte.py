@@ -35,6 +35,7 @@ from forte_gym.mapping.history import HistoryBuffer
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 from forte_gym.mapping.transform import transform_grids
 from forte_gym.planning.protocol import PlanContext
+from forte_gym.prediction.base import Forecast
 from forte_gym.planning.registry import (
     TEBWithFallback,
     check_planner_overrides,
@@ -140,6 +141,11 @@ class ForteConfig:
     teb_risk_speed: the TEB-like band reads ``risk_speed_span`` too: a risky guidance path lowers
         its speed limit to v_max * (1 - 0.8 r) (``TEBParams.risk_speed_cut``; our extension, off)
     tau: forecast layers (the horizon every planner reads)
+    forecast_every: a new forecast every so many control cycles (1: every cycle, the paper's).
+        In between, the planners read the last forecast aged by the cycles since it was made
+        (:func:`aged_forecast`: its first layers dropped, the last held), as on a robot whose
+        predictor runs slower than its controller; our extension, for predictors this CPU cannot
+        run at 10 Hz (the SCOPE rows), with the rate stated wherever it is used
     forecast_grid: "forward" (the paper's grid ahead of the robot) or "wide" (our extension:
         ``WIDE_GRID``, which also covers the sides and rear; the local planner checks the whole
         of it, TSR its forward sub-block); "wide" needs a predictor of ``GRID_PREDICTORS``
@@ -160,6 +166,7 @@ class ForteConfig:
     teb_risk_speed: bool = False
     risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
     tau: int = 10  # forecast layers
+    forecast_every: int = 1  # control cycles per forecast
     forecast_grid: str = "forward"
     tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
     dwa: dict[str, Any] = field(default_factory=lambda: dict(FORTE_DWA))
@@ -176,6 +183,8 @@ class ForteConfig:
                               f"{sorted(PREDICTOR_REGISTRY) + ['default', 'none']}")
         if self.tau < 1:
             raise ConfigError(f"tau must be >= 1, got {self.tau}")
+        if isinstance(self.forecast_every, bool) or not isinstance(self.forecast_every, int) or self.forecast_every < 1:
+            raise ConfigError(f"forecast_every must be an int >= 1 (control cycles per forecast), got {self.forecast_every!r}")
         if self.forecast_grid not in FORECAST_GRIDS:
             raise ConfigError(f"unknown forecast_grid {self.forecast_grid!r}; one of {sorted(FORECAST_GRIDS)}")
         if self.forecast_grid != "forward" and self.predictor not in GRID_PREDICTORS:
@@ -236,6 +245,8 @@ class _IndexState:
         self.prev_path_world: np.ndarray | None = None  # guidance path in the odometry frame
         self.prev_pose: np.ndarray | None = None
         self.last: StepRecord | None = None
+        self.forecast: Forecast | None = None  # the last forecast made (forecast_every > 1)
+        self.forecast_age = 0  # control cycles since it was made
 
     def reset(self, seed: int) -> None:
         self.history.reset()
@@ -245,6 +256,20 @@ class _IndexState:
         self.prev_path_world = None
         self.prev_pose = None
         self.last = None
+        self.forecast = None
+        self.forecast_age = 0
+
+
+def aged_forecast(fc: Forecast, age: int) -> tuple[np.ndarray, np.ndarray]:
+    """The forecast ``fc`` (made ``age`` control cycles ago) as the planners read it now:
+    layer k of the current cycle is ``fc``'s layer k + age (the same instant, in that layer's own
+    frame), and the last ``age`` layers, beyond ``fc``'s horizon, repeat its last layer (held).
+    Returns (probs (tau, H, W), frames (tau, 3)); age 0 gives ``fc``'s own arrays."""
+    if age <= 0:
+        return fc.probs, fc.frames
+    tau = len(fc.probs)
+    idx = np.minimum(np.arange(tau) + int(age), tau - 1)
+    return fc.probs[idx], np.asarray(fc.frames)[idx]
 
 
 class FortePolicy:
@@ -388,8 +413,12 @@ class FortePolicy:
         # prediction (scan alignment to F^_{t+1} happens inside the predictor)
         fc_probs = fc_frames = None
         if st.predictor is not None:
-            fc = st.predictor.forecast(st.history.as_history(), n_samples=cfg.n_samples, generator=st.generator)
-            fc_probs, fc_frames = fc.probs, fc.frames
+            if st.forecast is None or st.forecast_age >= cfg.forecast_every:
+                st.forecast = st.predictor.forecast(st.history.as_history(), n_samples=cfg.n_samples,
+                                                    generator=st.generator)
+                st.forecast_age = 0
+            fc_probs, fc_frames = aged_forecast(st.forecast, st.forecast_age)
+            st.forecast_age += 1
         t1 = time.perf_counter()
         tm["prediction"] = t1 - t0
 

@@ -47,3 +47,17 @@ def test_baselines_are_in_the_benchmark_registry():
 
     names = set(available_methods())
     assert {"scope", "scope++", "so-scope", "so-scope-6", "scope-6", "scope++-6"} <= names
+
+
+def test_realtime_scope_rows_forecast_every_six_cycles_in_bf16():
+    import torch
+
+    from forte_gym.commands.nav.methods import available_methods
+
+    methods = available_methods()
+    for name in ("scope-rt", "scope++-rt", "so-scope-rt"):
+        policy = methods[name].make()
+        cfg = policy.config
+        assert (cfg.forecast_every, cfg.tau, cfg.n_samples, cfg.guidance) == (6, 6, 1, "astar")
+        assert cfg.predictor_kwargs["dtype"] == "bfloat16"
+        assert policy._new_predictor().dtype == torch.bfloat16

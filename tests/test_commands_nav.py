@@ -269,6 +269,11 @@ def test_config_differences_name_the_changed_keys():
     assert config_differences(old, new) == [
         "env_kwargs.n_pedestrians: 4 in the run folder, '<absent>' now",
         "resolved.a.config.tsr.d_g: 2.5 in the run folder, 2.0 now"]
+    # a field added later agrees only at the value the older folder was run with
+    old["resolved"]["a"]["config"]["tsr"]["d_g"] = 2.0
+    for value, diffs in ((1, 0), (5, 1)):
+        new["resolved"]["a"]["config"]["forecast_every"] = value
+        assert len([d for d in config_differences(old, new) if "forecast_every" in d]) == diffs
 
 
 def test_eta_weights_each_method_by_its_own_episode_time():
@@ -296,3 +301,26 @@ def test_bench_planning_prints_every_planner(capsys):
         line = next(ln for ln in text.splitlines() if ln.strip().startswith(label))
         assert "median" in line and "p90" in line and "(n=100)" in line
     assert "load average" in text and "TEB function evaluations" in text
+
+
+def test_paired_ttg_compares_only_episodes_both_methods_finished():
+    from forte_gym.commands.nav.report import markdown_table, paired_ttg, summarize
+
+    def row(m, e, seed, ttg):
+        return {"method": m, "env": e, "seed": str(seed), "success": str(int(ttg is not None)),
+                "time_to_goal": "" if ttg is None else str(ttg), "outcome": "success" if ttg else "timeout"}
+
+    rows = [row("dwa-plain", "A", 0, 10.0), row("forte-dwa", "A", 0, 12.0),   # shared: 12 vs 10
+            row("dwa-plain", "A", 1, None), row("forte-dwa", "A", 1, 30.0),   # only FORTE: not paired
+            row("dwa-plain", "B", 0, 20.0), row("forte-dwa", "B", 0, 18.0),   # shared: 18 vs 20
+            row("dwa-plain", "B", 1, 5.0), row("forte-dwa", "B", 1, None)]    # only DWA: not paired
+    p = paired_ttg(rows, "forte-dwa", "dwa-plain", ["A", "B"])
+    assert p["envs"]["A"] == {"n": 1, "ttg": 12.0, "ttg_reference": 10.0, "ratio": pytest.approx(1.2)}
+    assert p["envs"]["B"]["ratio"] == pytest.approx(0.9)
+    assert p["pooled"] == {"n": 2, "ttg": 15.0, "ttg_reference": 15.0, "ratio": pytest.approx(1.0)}
+    assert paired_ttg(rows, "forte-dwa", "dwa-plain", ["C"])["pooled"]["ratio"] is None
+    rows = [dict(r, min_dist_pedestrian="1", min_dist_static="1") for r in rows]
+    summary = summarize(rows, ["dwa-plain", "forte-dwa"], ["A", "B"])
+    assert set(summary["paired_ttg"]) == {"forte-dwa"}
+    assert "12.0 vs 10.0 (+20 %, n=1)" in markdown_table(summary, ["dwa-plain", "forte-dwa"], ["A", "B"])
+    assert "paired_ttg" not in summarize(rows, ["forte-dwa"], ["A", "B"])

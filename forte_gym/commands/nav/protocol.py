@@ -10,7 +10,9 @@ rows are positions 40-49, which no tuning run met).
 
 A run folder's ``config.json`` fixes what a row depends on (``PROTOCOL_KEYS`` and each
 method's resolved configuration); a resumed run must agree on all of them
-(:func:`config_differences`), and may add methods, scenarios and episodes.
+(:func:`config_differences`), and may add methods, scenarios and episodes. A configuration
+field added after a folder was written (``ADDED_FIELDS``) is absent from its config; it agrees
+when the resumed run sets it to the value that reproduces the behaviour before the field existed.
 """
 from __future__ import annotations
 
@@ -25,7 +27,12 @@ PAPER_SCENARIOS: tuple[str, ...] = tuple(f"ForteScenario{i}-v0" for i in range(1
 # config.json keys every row depends on (besides each method's "resolved" entry)
 PROTOCOL_KEYS = ("env_kwargs", "max_steps", "personal_space_radius")
 
-__all__ = ["PROTOCOL_EPISODES", "PROTOCOL_SEEDS", "PAPER_SCENARIOS", "PROTOCOL_KEYS", "check_envs",
+# ForteConfig fields added after run folders existed -> the value that reproduces the earlier
+# behaviour (each was added switched off); a folder without the field agrees with that value
+ADDED_FIELDS: dict[str, Any] = {"forecast_grid": "forward", "teb_fallback": False, "teb_risk_speed": False,
+                                "forecast_every": 1}
+
+__all__ = ["ADDED_FIELDS", "PROTOCOL_EPISODES", "PROTOCOL_SEEDS", "PAPER_SCENARIOS", "PROTOCOL_KEYS", "check_envs",
            "protocol_seeds", "config_differences", "merge_config"]
 
 
@@ -53,6 +60,8 @@ def _diff(old: Any, new: Any, path: str) -> list[str]:
         out = []
         for k in sorted(set(old) | set(new), key=str):
             sub = f"{path}.{k}" if path else str(k)
+            if k not in old and k in new and k in ADDED_FIELDS and new[k] == ADDED_FIELDS[k]:
+                continue  # added later, at the value a folder without it was run with
             if k not in old or k not in new:
                 out.append(f"{sub}: {old.get(k, '<absent>')!r} in the run folder, {new.get(k, '<absent>')!r} now")
             else:

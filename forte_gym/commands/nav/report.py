@@ -5,9 +5,12 @@ episodes n, successes, SR % with its Wilson 95 % interval, TTG mean and std over
 episodes only (s), outcome counts and rates (%), the failed seeds, personal-space time (s)
 and intrusions per episode, minimum distances to pedestrians and static obstacles (m), path
 length over successes (m) and compute time per control cycle (ms: the mean over cycles, and
-the median over episodes of each episode's p95). ``table.md`` holds the paper's Table I
-layout (SR % [95 % CI] and TTG s per scenario, plus the mean SR over scenarios), then the
-safety and the compute tables per method.
+the median over episodes of each episode's p95). When the run holds the reference method
+(``dwa-plain``), :func:`paired_ttg` compares every other method's TTG with it on the episodes
+both finished (same scenario and seed), since the mean TTG over each method's own successes
+compares different episodes. ``table.md`` holds the paper's Table I layout (SR % [95 % CI]
+and TTG s per scenario, plus the mean SR over scenarios), then the safety, the paired-TTG and
+the compute tables per method.
 """
 from __future__ import annotations
 
@@ -23,7 +26,9 @@ OUTCOME_RATES = {"collision_rate": ("collision_pedestrian", "collision_static"),
                  "collision_pedestrian_rate": ("collision_pedestrian",),
                  "collision_static_rate": ("collision_static",), "timeout_rate": ("timeout",)}
 
-__all__ = ["episode_stats", "summarize", "markdown_table", "short_env"]
+__all__ = ["episode_stats", "summarize", "paired_ttg", "markdown_table", "short_env", "TTG_REFERENCE"]
+
+TTG_REFERENCE = "dwa-plain"  # the method every other one's TTG is paired with
 
 Row = Mapping[str, Any]
 
@@ -81,6 +86,25 @@ def episode_stats(rows: Sequence[Row]) -> dict[str, Any]:
     return stats
 
 
+def paired_ttg(rows: Sequence[Row], method: str, reference: str, envs: Sequence[str]) -> dict[str, Any]:
+    """TTG of ``method`` against ``reference`` on the episodes both reached the goal in (same
+    scenario and seed): per scenario and pooled, ``n`` shared successes, the two mean TTGs (s)
+    and ``ratio`` = method / reference (None without a shared success)."""
+    def wins(m: str) -> dict[tuple[str, str], float]:
+        return {(r["env"], str(r["seed"])): float(r["time_to_goal"]) for r in rows
+                if r["method"] == m and r["env"] in envs and int(r["success"])}
+
+    a, b = wins(method), wins(reference)
+    shared = sorted(set(a) & set(b))
+
+    def stats(keys: Sequence[tuple[str, str]]) -> dict[str, Any]:
+        ta, tb = _mean([a[k] for k in keys]), _mean([b[k] for k in keys])
+        return {"n": len(keys), "ttg": ta, "ttg_reference": tb, "ratio": None if not keys else ta / tb}
+
+    return {"reference": reference, "envs": {e: stats([k for k in shared if k[0] == e]) for e in envs},
+            "pooled": stats(shared)}
+
+
 def summarize(rows: Sequence[Row], methods: Sequence[str], envs: Sequence[str],
               personal_space_radius: float = PERSONAL_SPACE_RADIUS) -> dict[str, Any]:
     """Per method: ``envs`` (per-scenario :func:`episode_stats`), ``overall`` (pooled over its
@@ -100,6 +124,8 @@ def summarize(rows: Sequence[Row], methods: Sequence[str], envs: Sequence[str],
             "mean_sr": _mean([s["sr"] for s in per_env.values()]),
             "median_timing_ms": {s: _median(_values(ms, f"{s}_ms")) for s in STAGE_KEYS} if ms else {},
         }
+    if TTG_REFERENCE in methods:
+        out["paired_ttg"] = {m: paired_ttg(rows, m, TTG_REFERENCE, envs) for m in methods if m != TTG_REFERENCE}
     return out
 
 
@@ -148,6 +174,24 @@ def _safety_table(summary: Mapping[str, Any], methods: Sequence[str]) -> list[st
     return lines
 
 
+def _paired_ttg_table(summary: Mapping[str, Any], envs: Sequence[str]) -> list[str]:
+    paired = summary.get("paired_ttg") or {}
+    if not paired:
+        return []
+    lines = ["| Method | " + " | ".join(short_env(e) for e in envs) + " | pooled |", "|---|" + "---:|" * (len(envs) + 1)]
+
+    def cell(p: Mapping[str, Any]) -> str:
+        if not p["n"]:
+            return "-"
+        return f"{p['ttg']:.1f} vs {p['ttg_reference']:.1f} ({100 * (p['ratio'] - 1):+.0f} %, n={p['n']})"
+
+    for m, p in paired.items():
+        lines.append(f"| {m} | " + " | ".join(cell(p["envs"][e]) for e in envs) + f" | {cell(p['pooled'])} |")
+    ref = next(iter(paired.values()))["reference"]
+    return lines + ["", f"TTG s of each method vs {ref} on the episodes both reached the goal in (same scenario "
+                    "and seed); n: such episodes. Pooled: the means over all of them.", ""]
+
+
 def _compute_table(summary: Mapping[str, Any], methods: Sequence[str]) -> list[str]:
     lines = ["| Method | " + " | ".join(STAGE_KEYS) + " |", "|---|" + "---:|" * len(STAGE_KEYS)]
     for m in methods:
@@ -187,6 +231,7 @@ def markdown_table(summary: Mapping[str, Any], methods: Sequence[str], envs: Seq
               f"{summary.get('personal_space_radius_m', PERSONAL_SPACE_RADIUS)} m of a pedestrian's surface; an "
               "intrusion is one entry into it; the min distances are the median over episodes of each episode's "
               "minimum.", ""]
+    lines += _paired_ttg_table(summary, envs)
     lines += _compute_table(summary, methods)
     lines += ["", "Compute time per control cycle in ms: mean over all cycles / median over episodes of the "
               "per-episode 95th percentile ('-': the method records no stage timings)."]
