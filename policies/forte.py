@@ -35,13 +35,13 @@ from forte_gym.mapping.history import HistoryBuffer
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 from forte_gym.mapping.transform import transform_grids
 from forte_gym.planning.protocol import PlanContext
-from forte_gym.prediction.base import Forecast
 from forte_gym.planning.registry import (
     TEBWithFallback,
     check_planner_overrides,
     make_guidance,
     make_local,
 )
+from forte_gym.prediction.base import Forecast
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT, DEFAULT_SENSOR, RobotSpec, SensorSpec
 
 __all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES"]
