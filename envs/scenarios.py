@@ -333,6 +333,75 @@ class Scenario6(Scenario):
         return peds
 
 
+class DirectivityProbe(Scenario):
+    """A probe for the directivity cost J_dir, not one of the paper's scenarios: a 5 m wide
+    corridor split lengthwise by a wall (x in [3, 14] m, y = 0) into two 2.5 m lanes.
+
+    The robot starts at x = 0 on the axis and must take one lane to a goal at x = 16.5 m. In one
+    lane (the side drawn per seed, so no fixed side wins) 2 pedestrians walk toward the robot
+    (start x in [10, 14] m, speeds in ``speed_range``, departures in [0, 4] s); in the other, 2
+    stroll away from it, slower than the robot (start x in [4, 7.5] m, 0.3-0.42 m/s against its
+    0.5 m/s). Both lanes hold occupancy ahead when the robot reaches the divider, so the
+    arrival-time cost sees both; only the direction of the occupancy's motion tells them apart,
+    which is what J_dir scores (paper Sec. V-C; our Scenario 5 mixes both flows in one corridor,
+    where the choice is rather which side of one walker to pass). ``receding_side(seed)``-style
+    ground truth is in each pedestrian's route: receding ones end at x = 17 m.
+    """
+
+    name = "directivity_probe_two_lanes"
+    robot_start = (0.0, 0.0, 0.0)
+    goal = (16.5, 0.0)
+    n_pedestrians = 4
+    speed_range = (0.9, 1.3)
+    width = 5.0
+    time_limit = 60.0
+    divider = (3.0, 14.0)  # m, x extent of the wall along y = 0
+    receding_speed = (0.30, 0.42)  # m/s, below the robot's 0.5 m/s
+
+    def min_width(self, p: ScenarioParams) -> tuple[float, str]:
+        return lane_min_width(super().min_width(p), 1.5, p.radius_range[1], "the two lanes")
+
+    def build_world(self, p):
+        segs = corridor_walls(-1.0, 18.0, p.width) + [(self.divider[0], 0.0, self.divider[1], 0.0)]
+        return StaticWorld(segs, bounds=(-1.0, -p.width / 2, 18.0, p.width / 2))
+
+    def sample_pedestrians(self, rng, p):
+        oncoming = 1.0 if rng.random() < 0.5 else -1.0  # the side (sign of y) of the oncoming lane
+        c = p.width / 4  # lane centre |y|
+        peds, taken = [], [(0.0, 0.0, 1.5)]
+        for i in range(p.n_pedestrians):
+            r = _radius(rng, p)
+            jitter = float(rng.uniform(-0.3, 0.3))
+            if i % 2 == 0:  # toward the robot, out of the lane and on to the corridor's start
+                y = oncoming * c + jitter
+                x, _ = sample_free_point(rng, (10.0, 14.0), (y, y), r, taken)
+                wps = ((self.divider[0] - 0.5, y), (-0.6, oncoming * 0.4))
+                peds.append(PedestrianSpec((x, y), wps, _speed(rng, p), r, float(rng.uniform(0.0, 4.0)), "once"))
+            else:  # away from it, slower than the robot
+                y = -oncoming * c + jitter
+                x, _ = sample_free_point(rng, (4.0, 7.5), (y, y), r, taken)
+                v = float(rng.uniform(*self.receding_speed))
+                peds.append(PedestrianSpec((x, y), ((17.0, y),), v, r, 0.0, "once"))
+        return peds
+
+
+def probe_lane_choice(seed: int, xy: np.ndarray, env_kwargs: dict | None = None) -> str:
+    """Which lane a robot path ``xy`` (T, 2 world m) of ``ForteDirectivityProbe-v0`` episode
+    ``seed`` took: "receding", "oncoming" or "none" (it never got beside the divider's middle,
+    x in [5, 12] m). The lanes are read from the episode's reset (odd pedestrians recede)."""
+    import gymnasium as gym
+
+    env = gym.make("ForteDirectivityProbe-v0", **(env_kwargs or {}))
+    env.reset(seed=int(seed))
+    receding = float(np.sign(env.unwrapped.crowd.pos[1, 1]))
+    env.close()
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    beside = (xy[:, 0] > 5.0) & (xy[:, 0] < 12.0)
+    if not beside.any():
+        return "none"
+    return "receding" if np.sign(np.median(xy[beside, 1])) == receding else "oncoming"
+
+
 def _env_class(name: str, scenario: type[Scenario]) -> type[ForteEnv]:
     return type(name, (ForteEnv,), {"scenario_cls": scenario, "__doc__": ForteEnv.__doc__,
                                      "__module__": __name__})
@@ -344,3 +413,4 @@ ForteScenario3Env = _env_class("ForteScenario3Env", Scenario3)
 ForteScenario4Env = _env_class("ForteScenario4Env", Scenario4)
 ForteScenario5Env = _env_class("ForteScenario5Env", Scenario5)
 ForteScenario6Env = _env_class("ForteScenario6Env", Scenario6)
+ForteDirectivityProbeEnv = _env_class("ForteDirectivityProbeEnv", DirectivityProbe)

@@ -16,6 +16,8 @@ _TABLE: dict[str, tuple[str, float]] = {
     "ForteScenario4-v0": ("envs.scenarios:ForteScenario4Env", 60.0),
     "ForteScenario5-v0": ("envs.scenarios:ForteScenario5Env", 100.0),
     "ForteScenario6-v0": ("envs.scenarios:ForteScenario6Env", 80.0),
+    # not one of the paper's scenarios: the two-lane probe of the directivity cost (issue 14)
+    "ForteDirectivityProbe-v0": ("envs.scenarios:ForteDirectivityProbeEnv", 60.0),
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_TABLE)
