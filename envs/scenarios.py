@@ -344,8 +344,8 @@ class DirectivityProbe(Scenario):
     0.5 m/s). Both lanes hold occupancy ahead when the robot reaches the divider, so the
     arrival-time cost sees both; only the direction of the occupancy's motion tells them apart,
     which is what J_dir scores (paper Sec. V-C; our Scenario 5 mixes both flows in one corridor,
-    where the choice is rather which side of one walker to pass). ``receding_side(seed)``-style
-    ground truth is in each pedestrian's route: receding ones end at x = 17 m.
+    where the choice is rather which side of one walker to pass). Ground truth for an episode
+    is in the pedestrians' routes (odd ones recede; :func:`probe_lane_choice`).
     """
 
     name = "directivity_probe_two_lanes"
@@ -356,7 +356,7 @@ class DirectivityProbe(Scenario):
     width = 5.0
     time_limit = 60.0
     divider = (3.0, 14.0)  # m, x extent of the wall along y = 0
-    receding_speed = (0.30, 0.42)  # m/s, below the robot's 0.5 m/s
+    receding_speed: tuple[float, float] | None = (0.30, 0.42)  # m/s, below the robot's 0.5 m/s (None: speed_range)
 
     def min_width(self, p: ScenarioParams) -> tuple[float, str]:
         return lane_min_width(super().min_width(p), 1.5, p.radius_range[1], "the two lanes")
@@ -380,18 +380,29 @@ class DirectivityProbe(Scenario):
             else:  # away from it, slower than the robot
                 y = -oncoming * c + jitter
                 x, _ = sample_free_point(rng, (4.0, 7.5), (y, y), r, taken)
-                v = float(rng.uniform(*self.receding_speed))
+                v = float(rng.uniform(*(self.receding_speed or p.speed_range)))
                 peds.append(PedestrianSpec((x, y), ((17.0, y),), v, r, 0.0, "once"))
         return peds
 
 
-def probe_lane_choice(seed: int, xy: np.ndarray, env_kwargs: dict | None = None) -> str:
-    """Which lane a robot path ``xy`` (T, 2 world m) of ``ForteDirectivityProbe-v0`` episode
+class DirectivityProbeFast(DirectivityProbe):
+    """The two-lane probe with the receding walkers as fast as the oncoming ones (``speed_range``,
+    0.9-1.3 m/s): their future occupancy then also lies ahead of where they are now, on a path
+    that avoids their present cells, so the arrival-time cost sees both lanes alike and only the
+    direction of motion (J_dir) tells them apart."""
+
+    name = "directivity_probe_two_lanes_fast"
+    receding_speed = None
+
+
+def probe_lane_choice(seed: int, xy: np.ndarray, env_kwargs: dict | None = None,
+                      env_id: str = "ForteDirectivityProbe-v0") -> str:
+    """Which lane a robot path ``xy`` (T, 2 world m) of the probe ``env_id``'s episode
     ``seed`` took: "receding", "oncoming" or "none" (it never got beside the divider's middle,
     x in [5, 12] m). The lanes are read from the episode's reset (odd pedestrians recede)."""
     import gymnasium as gym
 
-    env = gym.make("ForteDirectivityProbe-v0", **(env_kwargs or {}))
+    env = gym.make(env_id, **(env_kwargs or {}))
     env.reset(seed=int(seed))
     receding = float(np.sign(env.unwrapped.crowd.pos[1, 1]))
     env.close()
@@ -414,3 +425,4 @@ ForteScenario4Env = _env_class("ForteScenario4Env", Scenario4)
 ForteScenario5Env = _env_class("ForteScenario5Env", Scenario5)
 ForteScenario6Env = _env_class("ForteScenario6Env", Scenario6)
 ForteDirectivityProbeEnv = _env_class("ForteDirectivityProbeEnv", DirectivityProbe)
+ForteDirectivityProbeFastEnv = _env_class("ForteDirectivityProbeFastEnv", DirectivityProbeFast)

@@ -18,6 +18,7 @@ _TABLE: dict[str, tuple[str, float]] = {
     "ForteScenario6-v0": ("envs.scenarios:ForteScenario6Env", 80.0),
     # not one of the paper's scenarios: the two-lane probe of the directivity cost (issue 14)
     "ForteDirectivityProbe-v0": ("envs.scenarios:ForteDirectivityProbeEnv", 60.0),
+    "ForteDirectivityProbeFast-v0": ("envs.scenarios:ForteDirectivityProbeFastEnv", 60.0),
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_TABLE)

@@ -34,6 +34,15 @@ def test_one_lane_comes_toward_the_robot_the_other_recedes_slower():
     assert len(set(sides)) == 2  # the oncoming side is drawn per seed
 
 
+def test_fast_probe_receding_walkers_move_at_the_oncoming_speeds():
+    env = gym.make("ForteDirectivityProbeFast-v0")
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.zeros(2, dtype=np.float32))
+    vel = env.unwrapped.crowd.states()[:, 2:4]
+    assert np.all(vel[1::2, 0] > 0.8)  # receding at 0.9-1.3 m/s (accelerating from rest)
+
+
 def test_the_divider_gives_tsr_one_representative_path_per_lane():
     from forte_gym.geometry import transform_points
 

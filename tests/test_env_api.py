@@ -15,10 +15,10 @@ from forte_gym.registration import ENV_IDS, register_envs
 
 
 def test_env_ids_and_registration_idempotent():
-    assert len(ENV_IDS) == 9
+    assert len(ENV_IDS) == 10
     assert ENV_IDS[:2] == ("ForteCorridor-v0", "ForteCrowdedCorridor-v0")
     assert ENV_IDS[2:8] == tuple(f"ForteScenario{i}-v0" for i in range(1, 7))
-    assert ENV_IDS[8] == "ForteDirectivityProbe-v0"
+    assert ENV_IDS[8:] == ("ForteDirectivityProbe-v0", "ForteDirectivityProbeFast-v0")
     register_envs()
     register_envs()
     for env_id in ENV_IDS:
