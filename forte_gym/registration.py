@@ -21,7 +21,10 @@ _TABLE: dict[str, tuple[str, float]] = {
     "ForteDirectivityProbeFast-v0": ("envs.scenarios:ForteDirectivityProbeFastEnv", 60.0),
 }
 
-ENV_IDS: tuple[str, ...] = tuple(_TABLE)
+# probes measure one mechanism; they are registered but kept out of ENV_IDS, the set that
+# `collect`'s dataset and the HEIGHT training mix are made from (so those stay as they were)
+PROBE_ENV_IDS: tuple[str, ...] = ("ForteDirectivityProbe-v0", "ForteDirectivityProbeFast-v0")
+ENV_IDS: tuple[str, ...] = tuple(e for e in _TABLE if e not in PROBE_ENV_IDS)
 
 
 def register_envs() -> None:

@@ -50,7 +50,7 @@ def stable(folder) -> tuple[dict, dict]:
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval_nav") / "run"
     assert eval_nav(out, "--episodes", "2", "--workers", "1", "--plots",
-                    "--clips", "forte-dwa:ForteScenario6-v0:1", "--stills", "forte-dwa:ForteScenario6-v0:1") == 0
+                    "--clips", "forte-dwa:ForteScenario6-v0:1", "--stills", "forte-dwa:ForteScenario6-v0:1", "--still-window", "0:1") == 0
     return out
 
 

@@ -11,17 +11,17 @@ from gymnasium.utils.env_checker import data_equivalence
 
 import forte_gym  # noqa: F401
 from forte_gym.config import ConfigError
-from forte_gym.registration import ENV_IDS, register_envs
+from forte_gym.registration import ENV_IDS, PROBE_ENV_IDS, register_envs
 
 
 def test_env_ids_and_registration_idempotent():
-    assert len(ENV_IDS) == 10
+    assert len(ENV_IDS) == 8
     assert ENV_IDS[:2] == ("ForteCorridor-v0", "ForteCrowdedCorridor-v0")
-    assert ENV_IDS[2:8] == tuple(f"ForteScenario{i}-v0" for i in range(1, 7))
-    assert ENV_IDS[8:] == ("ForteDirectivityProbe-v0", "ForteDirectivityProbeFast-v0")
+    assert ENV_IDS[2:] == tuple(f"ForteScenario{i}-v0" for i in range(1, 7))
+    assert PROBE_ENV_IDS == ("ForteDirectivityProbe-v0", "ForteDirectivityProbeFast-v0")
     register_envs()
     register_envs()
-    for env_id in ENV_IDS:
+    for env_id in ENV_IDS + PROBE_ENV_IDS:
         spec = gym.spec(env_id)
         assert spec.entry_point.startswith("envs.")
         assert spec.max_episode_steps is not None and spec.max_episode_steps >= 400
@@ -36,7 +36,7 @@ def test_sim_does_not_import_envs():
     assert out.stdout.strip() == "False"
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", ENV_IDS + PROBE_ENV_IDS)
 def test_gymnasium_check_env(env_id):
     env = gym.make(env_id, render_mode="rgb_array").unwrapped
     gym_check_env(env, skip_render_check=False)

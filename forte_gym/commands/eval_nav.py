@@ -92,7 +92,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clips", default="", help="comma-separated METHOD:ENV:SEED episodes to rerun into clips/*.gif")
     parser.add_argument("--stills", default="", help="comma-separated METHOD:ENV:SEED episodes to rerun into "
                         "stills/*.png (robot and pedestrian tracks, time as colour)")
-    parser.add_argument("--still-last", type=float, default=None, help="stills: draw only the last so many seconds")
+    parser.add_argument("--still-window", default=None, metavar="START:END",
+                        help="stills: draw only seconds START to END of the episode (e.g. 0:8)")
     parser.add_argument("--clip-stride", type=int, default=2, help="keep every k-th frame in clips (played at real time)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
     parser.add_argument("--list", action="store_true", help="print the valid methods and scenarios and exit")
@@ -237,6 +238,19 @@ def _write_clips(folder: RunFolder, config: dict[str, Any], args: argparse.Names
     return _rerun_episodes(folder, config, args, args.clips, lambda: FrameRecorder(args.clip_stride), write)
 
 
+def _window(text: str | None) -> tuple[float, float] | None:
+    """``"0:8"`` -> (0.0, 8.0); None stays None."""
+    if not text:
+        return None
+    try:
+        a, b = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise SystemExit(f"--still-window must be START:END in seconds (e.g. 0:8), got {text!r}") from None
+    if not 0 <= a < b:
+        raise SystemExit(f"--still-window needs 0 <= START < END, got {text!r}")
+    return a, b
+
+
 def _write_stills(folder: RunFolder, config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
     """Rerun each ``--stills`` episode into ``stills/<method>_<env>_s<seed>.png``."""
     from forte_gym.commands.nav.plots import TrackRecorder, plot_episode_still
@@ -245,7 +259,7 @@ def _write_stills(folder: RunFolder, config: dict[str, Any], args: argparse.Name
     def write(name: str, env_id: str, seed: int, rec: TrackRecorder, outcome: str) -> Path:
         return plot_episode_still(env_id, rec, outcome, f"{name}, {short_env(env_id)} seed {seed}",
                                   folder.path / "stills" / f"{name}_{short_env(env_id)}_s{seed}.png", CONTROL_DT,
-                                  config["env_kwargs"], last_s=args.still_last)
+                                  config["env_kwargs"], window_s=_window(args.still_window))
 
     return _rerun_episodes(folder, config, args, args.stills, TrackRecorder, write)
 

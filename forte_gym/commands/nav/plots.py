@@ -124,11 +124,12 @@ class TrackRecorder:
 
 def plot_episode_still(env_id: str, rec: TrackRecorder, outcome: str, title: str, path: Path, dt: float,
                        env_kwargs: Mapping[str, Any] | None = None, mark_every_s: float = 2.0,
-                       last_s: float | None = None) -> Path:
+                       window_s: tuple[float, float] | None = None) -> Path:
     """Write ``path`` (PNG): one episode over its scene, time as colour (viridis, 0 s dark to the
     end bright). The robot's path is a thick line; every pedestrian a thin track; robot and
     pedestrians are drawn as disks of their true radius every ``mark_every_s`` s and at the end,
-    so positions at the same time share a colour. ``last_s``: draw only the final seconds."""
+    so positions at the same time share a colour. ``window_s``: (start, end) s of the episode to
+    draw (None: all of it; the end is clipped to the episode's)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,8 +139,14 @@ def plot_episode_still(env_id: str, rec: TrackRecorder, outcome: str, title: str
 
     env = _scene(env_id, env_kwargs or {})
     robot, peds = np.asarray(rec.robot), np.asarray(rec.peds)
+    ended_at = (len(robot) - 1) * dt
+    t0, n_end = 0, len(robot)
+    if window_s is not None:
+        t0 = min(len(robot) - 2, max(0, int(round(window_s[0] / dt))))
+        n_end = max(t0 + 2, min(len(robot), int(round(window_s[1] / dt)) + 1))
+        robot, peds = robot[:n_end], peds[:n_end]
+    end_marker = outcome != "success" and n_end == len(rec.robot)  # the episode's end is drawn
     n_t = len(robot)
-    t0 = 0 if last_s is None else max(0, n_t - 1 - int(round(last_s / dt)))
     t = np.arange(n_t) * dt
     norm = plt.Normalize(t[t0], max(t[-1], t[t0] + dt))
     cmap = plt.get_cmap("viridis")
@@ -159,7 +166,7 @@ def plot_episode_still(env_id: str, rec: TrackRecorder, outcome: str, title: str
     ax.add_collection(LineCollection(seg, colors=cmap(norm(t[t0 + 1:])), linewidths=3.0, zorder=3))
     for k in marks:
         ax.add_patch(Circle(tuple(robot[k]), r_robot, facecolor="none", edgecolor=cmap(norm(t[k])), lw=1.8, zorder=3))
-    if outcome != "success":
+    if end_marker:
         ax.plot(*robot[-1], marker=END_MARKERS.get(outcome, "s"), color="crimson", mfc="none", ms=14, mew=2.5, zorder=5)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=ax, fraction=0.03, pad=0.01, label="time (s)")
@@ -168,7 +175,9 @@ def plot_episode_still(env_id: str, rec: TrackRecorder, outcome: str, title: str
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{title}: {outcome} at {t[-1]:.1f} s (robot thick, disks every {mark_every_s:g} s)", fontsize=9)
+    shown = "" if window_s is None else f", {t[t0]:.0f}-{t[-1]:.0f} s shown"
+    ax.set_title(f"{title}: {outcome} at {ended_at:.1f} s{shown} (robot thick, disks every {mark_every_s:g} s)",
+                 fontsize=9)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)

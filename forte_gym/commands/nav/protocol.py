@@ -19,10 +19,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from forte_gym.registration import ENV_IDS
+from forte_gym.registration import ENV_IDS, PROBE_ENV_IDS
 
 PROTOCOL_EPISODES = 50  # episodes per (method, scenario), as the paper's Table I
-PROTOCOL_SEEDS: dict[str, tuple[int, ...]] = {env_id: tuple(range(PROTOCOL_EPISODES)) for env_id in ENV_IDS}
+PROTOCOL_SEEDS: dict[str, tuple[int, ...]] = {env_id: tuple(range(PROTOCOL_EPISODES))
+                                              for env_id in ENV_IDS + PROBE_ENV_IDS}
 PAPER_SCENARIOS: tuple[str, ...] = tuple(f"ForteScenario{i}-v0" for i in range(1, 7))
 # config.json keys every row depends on (besides each method's "resolved" entry)
 PROTOCOL_KEYS = ("env_kwargs", "max_steps", "personal_space_radius")
