@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "forecast-closed-loop": ("forte_gym.commands.forecast_closed_loop",
                              "forecast quality along simulated drives vs the oracle (predicted motion)"),
     "eval-nav": ("forte_gym.commands.eval_nav", "navigation benchmark: success rate and time to goal per scenario"),
+    "nav-table": ("forte_gym.commands.nav_table", "one Table I from (run folder, method) rows of several eval-nav runs"),
     "train-height": ("forte_gym.commands.train_height",
                      "train the HEIGHT-style DRL baseline (SB3 PPO) on a randomized scenario mix"),
     "soak": ("forte_gym.commands.soak", "many episodes in one process, resident memory per block (not in CI)"),

@@ -324,3 +324,20 @@ def test_paired_ttg_compares_only_episodes_both_methods_finished():
     assert set(summary["paired_ttg"]) == {"forte-dwa"}
     assert "12.0 vs 10.0 (+20 %, n=1)" in markdown_table(summary, ["dwa-plain", "forte-dwa"], ["A", "B"])
     assert "paired_ttg" not in summarize(rows, ["forte-dwa"], ["A", "B"])
+
+
+def test_nav_table_combines_rows_of_folders_on_the_same_episodes(small_run, tmp_path):
+    from forte_gym.commands.nav_table import combined_table, parse_row
+
+    table = combined_table([parse_row(f"plain={small_run}:dwa-plain"), parse_row(f"FORTE, x={small_run}:forte-dwa")])
+    assert "| DWA | plain |" in table and "| DWA | FORTE, x |" in table
+    assert "Episodes per cell: [2]" in table
+    # a folder holding fewer episodes is refused, naming what it lacks
+    short = tmp_path / "short"
+    short.mkdir()
+    lines = (small_run / "episodes.csv").read_text().splitlines()
+    (short / "episodes.csv").write_text("\n".join(lines[:1] + [ln for ln in lines[1:] if ",1," not in ln]) + "\n")
+    with pytest.raises(SystemExit, match="lacks"):
+        combined_table([parse_row(f"a={small_run}:dwa-plain"), parse_row(f"b={short}:dwa-plain")])
+    with pytest.raises(SystemExit, match="LABEL=FOLDER:METHOD"):
+        parse_row("no-equals-sign")

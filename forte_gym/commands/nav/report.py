@@ -106,11 +106,13 @@ def paired_ttg(rows: Sequence[Row], method: str, reference: str, envs: Sequence[
 
 
 def summarize(rows: Sequence[Row], methods: Sequence[str], envs: Sequence[str],
-              personal_space_radius: float = PERSONAL_SPACE_RADIUS) -> dict[str, Any]:
+              personal_space_radius: float = PERSONAL_SPACE_RADIUS,
+              ttg_reference: str | None = TTG_REFERENCE) -> dict[str, Any]:
     """Per method: ``envs`` (per-scenario :func:`episode_stats`), ``overall`` (pooled over its
     scenarios), ``mean_sr`` (mean of the per-scenario SRs, %) and ``median_timing_ms`` (median
     over episodes of the per-episode median stage times). ``personal_space_radius`` (m) is the
-    one the rows were made with (recorded, for the caption)."""
+    one the rows were made with (recorded, for the caption). With ``ttg_reference`` among
+    ``methods``, ``paired_ttg`` holds every other method's :func:`paired_ttg` against it."""
     out: dict[str, Any] = {"personal_space_radius_m": personal_space_radius, "methods": {}}
     for m in methods:
         ms = [r for r in rows if r["method"] == m and r["env"] in envs]
@@ -124,8 +126,8 @@ def summarize(rows: Sequence[Row], methods: Sequence[str], envs: Sequence[str],
             "mean_sr": _mean([s["sr"] for s in per_env.values()]),
             "median_timing_ms": {s: _median(_values(ms, f"{s}_ms")) for s in STAGE_KEYS} if ms else {},
         }
-    if TTG_REFERENCE in methods:
-        out["paired_ttg"] = {m: paired_ttg(rows, m, TTG_REFERENCE, envs) for m in methods if m != TTG_REFERENCE}
+    if ttg_reference is not None and ttg_reference in methods:
+        out["paired_ttg"] = {m: paired_ttg(rows, m, ttg_reference, envs) for m in methods if m != ttg_reference}
     return out
 
 
