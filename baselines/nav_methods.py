@@ -21,6 +21,13 @@ def _scope_realtime(predictor: str, **options: Any):
     return make_scope_pipeline(predictor, **{**REALTIME_SCOPE, **options})
 
 
+def _pipeline_oracle(forecast_every: int, **options: Any):
+    from baselines.scope_pipeline import make_scope_pipeline
+
+    return make_scope_pipeline("oracle", n_samples=1, horizon=6, forecast_every=forecast_every,
+                               name=f"scope-pipeline-oracle{'-rt' if forecast_every > 1 else ''}", **options)
+
+
 def _height(**options: Any):
     from baselines.height import make_height
 
@@ -50,4 +57,11 @@ NAV_METHODS: dict[str, dict[str, Any]] = {
                    "description": f"{label}, 1 sample, 6 steps, bf16, a forecast every 0.6 s (1.7 Hz, the rate one "
                                   f"core here sustains) -> A* -> DWA"}
        for m, label in (("scope", "SCOPE"), ("scope++", "SCOPE++"), ("so-scope", "SO-SCOPE"))},
+    # diagnostics of those rows: the same A* + DWA pipeline fed the privileged true future over
+    # 6 steps, every cycle and at the -rt rows' rate, so the pipeline's ceiling and the cost of
+    # the rate are measured apart from the predictor
+    "scope-pipeline-oracle": {"make": partial(_pipeline_oracle, 1), "local_planner": "DWA",
+                              "description": "the SCOPE pipeline (A* -> DWA) on the oracle forecast, 6 steps, 10 Hz"},
+    "scope-pipeline-oracle-rt": {"make": partial(_pipeline_oracle, 6), "local_planner": "DWA",
+                                 "description": "the same with a forecast every 0.6 s (the -rt rows' rate)"},
 }
