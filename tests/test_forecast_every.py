@@ -40,13 +40,13 @@ def test_the_predictor_runs_every_k_cycles_only():
         return made(*a, **k)
 
     st.predictor.forecast = counting
-    layers = []
+    ages = []
     for _ in range(6):  # cycles 1..6: new forecasts at 3 and 6
         obs, *_ = env.step(action)
         action, _ = policy.predict(obs)
-        layers.append(st.forecast_age)
+        ages.append(st.forecast_age)
     assert calls == [3, 3]
-    assert layers == [2, 3, 1, 2, 3, 1]  # the age after each cycle (the cycle read age - 1)
+    assert ages == [2, 3, 1, 2, 3, 1]  # the age after each cycle (the cycle read age - 1)
     assert policy.last_records[0].forecast.shape[0] == policy.config.tau
 
 

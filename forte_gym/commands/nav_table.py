@@ -44,8 +44,10 @@ def read_method_rows(folder: Path, method: str) -> list[dict[str, str]]:
     path = folder / "episodes.csv"
     if not path.exists():
         raise SystemExit(f"{path} does not exist")
-    with path.open(newline="") as fh:
-        rows = [r for r in csv.DictReader(fh) if r.get("method") == method and r.get("total_p95_ms") is not None]
+    from forte_gym.commands.nav.episode import CSV_FIELDS
+
+    with path.open(newline="") as fh:  # a cut-off row lacks its last column
+        rows = [r for r in csv.DictReader(fh) if r.get("method") == method and r.get(CSV_FIELDS[-1]) is not None]
     if not rows:
         raise SystemExit(f"{path} has no rows of method {method!r}")
     return rows
@@ -55,6 +57,7 @@ def combined_table(entries: list[tuple[str, Path, str]]) -> str:
     """The Markdown of ``entries`` (label, folder, method) on their common episodes (module docstring)."""
     from forte_gym.commands.nav.methods import available_methods
     from forte_gym.commands.nav.report import TTG_REFERENCE, markdown_table, summarize
+    from forte_gym.registration import ENV_IDS, PROBE_ENV_IDS
 
     registry = available_methods()
     labelled: list[dict[str, Any]] = []
@@ -70,11 +73,8 @@ def combined_table(entries: list[tuple[str, Path, str]]) -> str:
         if eps != ref:
             raise SystemExit(f"row {label!r} holds other episodes than {first!r}: lacks {sorted(ref - eps)[:6]}, "
                              f"adds {sorted(eps - ref)[:6]} (run the missing ones into its folder first)")
-    envs = list(dict.fromkeys(e for e, _ in sorted(ref, key=lambda k: (k[0], k[1]))))
-    from forte_gym.registration import ENV_IDS, PROBE_ENV_IDS
-
-    order = {e: i for i, e in enumerate(ENV_IDS + PROBE_ENV_IDS)}
-    envs.sort(key=lambda e: order.get(e, len(order)))
+    order = {e: i for i, e in enumerate(ENV_IDS + PROBE_ENV_IDS)}  # registration order
+    envs = sorted({e for e, _ in ref}, key=lambda e: (order.get(e, len(order)), e))
     labels = [label for label, _, _ in entries]
     reference = next((label for label, _, m in entries if m == TTG_REFERENCE), None)
     summary = summarize(labelled, labels, envs, ttg_reference=reference)
