@@ -233,3 +233,21 @@ def test_evaluate_policy_runs_the_shipped_model_on_a_registered_env():
     summary = policy.timing_summary()
     assert summary["total"] > 0 and summary["prediction"] == 0.0
     env.close()
+
+
+def test_rollout_log_joins_resumed_parts_and_the_curve_is_drawn(tmp_path):
+    """A resumed run's ``progress_until_<steps>.csv`` and ``progress.csv`` join into one curve
+    sorted by steps; rows before the first episode (empty success) are skipped; the plot with
+    both curves is a PNG."""
+    from baselines.height.plots import plot_learning_curve, read_rollout_log
+
+    head = "time/total_timesteps,rollout/success_rate,rollout/ep_rew_mean,train/loss\n"
+    (tmp_path / "progress_until_2048.csv").write_text(head + "1024,,,0.1\n2048,0.0,-30.0,0.2\n")
+    (tmp_path / "progress.csv").write_text(head + "3072,0.25,-10.0,0.3\n4096,0.5,2.5,0.4\n")
+    log = read_rollout_log(tmp_path)
+    assert log == {"timesteps": [2048.0, 3072.0, 4096.0], "success_rate": [0.0, 0.25, 0.5],
+                   "mean_return": [-30.0, -10.0, 2.5]}
+    (tmp_path / "eval_log.csv").write_text("timesteps,success_rate,mean_return,std_return,mean_length,wall_s\n"
+                                           "0,0.0,-31.0,1.0,170,0\n4096,0.25,-5.0,2.0,300,60\n")
+    png = plot_learning_curve(tmp_path / "eval_log.csv", tmp_path / "curve.png", rollouts=log)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

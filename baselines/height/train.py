@@ -44,7 +44,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from baselines.height.observation import HeightObsConfig
-from baselines.height.plots import plot_learning_curve
+from baselines.height.plots import plot_learning_curve, read_rollout_log
 from baselines.height.policy import (
     HeightConfig,
     height_policy_kwargs,
@@ -269,7 +269,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         if p.is_file():
             write_height_config(p, agent)
     if (out / "eval_log.csv").is_file():
-        plot_learning_curve(out / "eval_log.csv", out / "learning_curve.png")
+        plot_learning_curve(out / "eval_log.csv", out / "learning_curve.png", rollouts=read_rollout_log(out))
     print(f"[train-height] {model.num_timesteps} steps ({rate:.0f} steps/s this session); final {final}", flush=True)
     env.close()
     eval_env.close()
