@@ -251,3 +251,22 @@ def test_rollout_log_joins_resumed_parts_and_the_curve_is_drawn(tmp_path):
                                            "0,0.0,-31.0,1.0,170,0\n4096,0.25,-5.0,2.0,300,60\n")
     png = plot_learning_curve(tmp_path / "eval_log.csv", tmp_path / "curve.png", rollouts=log)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_init_from_loads_the_agent_weights_and_refuses_another_config(tmp_path):
+    """``--init-from``: a fresh PPO gets the agent zip's policy weights exactly; a zip of
+    another agent config (continuous actions) is refused."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.height.train import TrainConfig, agent_config, init_weights, new_model
+
+    cfg = TrainConfig(n_envs=1, n_steps=16, env_ids=("ForteCorridor-v0",))
+    agent = agent_config(cfg)
+    env = DummyVecEnv([lambda: wrap_height_env(ScenarioMix(cfg.env_ids), agent)])
+    model = new_model(cfg, agent, env)
+    init_weights(model, DEFAULT_WEIGHTS, agent)
+    shipped = HeightPolicy.load(DEFAULT_WEIGHTS).net.state_dict()
+    assert all(torch.equal(v, shipped[k]) for k, v in model.policy.state_dict().items())
+    with pytest.raises(ValueError, match="not this run's"):
+        init_weights(model, DEFAULT_WEIGHTS, agent_config(TrainConfig(action="continuous")))
+    env.close()

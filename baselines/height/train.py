@@ -18,7 +18,9 @@ A run folder holds ``config.json``, SB3's ``progress.csv`` (the logger's CSV), `
 ``evaluations.npz`` (``EvalCallback``'s), ``best_model.zip`` (best mean held-out return) and
 ``checkpoints/height_ppo_<steps>_steps.zip``. ``resume=True`` continues from the newest
 checkpoint with ``reset_num_timesteps=False`` (the learning-rate schedule continues too; the
-previous ``progress.csv`` is kept as ``progress_until_<steps>.csv``).
+previous ``progress.csv`` is kept as ``progress_until_<steps>.csv``). ``init_from`` starts a
+fresh run from the policy weights of an agent zip (fine-tuning: this run's hyperparameters and a
+fresh optimizer; the step count starts at 0 and the first evaluation is the loaded policy).
 """
 from __future__ import annotations
 
@@ -48,6 +50,7 @@ from baselines.height.plots import plot_learning_curve, read_rollout_log
 from baselines.height.policy import (
     HeightConfig,
     height_policy_kwargs,
+    load_actor_critic,
     wrap_height_env,
     write_height_config,
 )
@@ -84,6 +87,7 @@ class TrainConfig:
     env_ids: tuple[str, ...] = ENV_IDS
     torch_threads: int = 1
     progress: bool = True
+    init_from: str = ""  # agent zip whose policy weights start a fresh run ("" = random init)
 
 
 def _make_train_env(rank: int, cfg: TrainConfig, agent: HeightConfig, seed_offset: int = 0):
@@ -119,6 +123,16 @@ def new_model(cfg: TrainConfig, agent: HeightConfig, env: VecEnv, logger_dir: st
                gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
                max_grad_norm=cfg.max_grad_norm, policy_kwargs=height_policy_kwargs(agent), seed=cfg.seed,
                device="cpu", verbose=0)
+
+
+def init_weights(model: PPO, zip_path: str | Path, agent: HeightConfig) -> None:
+    """Load the policy weights of the agent zip ``zip_path`` into ``model`` (fine-tuning); its
+    :class:`HeightConfig` must be this run's, so the networks and spaces match."""
+    net, saved = load_actor_critic(zip_path)
+    if saved != agent:
+        raise ValueError(f"--init-from {zip_path}: its agent config {saved.to_dict()} is not this run's "
+                         f"{agent.to_dict()} (pass the same --action / --obstacles)")
+    model.policy.load_state_dict(net.state_dict())
 
 
 def latest_checkpoint(out: Path) -> Path | None:
@@ -245,6 +259,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         if resume:
             print(f"[train-height] --resume: no checkpoint in {out / 'checkpoints'}; starting fresh", flush=True)
         model = new_model(cfg, agent, env)
+        if cfg.init_from:
+            init_weights(model, cfg.init_from, agent)
+            print(f"[train-height] fresh run from the weights of {cfg.init_from}", flush=True)
         for f in ("eval_log.csv", "progress.csv"):
             (out / f).unlink(missing_ok=True)
     if ckpt is not None and (out / "progress.csv").is_file():  # SB3's CSV logger truncates its file

@@ -11,6 +11,7 @@ Example (the shipped model)::
 
     forte-gym train-height --out runs/height --total-steps 600000 --minutes 35
     forte-gym train-height --out runs/height --total-steps 600000 --minutes 35 --resume
+    forte-gym train-height --out runs/height_ft --init-from baselines/height/assets/height_ppo.zip ...
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     d = TrainConfig()
     p.add_argument("--out", default=d.out, help="run folder (logs, checkpoints, best model)")
+    p.add_argument("--init-from", default=d.init_from,
+                   help="agent zip whose policy weights start this (fresh) run: fine-tuning with these settings")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     p.add_argument("--action", choices=("increments", "continuous"), default=d.action,
                    help="HEIGHT's 9 velocity increments or the continuous (v, omega) box")
@@ -49,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps, lr=args.lr, seed=args.seed,
         eval_every=args.eval_every, eval_per_env=args.eval_per_env, ckpt_every=args.ckpt_every,
         env_ids=tuple(e for e in args.envs.split(",") if e), torch_threads=args.torch_threads,
-        progress=not args.no_progress,
+        progress=not args.no_progress, init_from=args.init_from,
     )
     train(cfg, resume=args.resume)
     return 0
