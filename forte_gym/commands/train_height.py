@@ -34,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-clock budget of this invocation (0 = none)")
     p.add_argument("--n-envs", type=int, default=d.n_envs, help="env processes (SubprocVecEnv when > 1)")
     p.add_argument("--n-steps", type=int, default=d.n_steps, help="rollout steps per env per update")
+    p.add_argument("--n-epochs", type=int, default=d.n_epochs, help="PPO epochs per update")
+    p.add_argument("--n-minibatches", type=int, default=d.n_minibatches,
+                   help="minibatches per epoch (batch = n_envs x n_steps / n_minibatches)")
     p.add_argument("--lr", type=float, default=d.lr, help="initial learning rate (linear decay to 0)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--eval-every", type=int, default=d.eval_every, help="env steps between held-out evaluations")
@@ -49,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(
         out=args.out, action=args.action, obstacles=args.obstacles, total_steps=args.total_steps,
-        minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps, lr=args.lr, seed=args.seed,
+        minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps, n_epochs=args.n_epochs,
+        n_minibatches=args.n_minibatches, lr=args.lr, seed=args.seed,
         eval_every=args.eval_every, eval_per_env=args.eval_per_env, ckpt_every=args.ckpt_every,
         env_ids=tuple(e for e in args.envs.split(",") if e), torch_threads=args.torch_threads,
         progress=not args.no_progress, init_from=args.init_from,
