@@ -66,6 +66,7 @@ class HeightConfig:
     max_humans: int = 24  # rows of the humans observation
     net_arch: tuple[int, ...] = (256, 256)  # actor and critic MLPs (tanh)
     extractor: dict[str, int] = field(default_factory=dict)  # HeightExtractor kwargs
+    log_std_init: float = 0.0  # continuous actions: initial log std of the Gaussian (SB3's default 0)
 
     def __post_init__(self) -> None:
         if self.action not in ACTION_MODES:
@@ -97,8 +98,11 @@ def wrap_height_env(env: gym.Env, cfg: HeightConfig = HeightConfig(), monitor: b
 def height_policy_kwargs(cfg: HeightConfig) -> dict[str, Any]:
     """SB3 ``policy_kwargs``: the HEIGHT extractor and 256-256 tanh actor / critic."""
     arch = list(cfg.net_arch)
-    return {"features_extractor_class": HeightExtractor, "features_extractor_kwargs": dict(cfg.extractor),
-            "net_arch": {"pi": arch, "vf": arch}, "activation_fn": nn.Tanh}
+    kw = {"features_extractor_class": HeightExtractor, "features_extractor_kwargs": dict(cfg.extractor),
+          "net_arch": {"pi": arch, "vf": arch}, "activation_fn": nn.Tanh}
+    if cfg.action == "continuous":
+        kw["log_std_init"] = cfg.log_std_init
+    return kw
 
 
 def agent_spaces(cfg: HeightConfig, robot: RobotSpec = DEFAULT_ROBOT) -> tuple[spaces.Dict, spaces.Space]:

@@ -66,6 +66,7 @@ class TrainConfig:
 
     out: str = "runs/height"
     action: str = "increments"  # "increments" (HEIGHT) or "continuous"
+    log_std_init: float = 0.0  # continuous: initial log std of the Gaussian policy (in the [-1, 1] box)
     obstacles: str = "static"  # "static" (HEIGHT, privileged) or "raw"
     total_steps: int = 1_000_000  # env steps the learning-rate schedule spans
     minutes: float = 0.0  # wall-clock budget of this invocation (0 = until total_steps)
@@ -238,7 +239,8 @@ class TqdmProgress(BaseCallback):
 
 
 def agent_config(cfg: TrainConfig) -> HeightConfig:
-    return HeightConfig(obs=HeightObsConfig(obstacles=cfg.obstacles), action=cfg.action)
+    return HeightConfig(obs=HeightObsConfig(obstacles=cfg.obstacles), action=cfg.action,
+                        log_std_init=cfg.log_std_init if cfg.action == "continuous" else 0.0)
 
 
 def train(cfg: TrainConfig, resume: bool = False) -> Path:

@@ -28,6 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     p.add_argument("--action", choices=("increments", "continuous"), default=d.action,
                    help="HEIGHT's 9 velocity increments or the continuous (v, omega) box")
+    p.add_argument("--log-std-init", type=float, default=d.log_std_init,
+                   help="continuous actions: initial log std of the Gaussian policy in the [-1, 1] box")
     p.add_argument("--obstacles", choices=("static", "raw"), default=d.obstacles,
                    help="obstacle scan: static geometry only (HEIGHT, privileged) or the raw scan")
     p.add_argument("--total-steps", type=int, default=d.total_steps, help="env steps the lr schedule spans")
@@ -51,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from baselines.height.train import TrainConfig, train
 
     cfg = TrainConfig(
-        out=args.out, action=args.action, obstacles=args.obstacles, total_steps=args.total_steps,
+        out=args.out, action=args.action, log_std_init=args.log_std_init, obstacles=args.obstacles,
+        total_steps=args.total_steps,
         minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps, n_epochs=args.n_epochs,
         n_minibatches=args.n_minibatches, lr=args.lr, seed=args.seed,
         eval_every=args.eval_every, eval_per_env=args.eval_per_env, ckpt_every=args.ckpt_every,
