@@ -270,3 +270,18 @@ def test_init_from_loads_the_agent_weights_and_refuses_another_config(tmp_path):
     with pytest.raises(ValueError, match="not this run's"):
         init_weights(model, DEFAULT_WEIGHTS, agent_config(TrainConfig(action="continuous")))
     env.close()
+
+
+def test_log_std_init_reaches_the_continuous_policy_only():
+    """``log_std_init`` sets the Gaussian's initial log std of a continuous agent; an increment
+    agent's kwargs do not carry it (a Categorical has none)."""
+    from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+
+    from baselines.height.policy import agent_spaces
+
+    cont = HeightConfig(action="continuous", log_std_init=-1.0)
+    obs_space, act_space = agent_spaces(cont)
+    net = MultiInputActorCriticPolicy(obs_space, act_space, lambda _: 0.0, **height_policy_kwargs(cont))
+    assert torch.allclose(net.log_std, torch.full((2,), -1.0))
+    assert "log_std_init" not in height_policy_kwargs(HeightConfig(log_std_init=-1.0))
+    assert HeightConfig.from_dict(cont.to_dict()) == cont
