@@ -285,3 +285,22 @@ def test_log_std_init_reaches_the_continuous_policy_only():
     assert torch.allclose(net.log_std, torch.full((2,), -1.0))
     assert "log_std_init" not in height_policy_kwargs(HeightConfig(log_std_init=-1.0))
     assert HeightConfig.from_dict(cont.to_dict()) == cont
+
+
+def test_rollout_csv_round_trips_and_runs_compare(tmp_path):
+    """``write_rollout_log`` keeps the rollout curve (steps, success, return) as a small CSV that
+    reads back as written, and ``plot_run_comparison`` draws runs from it."""
+    from baselines.height.plots import plot_run_comparison, read_eval_log, write_rollout_log
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "progress.csv").write_text("time/total_timesteps,rollout/success_rate,rollout/ep_rew_mean\n"
+                                      "1024,0.0,-30.0\n2048,0.125,-12.5\n")
+    (run / "eval_log.csv").write_text("timesteps,success_rate,mean_return,std_return,mean_length,wall_s\n"
+                                      "0,0.0,-31.0,1.0,170,0\n2048,0.25,-5.0,2.0,300,60\n")
+    csv_path = write_rollout_log(run, tmp_path / "rollouts.csv")
+    assert read_eval_log(csv_path) == {"timesteps": [1024.0, 2048.0], "success_rate": [0.0, 0.125],
+                                       "mean_return": [-30.0, -12.5]}
+    png = plot_run_comparison({"a": (run / "eval_log.csv", csv_path), "b": (run / "eval_log.csv", None)},
+                              tmp_path / "cmp.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -71,3 +71,52 @@ def plot_learning_curve(eval_log: str | Path, out_png: str | Path, title: str = 
     fig.savefig(out_png, dpi=120)
     plt.close(fig)
     return out_png
+
+
+def write_rollout_log(run: str | Path, out_csv: str | Path) -> Path:
+    """The training rollouts' curve of a run folder (:func:`read_rollout_log`) as a small CSV
+    (``timesteps,success_rate,mean_return``), the part of SB3's logs worth keeping."""
+    log = read_rollout_log(run)
+    out_csv = Path(out_csv)
+    out_csv.parent.mkdir(parents=True, exist_ok=True)
+    with out_csv.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(("timesteps", "success_rate", "mean_return"))
+        for row in zip(log["timesteps"], log["success_rate"], log["mean_return"]):
+            w.writerow((int(row[0]), round(row[1], 4), round(row[2], 3)))
+    return out_csv
+
+
+def plot_run_comparison(runs: dict[str, tuple[str | Path, str | Path | None]], out_png: str | Path,
+                        title: str = "HEIGHT-style PPO: training configurations") -> Path:
+    """Several runs side by side: held-out mean return and success rate (markers, from each
+    ``eval_log.csv``) and the training episodes' success rate (lines, from a rollout CSV of
+    :func:`write_rollout_log`, if given). ``runs`` maps a label to (eval log, rollout CSV or None)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.4))
+    for i, (label, (eval_log, rollout_csv)) in enumerate(runs.items()):
+        color = f"C{i}"
+        log = read_eval_log(eval_log)
+        steps = [s / 1e3 for s in log["timesteps"]]
+        axes[0].plot(steps, log["mean_return"], "o-", color=color, label=label)
+        axes[1].plot(steps, [100 * s for s in log["success_rate"]], "o-", color=color, label=label)
+        if rollout_csv is not None and Path(rollout_csv).is_file():
+            r = read_eval_log(rollout_csv)
+            axes[2].plot([s / 1e3 for s in r["timesteps"]], [100 * s for s in r["success_rate"]], color=color,
+                         lw=1, label=label)
+    axes[0].set(xlabel="env steps (k)", ylabel="held-out mean return")
+    axes[1].set(xlabel="env steps (k)", ylabel="held-out success rate (%)", ylim=(-2, 52))
+    axes[2].set(xlabel="env steps (k)", ylabel="training episodes' success (%, last 100)", ylim=(-1, 26))
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.2, 1, 1))
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=120)
+    plt.close(fig)
+    return out_png
