@@ -54,9 +54,8 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(
         out=args.out, action=args.action, log_std_init=args.log_std_init, obstacles=args.obstacles,
-        total_steps=args.total_steps,
-        minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps, n_epochs=args.n_epochs,
-        n_minibatches=args.n_minibatches, lr=args.lr, seed=args.seed,
+        total_steps=args.total_steps, minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps,
+        n_epochs=args.n_epochs, n_minibatches=args.n_minibatches, lr=args.lr, seed=args.seed,
         eval_every=args.eval_every, eval_per_env=args.eval_per_env, ckpt_every=args.ckpt_every,
         env_ids=tuple(e for e in args.envs.split(",") if e), torch_threads=args.torch_threads,
         progress=not args.no_progress, init_from=args.init_from,

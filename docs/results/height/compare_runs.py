@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 def label(cfg: dict) -> str:
     t = cfg["train"]
     batch = t["n_envs"] * t["n_steps"]
-    init = ", from the 75k agent" if t.get("init_from") else ""
+    init = f", from {Path(t['init_from']).name}" if t.get("init_from") else ""
     return (f"{t['action']}, {t['n_envs']}x{t['n_steps']}, {t['n_minibatches']} x {batch // t['n_minibatches']}, "
             f"lr {t['lr']:g}{init}")
 

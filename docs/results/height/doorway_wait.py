@@ -2,12 +2,12 @@
 
 Per episode (protocol seeds of ``ForteScenario6-v0``, deterministic actions): the outcome,
 the time the robot's centre crosses the wall plane (x = wall_x), the time it stands still
-(speed below ``STILL`` m/s) on the near side before that (more than 0.3 s after the start, so
-the first acceleration does not count) and drives slower than ``SLOW`` m/s there, where it stands (distance short of the wall), and when
-the last pedestrian of the stream crosses the wall plane. A robot "waits" when it stands
+(speed below ``STILL`` m/s) and drives slower than ``SLOW`` m/s on the near side before that
+(counted from 0.3 s after the start, so the first acceleration does not count), how far short
+of the wall it stands, and when the last pedestrian of the stream crosses the wall plane. A robot "waits" when it stands
 still at least ``WAIT_MIN_S`` s before the door. Compared with plain DWA on the same seeds.
 
-    python docs/results/height/doorway_wait.py --seeds 20 [--weights runs/height16/best_model.zip]
+    python docs/results/height/doorway_wait.py --seeds 20 [--weights runs/<run>/best_model.zip]
 """
 from __future__ import annotations
 
@@ -73,15 +73,15 @@ def main() -> None:
     ap.add_argument("--methods", default="height,dwa-plain")
     ap.add_argument("--weights", default=None, help="HEIGHT agent zip (default: the shipped one)")
     args = ap.parse_args()
-    print("| method | seed | outcome | door crossed at s | still before door s | below 0.15 m/s before door s | stood short of wall m | "
-          "last pedestrian through s |")
+    print(f"| method | seed | outcome | door crossed at s | still before door s | below {SLOW} m/s before door s | "
+          "stood short of wall m | last pedestrian through s |")
     print("|---|---:|---|---:|---:|---:|---:|---:|")
     summary = []
     for m in args.methods.split(","):
         rows = run(m, range(args.seeds), args.weights)
         for r in rows:
-            print(f"| {m} | {r['seed']} | {r['outcome']} | {r['t_door']:.1f} | {r['still_s']:.1f} | {r['slow_s']:.1f} | "
-                  f"{r['still_short_of_wall_m']:.2f} | {r['t_last_ped']:.1f} |")
+            print(f"| {m} | {r['seed']} | {r['outcome']} | {r['t_door']:.1f} | {r['still_s']:.1f} | "
+                  f"{r['slow_s']:.1f} | {r['still_short_of_wall_m']:.2f} | {r['t_last_ped']:.1f} |")
         waited = [r for r in rows if r["still_s"] >= WAIT_MIN_S]
         succ = [r for r in rows if r["outcome"] == "success"]
         after = [r for r in rows if r["t_door"] > r["t_last_ped"]]
