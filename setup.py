@@ -36,5 +36,10 @@ setup(
         # with 2.61; the task API it uses (remote, wait, cancel) is stable since 2.x
         "ray": ["ray>=2.9"],
     },
-    entry_points={"console_scripts": ["forte-gym=forte_gym.cli:main"]},
+    entry_points={
+        "console_scripts": ["forte-gym=forte_gym.cli:main"],
+        # the baselines register themselves (policies.make_policy / prediction.make_predictor)
+        "forte_gym.methods": ["baselines = baselines.nav_methods:NAV_METHODS"],
+        "forte_gym.predictors": ["baselines = baselines.nav_methods:PREDICTORS"],
+    },
 )

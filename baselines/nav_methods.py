@@ -1,7 +1,12 @@
-"""The baselines' entries in the navigation benchmark's method registry (``forte-gym eval-nav``).
+"""The baselines' registry entries: their navigation methods and their predictors.
 
-Kept light: everything heavy is imported inside the factories (see
-``forte_gym.commands.nav.methods``).
+``setup.py`` declares both tables as entry points, so ``policies.make_policy`` and
+``forte_gym.prediction.base.make_predictor`` find them without the core naming this package:
+
+- ``forte_gym.methods``: ``NAV_METHODS`` (``make_policy("height")``, ``make_policy("scope")``, ...);
+- ``forte_gym.predictors``: ``PREDICTORS`` (``make_predictor("scope")``, ...).
+
+Kept light: everything heavy is imported inside the factories (see ``policies.registry``).
 """
 from __future__ import annotations
 
@@ -60,8 +65,19 @@ NAV_METHODS: dict[str, dict[str, Any]] = {
     # diagnostics of those rows: the same A* + DWA pipeline fed the privileged true future over
     # 6 steps, every cycle and at the -rt rows' rate, so the pipeline's ceiling and the cost of
     # the rate are measured apart from the predictor
-    "scope-pipeline-oracle": {"make": partial(_pipeline_oracle, 1), "local_planner": "DWA",
+    "scope-pipeline-oracle": {"make": partial(_pipeline_oracle, 1), "local_planner": "DWA", "privileged": True,
                               "description": "the SCOPE pipeline (A* -> DWA) on the oracle forecast, 6 steps, 10 Hz"},
-    "scope-pipeline-oracle-rt": {"make": partial(_pipeline_oracle, 6), "local_planner": "DWA",
+    "scope-pipeline-oracle-rt": {"make": partial(_pipeline_oracle, 6), "local_planner": "DWA", "privileged": True,
                                  "description": "the same with a forecast every 0.6 s (the -rt rows' rate)"},
+}
+
+# the SCOPE family as predictors (forte_gym.prediction.base.PredictorEntry fields): each takes
+# the planners' horizon (tau <= 10) and reads its own 10 past scans (ScopePredictor.history_length)
+PREDICTORS: dict[str, dict[str, Any]] = {
+    "scope": {"factory": "baselines.scope.predictor:make_scope_predictor", "consumes": ("tau",),
+              "description": "SCOPE (ConvLSTM VAE, Monte-Carlo samples)"},
+    "scope++": {"factory": "baselines.scope.predictor:make_scope_plus_plus_predictor", "consumes": ("tau",),
+                "description": "SCOPE++ (SCOPE with the static map input)"},
+    "so-scope": {"factory": "baselines.scope.predictor:make_so_scope_predictor", "consumes": ("tau",),
+                 "description": "SO-SCOPE (deterministic, statistical uncertainty)"},
 }

@@ -40,6 +40,6 @@ def make_scope_pipeline(predictor: str = "scope", n_samples: int = 8, horizon: i
     from policies.forte import ForteConfig, FortePolicy
 
     cfg = ForteConfig(predictor=predictor, guidance="astar", local_planner="dwa", n_samples=n_samples, tau=horizon,
-                      forecast_every=forecast_every, risk_speed_span=None, dwa=dict(SCOPE_DWA), astar={},
-                      predictor_kwargs={"tau": horizon, **predictor_kwargs}, seed=seed)
+                      forecast_every=forecast_every, risk_speed_span=None, planners={"dwa": dict(SCOPE_DWA)},
+                      predictor_kwargs=dict(predictor_kwargs), seed=seed)
     return FortePolicy(cfg, name=name or predictor)

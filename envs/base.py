@@ -1,6 +1,6 @@
 """The FORTE crowd-navigation environment: an orchestrator over ``forte_gym.sim``.
 
-Its config is ``envs/config.py``, the scenario base ``envs/scenario.py``, the human window
+Its config is ``envs/config.py``, the scenario base ``envs/scenario_base.py``, the human window
 ``envs/viewer.py``. Scenario classes (``envs/corridor.py``, ``envs/scenarios.py``) only
 build the static world, the pedestrians' routes and the robot's start and goal;
 ``ForteEnv.step`` runs the fixed
@@ -19,7 +19,7 @@ import pymunk
 from gymnasium import spaces
 
 from envs.config import ForteEnvConfig
-from envs.scenario import Scenario, ScenarioParams
+from envs.scenario_base import Scenario, ScenarioParams
 from envs.viewer import HumanWindow
 from forte_gym.config import ConfigError
 from forte_gym.geometry import se2_compose, se2_relative

@@ -41,11 +41,10 @@ class ForteEnvConfig:
     non-finite numbers, wrong signs and non-integer counts. Nested specs take an instance or a
     dict, e.g. ``gymnasium.make(id, robot={"v_max": 0.3}, lidar={"fov_deg": 180})``.
 
-    Time limit: the env truncates itself after ``time_limit`` seconds with outcome
-    ``"timeout"``; the registered ids also carry gymnasium's ``TimeLimit`` at the scenario
-    default. To lengthen an episode pass both, e.g.
-    ``gymnasium.make(id, time_limit=120.0, max_episode_steps=1200)`` (a wrapper truncation
-    before the env's own limit has ``info["outcome"] is None``).
+    Time limit: the env truncates itself after ``time_limit`` seconds (its scenario's unless
+    given) with outcome ``"timeout"``; ``gymnasium.make(id, time_limit=120.0)`` lengthens an
+    episode. ``gymnasium.make(id, max_episode_steps=N)`` adds gymnasium's ``TimeLimit``; its
+    truncation before the env's own limit has ``info["outcome"] is None``.
     """
 
     # crowd

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from envs.base import ForteEnv
-from envs.layout import corridor_walls, sample_free_point
-from envs.scenario import Scenario, ScenarioParams, lane_min_width
+from envs.scenario_base import Scenario, ScenarioParams, lane_min_width
+from envs.scene_tools import corridor_walls, sample_free_point
 from forte_gym.sim.crowd import PedestrianSpec
 from forte_gym.sim.world import StaticWorld
 

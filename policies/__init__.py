@@ -1,48 +1,95 @@
-"""Planner-as-policy: FORTE and its named variants, all with SB3's ``predict()``.
+"""Every navigation method behind one registry: ``make_policy(name, **options)``.
 
-``make_policy(name, **overrides)`` builds a named variant; ``overrides`` are
-:class:`policies.forte.ForteConfig` fields (strict: a misspelt key raises ``ConfigError``).
-Planner dicts (``tsr``, ``dwa``, ``teb``, ``astar``) are merged into the variant's own, so
+``make_policy`` builds any registered method (:mod:`policies.registry`): the FORTE variants
+and plain DWA defined here, the goal-seeking controller, and what installed packages register
+through the ``forte_gym.methods`` entry-point group (the SCOPE family and the HEIGHT-style
+agent of ``baselines``). Every method has SB3's ``predict()``.
+
+For the FORTE variants the options are :class:`policies.forte.ForteConfig` fields (strict: a
+misspelt key raises ``ConfigError``). Planner namespaces are merged into the variant's own,
+given as ``planners={"tsr": {...}}`` or as a planner name, so
 ``make_policy("forte-no-dir", predictor="oracle", tsr={"eta": 2.0})`` keeps ``w_dir = 0``.
 """
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 from forte_gym.config import ConfigError
 from forte_gym.spec import RobotSpec, SensorSpec
-from policies.forte import FORTE_TSR, STAGES, ForteConfig, FortePolicy, StepRecord
+from policies.forte import FORTE_PLANNERS, STAGES, ForteConfig, FortePolicy, StepRecord
+from policies.registry import (
+    MethodSpec,
+    available_methods,
+    get_method,
+    make_policy,
+    register_method,
+)
 
-__all__ = ["make_policy", "POLICIES", "ForteConfig", "FortePolicy", "StepRecord", "STAGES"]
+__all__ = ["make_policy", "register_method", "available_methods", "get_method", "MethodSpec", "METHODS",
+           "FORTE_VARIANTS", "make_forte", "ForteConfig", "FortePolicy", "StepRecord", "STAGES"]
 
-_PLANNER_DICTS = ("tsr", "dwa", "teb", "astar", "predictor_kwargs")
-
-# name -> (description, ForteConfig kwargs)
-POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
+# name -> (description, ForteConfig kwargs); planner namespaces merge over FORTE_PLANNERS
+FORTE_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "forte-dwa": ("FORTE (DWA): forecast -> TSR -> DWA", {}),
     "forte-teb": ("FORTE (TEB): forecast -> TSR -> TEB-like", {"local_planner": "teb"}),
     "forte-no-tsr": ("FORTE w/o TSR planner: A* on the flattened forecast -> DWA", {"guidance": "astar"}),
-    "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"tsr": {**FORTE_TSR, "w_dir": 0.0}}),
+    "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"planners": {"tsr": {"w_dir": 0.0}}}),
     "forte-oracle": ("FORTE (DWA) with oracle prediction (privileged upper bound)", {"predictor": "oracle"}),
     "dwa-plain": ("plain DWA reference: straight line to the goal, DWA on o_t only",
-                  {"predictor": "none", "guidance": "straight", "dwa": {"use_forecast": False}}),
+                  {"predictor": "none", "guidance": "straight", "planners": {"dwa": {"use_forecast": False}}}),
 }
 
 
-def make_policy(name: str, robot: RobotSpec | None = None, sensor: SensorSpec | None = None,
-                dt: float | None = None, **overrides: Any) -> FortePolicy:
-    """Build the named variant (see ``POLICIES``) with ``ForteConfig`` overrides; ``robot``,
-    ``sensor`` and ``dt`` go to :class:`FortePolicy` (default: from the env it is attached to)."""
-    if name not in POLICIES:
-        raise KeyError(f"unknown policy {name!r}; available: {sorted(POLICIES)}")
-    kwargs = {k: (dict(v) if isinstance(v, dict) else v) for k, v in POLICIES[name][1].items()}
-    for k, v in overrides.items():
-        if k in _PLANNER_DICTS and isinstance(v, dict):
-            kwargs[k] = {**ForteConfig.__dataclass_fields__[k].default_factory(), **kwargs.get(k, {}), **v}
-        else:
-            kwargs[k] = v
+def _merge_planners(*layers: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for layer in layers:
+        for name, overrides in layer.items():
+            if not isinstance(overrides, dict):
+                raise ConfigError(f"planners[{name!r}] must be a dict of overrides, got {overrides!r}")
+            out[name] = {**out.get(name, {}), **overrides}
+    return out
+
+
+def make_forte(variant: str, robot: RobotSpec | None = None, sensor: SensorSpec | None = None,
+               dt: float | None = None, **overrides: Any) -> FortePolicy:
+    """FORTE variant ``variant`` (see ``FORTE_VARIANTS``) with ``ForteConfig`` ``overrides``
+    (planner namespaces merged, see the module docstring); ``robot``, ``sensor`` and ``dt`` go
+    to :class:`FortePolicy` (default: from the env it is attached to)."""
+    from forte_gym.planning.registry import planner_names
+
+    kwargs = dict(FORTE_VARIANTS[variant][1])
+    given = dict(overrides)
+    names = planner_names()
+    by_name = {k: given.pop(k) for k in list(given) if k in names and k not in ForteConfig.__dataclass_fields__}
+    kwargs["planners"] = _merge_planners(FORTE_PLANNERS, kwargs.get("planners", {}), given.pop("planners", {}),
+                                         by_name)
+    kwargs.update(given)
     try:
         cfg = ForteConfig.from_kwargs(**kwargs)
     except ConfigError as exc:
-        raise ConfigError(f"make_policy({name!r}): {exc}") from exc
-    return FortePolicy(cfg, name=name, robot=robot, sensor=sensor, dt=dt)
+        raise ConfigError(f"make_policy({variant!r}): {exc}") from exc
+    return FortePolicy(cfg, name=variant, robot=robot, sensor=sensor, dt=dt)
+
+
+def _make_goal_seeking(**options: Any):
+    from forte_gym.sim.controllers import GoalSeekingController
+
+    return GoalSeekingController(**options)
+
+
+def _forte_method(name: str, description: str, kwargs: dict[str, Any]) -> MethodSpec:
+    from forte_gym.planning.registry import local_planner_label
+
+    return MethodSpec(name=name, make=partial(make_forte, name), description=description,
+                      local_planner=local_planner_label(kwargs.get("local_planner", "dwa")),
+                      uses_predictor=kwargs.get("predictor") != "none", accepts_overrides=True,
+                      privileged=kwargs.get("predictor") == "oracle")
+
+
+# the methods this package registers (policies.registry loads them first)
+METHODS: tuple[MethodSpec, ...] = (
+    *(_forte_method(name, d, kw) for name, (d, kw) in FORTE_VARIANTS.items()),
+    MethodSpec("goal-seeking", _make_goal_seeking, "goal-seeking controller: head to the goal, brake and turn "
+               "away from a close frontal sector (forte_gym.sim.controllers)"),
+)

@@ -20,6 +20,7 @@ each cycle.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -37,31 +38,30 @@ from forte_gym.mapping.transform import transform_grids
 from forte_gym.planning.protocol import PlanContext
 from forte_gym.planning.registry import (
     TEBWithFallback,
-    check_planner_overrides,
+    check_planner_keys,
+    check_planner_name,
     make_guidance,
     make_local,
 )
 from forte_gym.prediction.base import Forecast
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT, DEFAULT_SENSOR, RobotSpec, SensorSpec
 
-__all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES"]
+__all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES", "FORTE_PLANNERS",
+           "fit_horizon", "aged_forecast"]
 
 STAGES = ("prediction", "transform", "guidance", "local_planner", "total")
 OBS_KEYS = ("scan", "pose", "velocity", "goal")  # the only keys the policy reads
 
-# TSR lookahead used by the FORTE variants (see ForteConfig.tsr): the paper's rule
-# d_g = v_max * tau * dt gives 0.5 m for a 0.5 m/s robot, only ~3 robot radii ahead, where
-# the candidate paths barely diverge around a pedestrian; 1.5 m (= 3 s at v_max, 1 s at
-# walking speed) lets the topology classes separate. Override with tsr={"d_g": None}.
-DEFAULT_D_G = 2.5  # m
-# (1.5 m first; 2.5 m after the navigation study: a head-on pedestrian closing at ~1.5 m/s
-# must enter the goal-line region ~1.5 s before contact for its topology class to exist)
-
-# TSR settings of the FORTE variants (see issue 4's navigation study and TSRParams):
+# TSR settings of the FORTE variants (TSRParams documents each knob):
+# d_g: the goal-line distance. The paper's rule d_g = v_max * tau * dt gives 0.5 m for a 0.5 m/s
+#   robot, about three robot radii ahead, where the candidate paths barely diverge around a
+#   pedestrian; a head-on pedestrian closing at ~1.5 m/s must enter the goal-line region
+#   ~1.5 s before contact for its topology class to exist, hence 2.5 m (tsr={"d_g": None}: the rule).
 # risk_inflation: J_risk reads the forecast max-filtered over the robot's footprint plus a
 #   margin (0.35 m), since a LiDAR-style forecast marks only thin arcs a path slips between;
 # representative="min_risk": a class is scored by its least risky member;
 # shortcut_paths: candidate grid paths are string-pulled (line of sight on inflated o_t).
+DEFAULT_D_G = 2.5  # m
 FORTE_TSR: dict[str, Any] = {"d_g": DEFAULT_D_G, "risk_inflation": 0.35, "representative": "min_risk",
                              "shortcut_paths": True}
 # DWA settings of the FORTE variants: forecast inflated by robot radius + 0.1 m, a
@@ -69,48 +69,41 @@ FORTE_TSR: dict[str, Any] = {"d_g": DEFAULT_D_G, "risk_inflation": 0.35, "repres
 # the forecast's own cell-wise motion continued (forecast_hold + forecast_extrapolate).
 FORTE_DWA: dict[str, Any] = {"forecast_margin": 0.1, "w_forecast_clearance": 0.5, "n_steps": 20,
                              "forecast_hold": True, "forecast_extrapolate": True}
-
+# The planner namespaces of a default ForteConfig (ForteConfig.planners)
+FORTE_PLANNERS: dict[str, dict[str, Any]] = {"tsr": FORTE_TSR, "dwa": FORTE_DWA}
 
 # Risk-aware speed (our extension of the paper's pipeline): TSR scores the chosen path's risk
-# J_risk but the paper's DWA drives at whatever speed its own cost prefers, so in the doorway
-# (Scenario 6) the robot drove up to the door while the stream came through and was caught
-# there. With r = clip((J_risk - eta) / span, 0, 1) DWA prefers slower rollouts on a risky path.
-# Oracle forecast, seeds 0-7 (`forte-gym eval-nav --methods forte-dwa --envs ForteScenario{1,2,3,6}-v0
-# --seeds 8 --predictor oracle --overrides '{"risk_speed_span": S}'`): span None / 10 / 5 gave
-# S1 4/3/2, S2 4/2/1, S3 3/3/3, S6 1/7/8 successes of 8 (slowing hurts the head-on corridor).
+# J_risk but the paper's DWA drives at whatever speed its own cost prefers, so in a doorway the
+# robot drives up to the door while the stream comes through. With
+# r = clip((J_risk - eta) / span, 0, 1) DWA prefers slower rollouts on a risky path; the span
+# is docs/navigation.md's measured choice.
 DEFAULT_RISK_SPEED_SPAN = 10.0
 
 # How the N_s forecast samples of a sampling predictor (the LDM, VDT) become the one forecast the
-# planners read (our choice, measured; the paper averages them, "mean", still available): the
-# per-cell max marks a cell that any sample puts a walker in, so DWA's 0.5 threshold sees the
-# motion that the mean spreads thin. FORTE (DWA) with the shipped LDM, seeds 0-4 of the six
-# scenarios (`forte-gym eval-nav --methods forte-dwa --episodes 5 --overrides
-# '{"predictor_kwargs": {"aggregate": A}}'`): mean 3 of 22 (run stopped), max 12 of 30 (cv-flow
-# 10, oracle 17). README "Navigation results" has the 20-seed table.
+# planners read (our choice; the paper averages them, "mean", still available): the per-cell
+# max marks a cell that any sample puts a walker in, so DWA's 0.5 threshold sees the motion
+# that the mean spreads thin (docs/navigation.md has the comparison).
 FORTE_SAMPLE_AGGREGATE = "max"
-SAMPLING_PREDICTORS = ("ldm", "vdt")
 
 # The grid the forecast is made on (ForteConfig.forecast_grid). "forward" is the paper's (and
-# OGM-Turtlebot2's) 6.4 m x 6.4 m grid ahead of the robot; "wide" (our extension, issue 14)
-# also covers the robot's sides and the rear-side sectors its 270 deg LiDAR sees, so a walker
-# closing from beside or behind is in the forecast the local planner checks. TSR still plans on
-# the forward sub-block. Only predictors that build their grids from the scans (GRID_PREDICTORS)
-# can make it; the shipped LDM and VDT were trained on the forward grid.
+# OGM-Turtlebot2's) 6.4 m x 6.4 m grid ahead of the robot; "wide" (our extension) also covers
+# the robot's sides and the rear-side sectors its 270 deg LiDAR sees, so a walker closing from
+# beside or behind is in the forecast the local planner checks. TSR still plans on the forward
+# sub-block. Only predictors that take the grid (PredictorEntry.consumes "grid") can make it.
 FORECAST_GRIDS: dict[str, GridSpec] = {"forward": DEFAULT_GRID, "wide": WIDE_GRID}
-GRID_PREDICTORS = ("copy-last", "oracle", "cv-flow", "cv-track")
+# ForteConfig.horizon_extension: what the planners read beyond a predictor's own horizon
+HORIZON_EXTENSIONS = ("none", "hold")
 
 
-def resolve_default_predictor() -> str:
-    """"ldm" when its shipped weights exist (and it is importable), else "copy-last" (warned)."""
-    try:
-        from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS
+def resolve_default_predictor(warn: bool = True) -> str:
+    """"ldm" when its shipped weights exist, else "copy-last" (warned unless ``warn`` is false)."""
+    from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS
 
-        if DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.with_suffix(".json").exists():
-            return "ldm"
-    except Exception:  # noqa: BLE001 - the LDM package may be mid-development
-        pass
-    warnings.warn("LDM weights not found in forte_gym/assets/; FORTE falls back to the copy-last predictor",
-                  stacklevel=3)
+    if DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.with_suffix(".json").exists():
+        return "ldm"
+    if warn:
+        warnings.warn("LDM weights not found in forte_gym/assets/; FORTE falls back to the copy-last predictor",
+                      stacklevel=3)
     return "copy-last"
 
 
@@ -118,29 +111,34 @@ def resolve_default_predictor() -> str:
 class ForteConfig:
     """One FORTE configuration (a named variant is one of these; see ``policies.make_policy``).
 
-    predictor: "default" (ldm if its weights exist, else copy-last), "ldm", "copy-last",
-        "oracle", "cv-flow", "cv-track" (any registered name) or "none" (no forecast:
-        planners see o_t only)
-    guidance: "tsr" (the TSR planner), "astar" (A* to the goal on the flattened forecast,
-        the w/o-TSR ablation) or "straight" (the straight line robot -> goal)
-    local_planner: "dwa" or "teb"
+    predictor: "default" (ldm if its weights exist, else copy-last), "none" (no forecast:
+        planners see o_t only) or any registered predictor
+        (``forte_gym.prediction.base.available_predictors()``: ldm, vdt, copy-last, oracle,
+        cv-flow, cv-track, the SCOPE family, ...)
+    guidance: a registered guidance planner: "tsr" (the TSR planner), "astar" (A* to the goal
+        on the flattened forecast, the w/o-TSR ablation) or "straight" (the straight line)
+    local_planner: a registered local planner ("dwa", "teb", ...)
     n_samples: N_s, stochastic forecast samples per cycle
-    sample_aggregate: how a sampling predictor's (ldm, vdt) N_s samples become the planners'
-        forecast: "max" (default, see FORTE_SAMPLE_AGGREGATE), "mean" (the paper) or "q<percent>";
-        an "aggregate" in predictor_kwargs wins
-    risk_speed_span: with TSR guidance and DWA, the chosen path's J_risk above eta scales
-        DWA's preference for slow rollouts by r = clip((J_risk - eta) / span, 0, 1)
-        (``DWAPlanner.plan(risk_speed=r)``); None: off (the paper's pipeline). This is our
-        extension, not in the paper: see DEFAULT_RISK_SPEED_SPAN
-    local_costmap: DWA (and TEB) check static collisions and clearance on a robot-centred grid of the
-        current scan (``forte_gym.planning.dwa.LOCAL_GRID``, the LiDAR's full 270 deg) instead
-        of the forward OGM o_t, like Nav2's local costmap; the forecast stays forward
-    teb_fallback: with the TEB-like local planner, DWA (``dwa`` overrides, risk-aware speed)
+    sample_aggregate: how a sampling predictor's N_s samples become the planners' forecast
+        (it reaches the predictors whose entry consumes "aggregate"): "max" (default, see
+        FORTE_SAMPLE_AGGREGATE), "mean" (the paper) or "q<percent>"
+    risk_speed_span: with DWA, the guidance path's J_risk above eta scales DWA's preference
+        for slow rollouts by r = clip((J_risk - eta) / span, 0, 1)
+        (``DWAPlanner.plan(risk_speed=r)``); None: off (the paper's pipeline). Our extension,
+        not in the paper: see DEFAULT_RISK_SPEED_SPAN
+    local_costmap: the local planner checks static collisions and clearance on a robot-centred
+        grid of the current scan (its ``local_grid``, the LiDAR's full 270 deg) instead of the
+        forward OGM o_t, like Nav2's local costmap; the forecast stays on its own grid
+    teb_fallback: with the TEB-like local planner, DWA (the ``dwa`` namespace, risk-aware speed)
         drives the cycles where the band is infeasible or meets the time-matched forecast
         (``forte_gym.planning.registry.TEBWithFallback``; our extension, off: the band alone)
     teb_risk_speed: the TEB-like band reads ``risk_speed_span`` too: a risky guidance path lowers
         its speed limit to v_max * (1 - 0.8 r) (``TEBParams.risk_speed_cut``; our extension, off)
-    tau: forecast layers (the horizon every planner reads)
+    tau: the planning horizon in control periods: the forecast layers every planner reads, and
+        the predictor's horizon for predictors that take it (entry consumes "tau")
+    horizon_extension: a predictor with a fixed horizon shorter than ``tau`` (a trained model)
+        is refused at construction ("none", a ``ConfigError``) or its last layer is held up to
+        ``tau`` ("hold"); a longer one is cut to ``tau``
     forecast_every: a new forecast every so many control cycles (1: every cycle, the paper's).
         In between, the planners read the last forecast aged by the cycles since it was made
         (:func:`aged_forecast`: its first layers dropped, the last held), as on a robot whose
@@ -148,11 +146,15 @@ class ForteConfig:
         run at 10 Hz (the SCOPE rows), with the rate stated wherever it is used
     forecast_grid: "forward" (the paper's grid ahead of the robot) or "wide" (our extension:
         ``WIDE_GRID``, which also covers the sides and rear; the local planner checks the whole
-        of it, TSR its forward sub-block); "wide" needs a predictor of ``GRID_PREDICTORS``
-    tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys;
-        planner-specific knobs only: the robot's limits, the control period and tau come from
-        the robot spec, the env and ``tau``)
-    predictor_kwargs: extra kwargs of the predictor factory
+        of it, TSR its forward sub-block); "wide" needs a predictor that consumes "grid"
+    planners: each planner's own parameter namespace, planner name -> overrides of its
+        parameter dataclass (strict keys; planner-specific knobs only: the robot's limits, the
+        control period and tau come from the robot spec, the env and ``tau``), as nav2's
+        per-plugin namespaces. A planner without an entry runs on its dataclass defaults.
+        ``make_policy`` merges given namespaces into the variant's (and accepts a planner
+        name as a keyword: ``dwa={"n_steps": 30}``)
+    predictor_kwargs: extra kwargs of the predictor factory (not the settings above that the
+        policy hands it: ``tau``, ``grid``, ``aggregate``)
     seed: seed of the per-index torch generators (forecast sampling)
     """
 
@@ -165,52 +167,72 @@ class ForteConfig:
     teb_fallback: bool = False
     teb_risk_speed: bool = False
     risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
-    tau: int = 10  # forecast layers
+    tau: int = 10  # planning horizon (forecast layers)
+    horizon_extension: str = "none"
     forecast_every: int = 1  # control cycles per forecast
     forecast_grid: str = "forward"
-    tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
-    dwa: dict[str, Any] = field(default_factory=lambda: dict(FORTE_DWA))
-    teb: dict[str, Any] = field(default_factory=dict)
-    astar: dict[str, Any] = field(default_factory=dict)
+    planners: dict[str, dict[str, Any]] = field(
+        default_factory=lambda: {k: dict(v) for k, v in FORTE_PLANNERS.items()})
     predictor_kwargs: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
 
     def __post_init__(self) -> None:
-        from forte_gym.prediction.base import PREDICTOR_REGISTRY
+        from forte_gym.prediction.base import CONSUMABLE, available_predictors
 
-        if self.predictor not in ("default", "none") and self.predictor not in PREDICTOR_REGISTRY:
+        predictors = available_predictors()
+        if self.predictor not in ("default", "none") and self.predictor not in predictors:
             raise ConfigError(f"unknown predictor {self.predictor!r}; registered: "
-                              f"{sorted(PREDICTOR_REGISTRY) + ['default', 'none']}")
-        if self.tau < 1:
-            raise ConfigError(f"tau must be >= 1, got {self.tau}")
+                              f"{sorted(predictors) + ['default', 'none']}")
+        if isinstance(self.tau, bool) or not isinstance(self.tau, int) or self.tau < 1:
+            raise ConfigError(f"tau must be an int >= 1, got {self.tau!r}")
+        if self.horizon_extension not in HORIZON_EXTENSIONS:
+            raise ConfigError(f"horizon_extension must be one of {HORIZON_EXTENSIONS}, got {self.horizon_extension!r}")
         if isinstance(self.forecast_every, bool) or not isinstance(self.forecast_every, int) or self.forecast_every < 1:
             raise ConfigError(f"forecast_every must be an int >= 1 (control cycles per forecast), got {self.forecast_every!r}")
         if self.forecast_grid not in FORECAST_GRIDS:
             raise ConfigError(f"unknown forecast_grid {self.forecast_grid!r}; one of {sorted(FORECAST_GRIDS)}")
-        if self.forecast_grid != "forward" and self.predictor not in GRID_PREDICTORS:
+        if self.forecast_grid != "forward" and "grid" not in self._consumes():
+            takers = sorted(n for n, e in predictors.items() if "grid" in e.consumes)
             raise ConfigError(f"forecast_grid={self.forecast_grid!r} needs a predictor that builds its grids from the "
-                              f"scans ({', '.join(GRID_PREDICTORS)}), not {self.predictor!r}: the shipped LDM and VDT "
-                              f"were trained on the forward grid")
+                              f"scans ({', '.join(takers)}), not {self.predictor!r}: a trained model forecasts on "
+                              f"the grid it was trained on")
+        handed = sorted(set(self.predictor_kwargs) & set(CONSUMABLE))
+        if handed:
+            raise ConfigError(f"predictor_kwargs {handed}: the policy hands these to the predictor from its own "
+                              f"settings (tau, forecast_grid, sample_aggregate); set those instead")
         from forte_gym.prediction.ldm.predictor import parse_aggregate
 
         try:
             parse_aggregate(self.sample_aggregate)
         except ValueError as e:
             raise ConfigError(f"sample_aggregate: {e}") from None
-        # validate the planner names and overrides now (strict keys), not at the first step
-        # (every planner dict, and the chosen planners, each once)
-        planners = {("guidance", "tsr"), ("guidance", "astar"), ("local", "dwa"), ("local", "teb"),
-                    ("guidance", self.guidance), ("local", self.local_planner)}
-        for kind, name in sorted(planners):
-            check_planner_overrides(kind, name, self.planner_overrides(name), DEFAULT_ROBOT, CONTROL_DT, self.tau)
+        # the planner names and each namespace's keys now (strict), not at the first step; the
+        # values are checked against the robot when the policy builds its planners
+        if not isinstance(self.planners, dict) or not all(isinstance(v, dict) for v in self.planners.values()):
+            raise ConfigError(f"planners must map planner names to dicts of overrides, got {self.planners!r}")
+        check_planner_name("guidance", self.guidance)
+        check_planner_name("local", self.local_planner)
+        for name, overrides in self.planners.items():
+            check_planner_keys(name, overrides)
+
+    def _consumes(self) -> tuple[str, ...]:
+        from forte_gym.prediction.base import predictor_entry
+
+        name = resolve_default_predictor(warn=False) if self.predictor == "default" else self.predictor
+        return () if name == "none" else predictor_entry(name).consumes
 
     def planner_overrides(self, name: str) -> dict[str, Any]:
-        """The overrides dict of planner ``name`` (``tsr``, ``dwa``, ...; {} for one without a field)."""
-        value = getattr(self, name, None)
-        return dict(value) if isinstance(value, dict) else {}
+        """The namespace of planner ``name`` ({} for one without an entry)."""
+        return dict(self.planners.get(name, {}))
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> ForteConfig:
+        from forte_gym.planning.registry import planner_names
+
+        legacy = sorted(set(kwargs) & planner_names())
+        if legacy:
+            raise ConfigError(f"planner overrides go in their namespace: planners={{{legacy[0]!r}: {{...}}}} "
+                              f"(make_policy also takes {legacy[0]}={{...}} as a keyword), not {legacy}")
         return from_kwargs(cls, **kwargs)
 
 
@@ -232,8 +254,10 @@ class _IndexState:
 
     def __init__(self, policy: FortePolicy) -> None:
         cfg, robot, dt = policy.config, policy.robot, policy.dt
-        self.history = HistoryBuffer(cfg.tau, dt, policy.sensor)
         self.predictor = policy._new_predictor()
+        # the scans the predictor reads: a trained model declares its own count, others take tau
+        history_length = getattr(self.predictor, "history_length", None) or cfg.tau
+        self.history = HistoryBuffer(int(history_length), dt, policy.sensor)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.guidance = make_guidance(cfg.guidance, cfg.planner_overrides(cfg.guidance), robot, dt, cfg.tau)
         span = cfg.risk_speed_span if cfg.local_planner != "teb" or cfg.teb_risk_speed else None
@@ -258,6 +282,18 @@ class _IndexState:
         self.last = None
         self.forecast = None
         self.forecast_age = 0
+
+
+def fit_horizon(fc: Forecast, tau: int) -> Forecast:
+    """``fc`` with exactly ``tau`` layers: a longer forecast is cut to its first ``tau``, a
+    shorter one has its last layer (and that layer's frame) held up to ``tau``
+    (``ForteConfig.horizon_extension="hold"``); ``fc`` itself when it has ``tau``."""
+    n = len(fc.probs)
+    if n == tau:
+        return fc
+    idx = np.minimum(np.arange(tau), n - 1)
+    return dataclasses.replace(fc, probs=fc.probs[idx], frames=np.asarray(fc.frames)[idx],
+                               samples=None if fc.samples is None else fc.samples[:, idx])
 
 
 def aged_forecast(fc: Forecast, age: int) -> tuple[np.ndarray, np.ndarray]:
@@ -311,17 +347,23 @@ class FortePolicy:
 
     # -- setup ---------------------------------------------------------------------------
     def _new_predictor(self):
+        """The predictor with the settings its registry entry consumes (tau, grid, aggregate),
+        its horizon reconciled with ``tau`` (``ConfigError`` when it is shorter and
+        ``horizon_extension`` is "none")."""
         if self.predictor_name == "none":
             return None
-        from forte_gym.prediction.base import make_predictor
+        from forte_gym.prediction.base import consumed_kwargs, make_predictor
 
-        kw = dict(self.config.predictor_kwargs)
-        if self.predictor_name in GRID_PREDICTORS:
-            kw.setdefault("tau", self.config.tau)
-            kw.setdefault("grid", FORECAST_GRIDS[self.config.forecast_grid])
-        if self.predictor_name in SAMPLING_PREDICTORS:
-            kw.setdefault("aggregate", self.config.sample_aggregate)
-        return make_predictor(self.predictor_name, **kw)
+        cfg = self.config
+        kw = consumed_kwargs(self.predictor_name, tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid],
+                             aggregate=cfg.sample_aggregate)
+        predictor = make_predictor(self.predictor_name, **cfg.predictor_kwargs, **kw)
+        horizon = int(predictor.tau)
+        if horizon < cfg.tau and cfg.horizon_extension == "none":
+            raise ConfigError(f"predictor {self.predictor_name!r} forecasts {horizon} layers but the planners' horizon "
+                              f"is tau={cfg.tau}: set tau <= {horizon}, or horizon_extension='hold' to hold its "
+                              f"last layer up to tau")
+        return predictor
 
     def attach_env(self, env: Any) -> FortePolicy:
         """Take the robot, sensor and control period from ``env`` and give the privileged oracle
@@ -414,8 +456,8 @@ class FortePolicy:
         fc_probs = fc_frames = None
         if st.predictor is not None:
             if st.forecast is None or st.forecast_age >= cfg.forecast_every:
-                st.forecast = st.predictor.forecast(st.history.as_history(), n_samples=cfg.n_samples,
-                                                    generator=st.generator)
+                st.forecast = fit_horizon(st.predictor.forecast(st.history.as_history(), n_samples=cfg.n_samples,
+                                                                generator=st.generator), cfg.tau)
                 st.forecast_age = 0
             fc_probs, fc_frames = aged_forecast(st.forecast, st.forecast_age)
             st.forecast_age += 1

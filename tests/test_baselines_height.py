@@ -179,10 +179,16 @@ def _tiny_ppo(env, action="increments") -> PPO:
                policy_kwargs=height_policy_kwargs(HeightConfig(action=action)))
 
 
-def test_learn_256_smoke():
+def test_learn_256_updates_the_policy_on_finite_rollouts():
     env = wrap_height_env(ScenarioMix(("ForteCorridor-v0", "ForteScenario6-v0")), HeightConfig())
-    model = _tiny_ppo(env).learn(256)
+    model = _tiny_ppo(env)
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(256)
     assert model.num_timesteps == 256
+    buf = model.rollout_buffer
+    assert np.all(np.isfinite(buf.rewards)) and np.all(np.isfinite(buf.values)) and np.all(np.isfinite(buf.returns))
+    changed = [not torch.equal(a, b.detach()) for a, b in zip(before, model.policy.parameters())]
+    assert sum(changed) > len(changed) // 2  # two PPO updates moved most tensors
     env.close()
 
 

@@ -43,7 +43,7 @@ def test_pipeline_drives_an_env_with_the_configured_horizon():
 
 
 def test_baselines_are_in_the_benchmark_registry():
-    from forte_gym.commands.nav.methods import available_methods
+    from policies import available_methods
 
     names = set(available_methods())
     assert {"scope", "scope++", "so-scope", "so-scope-6", "scope-6", "scope++-6"} <= names
@@ -52,7 +52,7 @@ def test_baselines_are_in_the_benchmark_registry():
 def test_realtime_scope_rows_forecast_every_six_cycles_in_bf16():
     import torch
 
-    from forte_gym.commands.nav.methods import available_methods
+    from policies import available_methods
 
     methods = available_methods()
     for name in ("scope-rt", "scope++-rt", "so-scope-rt"):

@@ -15,11 +15,12 @@ import pytest
 
 from forte_gym.cli import main
 from forte_gym.commands.eval_nav import CSV_FIELDS
-from forte_gym.commands.nav import methods as nav_methods
-from forte_gym.commands.nav.episode import TIMING_FIELDS, EpisodeTask, make_env, rollout
+from forte_gym.commands.nav.episode import TIMING_FIELDS, EpisodeTask, make_env
 from forte_gym.commands.nav.progress import remaining_seconds
 from forte_gym.commands.nav.protocol import PROTOCOL_SEEDS, config_differences, protocol_seeds
 from forte_gym.metrics.navigation import pedestrian_distances
+from forte_gym.rollout import rollout
+from policies import registry as nav_methods
 
 METHODS, ENVS = "dwa-plain,forte-dwa", "ForteCorridor-v0,ForteScenario6-v0"
 SMALL = ["--methods", METHODS, "--predictor", "copy-last", "--envs", ENVS, "--max-steps", "15",
@@ -189,9 +190,9 @@ def make_drive_straight() -> DriveStraight:
 
 def test_a_registered_method_runs_by_name_with_blank_timings(tmp_path, monkeypatch):
     monkeypatch.setattr(nav_methods, "_REGISTRY", nav_methods.available_methods())
-    nav_methods.register_method(nav_methods.NavMethod("straight", make_drive_straight, "drive straight"))
+    nav_methods.register_method(nav_methods.MethodSpec("straight", make_drive_straight, "drive straight"))
     with pytest.raises(ValueError, match="registered twice"):
-        nav_methods.register_method(nav_methods.NavMethod("straight", make_drive_straight))
+        nav_methods.register_method(nav_methods.MethodSpec("straight", make_drive_straight))
     assert main(["eval-nav", "--methods", "straight", "--predictor", "oracle", "--envs", "ForteCorridor-v0",
                  "--episodes", "1", "--max-steps", "5", "--out", str(tmp_path / "s"), "--no-progress"]) == 0
     (row,) = read_rows(tmp_path / "s")
@@ -214,7 +215,7 @@ def make_drive_straight_then_stop() -> DriveStraight:
 
 def test_a_killed_run_keeps_its_finished_rows_and_resumes(tmp_path, monkeypatch):
     monkeypatch.setattr(nav_methods, "_REGISTRY", nav_methods.available_methods())
-    nav_methods.register_method(nav_methods.NavMethod("flaky", make_drive_straight_then_stop))
+    nav_methods.register_method(nav_methods.MethodSpec("flaky", make_drive_straight_then_stop))
     argv = ["eval-nav", "--methods", "flaky", "--envs", "ForteCorridor-v0", "--episodes", "3", "--max-steps", "3",
             "--out", str(tmp_path / "k"), "--no-progress"]
     with pytest.raises(KeyboardInterrupt):
@@ -225,7 +226,7 @@ def test_a_killed_run_keeps_its_finished_rows_and_resumes(tmp_path, monkeypatch)
     assert [r["seed"] for r in read_rows(tmp_path / "k")] == ["0", "1", "2"]
 
 
-def test_hook_tables_give_methods_and_reject_unknown_keys():
+def test_entry_point_tables_give_methods_and_reject_unknown_keys():
     (m,) = nav_methods._from_table({"scope": {"make": make_drive_straight, "local_planner": "DWA"}}, "test")
     assert m.name == "scope" and m.local_planner == "DWA" and m.options("oracle", {"a": 1}) == {}
     with pytest.raises(ValueError, match="unknown keys \\['planner'\\]"):
@@ -284,11 +285,11 @@ def test_eta_weights_each_method_by_its_own_episode_time():
 
 
 def test_pedestrian_distances_agree_with_the_env():
-    from forte_gym.commands.nav.methods import get_method
+    from policies import get_method
 
     task = EpisodeTask(get_method("dwa-plain"), {}, "ForteScenario6-v0", 0, max_steps=30)
     env = make_env(task)
-    ro = rollout(task.method.make(), env, task.seed)
+    ro = rollout(env, task.method.make(), task.seed)
     d = pedestrian_distances(ro.xy[1:], ro.humans, env.unwrapped.robot_spec.radius)
     assert d.min() == pytest.approx(ro.min_dist)
 

@@ -1,11 +1,8 @@
 """``forte-gym soak``: a tiny run reports memory per block and judges the growth."""
 from __future__ import annotations
 
-import pytest
-
 
 def test_soak_reports_memory_per_block(capfd):
-    pytest.importorskip("forte_gym.registration")
     from forte_gym.cli import main
     from forte_gym.commands.soak import resident_mb
 
@@ -17,3 +14,7 @@ def test_soak_reports_memory_per_block(capfd):
     rows = [ln.split() for ln in out.splitlines() if ln.strip()[:1].isdigit()]
     assert [r[0] for r in rows] == ["2", "4"] and rows[0][3] == "+0.00"
     assert "RSS growth after warm-up" in out and "within 1000.0 MB" in out
+    # the judgement: growth above the tolerance exits 1 (a tolerance below any growth)
+    rc = main(["soak", "--episodes", "2", "--every", "1", "--warmup", "1", "--max-steps", "2",
+               "--ids", "ForteCorridor-v0", "--tolerance-mb", "-1"])
+    assert rc == 1 and "over -1.0 MB" in capfd.readouterr().out

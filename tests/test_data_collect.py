@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from forte_gym.data import read_split
 from forte_gym.data.collect import (
@@ -15,7 +14,6 @@ from forte_gym.data.collect import (
     plan_episodes,
 )
 
-pytest.importorskip("forte_gym.registration")
 FRAMES = {"train": 160, "val": 60, "test": 90}
 ENVS = ("ForteCorridor-v0", "ForteScenario3-v0")
 

@@ -297,7 +297,6 @@ def test_dataset_windows_are_the_inference_inputs(tmp_path):
     """Training windows come from the inference functions: on a simulated episode, the FORTE and
     SCOPE views of a window equal ``prepare_*_inputs`` of the History a policy's HistoryBuffer
     holds at that time (the static map up to the cache's uint8 quantization)."""
-    pytest.importorskip("forte_gym.registration")
     from forte_gym.data.collect import run_episode
     from forte_gym.data.dataset import forte_window
     from forte_gym.mapping.history import HistoryBuffer

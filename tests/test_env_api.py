@@ -24,7 +24,7 @@ def test_env_ids_and_registration_idempotent():
     for env_id in ENV_IDS + PROBE_ENV_IDS:
         spec = gym.spec(env_id)
         assert spec.entry_point.startswith("envs.")
-        assert spec.max_episode_steps is not None and spec.max_episode_steps >= 400
+        assert spec.max_episode_steps is None  # the env's own time limit (its scenario's) truncates
 
 
 def test_sim_does_not_import_envs():

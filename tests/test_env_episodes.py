@@ -72,10 +72,13 @@ def test_waiting_times_out_at_the_limit():
     env.reset(seed=0)
     k, term, trunc, info = drive(env, [0.0, 0.0])
     assert (k, term, trunc, info["outcome"], info["sim_time"]) == (25, False, True, "timeout", pytest.approx(2.5))
-    # registered ids: the TimeLimit wrapper and the env agree
-    env = gym.make("ForteScenario2-v0")
+    # registered ids truncate at their scenario's limit, with the outcome set
+    env = gym.make("ForteScenario2-v0", time_limit=0.5)
     env.reset(seed=0)
-    assert env.spec.max_episode_steps == env.unwrapped.max_steps == 600
+    assert env.unwrapped.max_steps == 5 and env.unwrapped.time_limit == 0.5
+    k, term, trunc, info = drive(env, [0.0, 0.0])
+    assert (k, term, trunc, info["outcome"]) == (5, False, True, "timeout")
+    assert gym.make("ForteScenario2-v0").unwrapped.max_steps == 600
 
 
 def test_pedestrian_walking_into_a_waiting_robot():
@@ -228,10 +231,11 @@ def test_record_video_wrapper(tmp_path):
 def test_human_render_without_display_warns(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the display check reads Linux's DISPLAY / WAYLAND_DISPLAY")
     env = gym.make("ForteCorridor-v0", render_mode="human")
-    if sys.platform.startswith("linux"):
-        with pytest.warns(UserWarning, match="no display"):
-            env.reset(seed=0)
+    with pytest.warns(UserWarning, match="no display"):
+        env.reset(seed=0)
     env.close()
 
 

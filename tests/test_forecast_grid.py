@@ -79,7 +79,7 @@ def test_teb_reads_the_forecast_on_its_own_grid():
 def test_forecast_grid_is_validated():
     with pytest.raises(ConfigError, match="forecast_grid"):
         ForteConfig(predictor="oracle", forecast_grid="round")
-    with pytest.raises(ConfigError, match="trained on the forward grid"):
+    with pytest.raises(ConfigError, match="builds its grids from the scans"):
         ForteConfig(predictor="ldm", forecast_grid="wide")
     assert ForteConfig(predictor="cv-track", forecast_grid="wide").forecast_grid == "wide"
     assert ForteConfig().forecast_grid == "forward"  # the paper's

@@ -73,14 +73,24 @@ def test_tiny_denoiser_training_lowers_loss():
     assert eval_loss() < 0.8 * before
 
 
-def test_distillation_loss_is_finite_and_zero_for_a_perfect_teacher_copy():
+def test_distillation_loss_trains_the_student_only():
+    """The loss is finite and positive for an untrained teacher, and its gradient reaches the
+    student's parameters and none of the teacher's (the exact-teacher known answer is
+    test_distillation_target_of_an_exact_teacher_is_its_own_prediction)."""
+    import copy
+
     torch.manual_seed(0)
     data = synthetic_windows(2, seed=3)
-    m = LatentDiffusionOGM(TINY).eval()
+    teacher = LatentDiffusionOGM(TINY).eval()
+    student = copy.deepcopy(teacher).train()
     with torch.no_grad():
-        z0 = m.encode_latents(data.future_ogm)
-    loss = distillation_loss(m, m, data.past_ogm, data.static_map, z0, 4, torch.Generator().manual_seed(0))
-    assert torch.isfinite(loss) and float(loss.detach()) >= 0.0
+        z0 = teacher.encode_latents(data.future_ogm)
+    loss = distillation_loss(student, teacher, data.past_ogm, data.static_map, z0, 4,
+                             torch.Generator().manual_seed(0))
+    assert torch.isfinite(loss) and float(loss.detach()) > 0.0
+    loss.backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in student.parameters())
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in teacher.parameters())
 
 
 def test_mirror_augmentation_flips_columns():
@@ -189,7 +199,6 @@ def test_mismatched_weights_give_clear_error(tmp_path):
 
 
 def test_predictor_forecast_from_history(tmp_path):
-    pytest.importorskip("forte_gym.mapping.pipeline")
     from forte_gym.data.synthetic import synthetic_episode
     from forte_gym.prediction.base import History, Predictor
 

@@ -145,7 +145,7 @@ def test_teb_respects_velocity_and_acceleration_limits():
     for it in range(15):
         r = teb.plan(o, None, path, v, w, delta_pose=np.zeros(3) if it else None)
         assert r.status in ("ok", "infeasible")
-        assert p.v_min - 1e-9 <= r.v <= p.v_max + 1e-9
+        assert p.v_cmd_min - 1e-9 <= r.v <= p.v_max + 1e-9
         assert abs(r.omega) <= p.omega_max + 1e-9
         assert abs(r.v - v) <= p.acc_v * p.dt + 1e-9
         assert abs(r.omega - w) <= p.acc_omega * p.dt + 1e-9
@@ -290,7 +290,7 @@ def test_dwa_least_penetration_fallback():
     for k in range(1, TAU + 1):
         f[k - 1][np.hypot(c[..., 0] - (1.3 - 0.15 * k), c[..., 1] - 0.3) < 0.2] = 1
     occ = np.zeros((64, 64))
-    base = dict(v_min=0.0, n_steps=TAU)
+    base = dict(v_cmd_min=0.0, n_steps=TAU)
     least = DWAPlanner(DWAParams(**base)).plan(occ, f, straight_path(), 0.5, 0.0)
     latest = DWAPlanner(DWAParams(**base, fallback="latest_hit")).plan(occ, f, straight_path(), 0.5, 0.0)
     assert least.status == "static_only" and latest.status == "static_only"

@@ -8,9 +8,9 @@ import pytest
 
 from forte_gym.config import ConfigError
 from forte_gym.mapping.grid import DEFAULT_GRID as G
+from forte_gym.planning.astar import AStarReferencePlanner, project_goal_to_grid
 from forte_gym.planning.goal_line import apportion_goals, build_goal_line, sample_local_goals
 from forte_gym.planning.grid_search import astar, build_search_graph, dijkstra_from, extract_path
-from forte_gym.planning.reference import AStarReferencePlanner, project_goal_to_grid
 from forte_gym.planning.risk import (
     arrival_index,
     arrival_time_cost,
@@ -108,13 +108,13 @@ def test_tsr_candidates_around_one_obstacle_form_two_classes():
 # ---------------------------------------------------------------- risk
 def test_arrival_index_formula_and_clipping():
     d = np.array([0.0, 0.01, 0.04, 0.06, 0.14, 0.26, 0.4, 1.0, 5.0])
-    # v_t = 0.5 > v_min: a/dt = d / 0.05
-    k = arrival_index(d, v_t=0.5, v_min=0.2, dt=0.1, tau=TAU)
+    # v_t = 0.5 > v_bar_min: a/dt = d / 0.05
+    k = arrival_index(d, v_t=0.5, v_bar_min=0.2, dt=0.1, tau=TAU)
     hand = [min(TAU, max(1, math.floor(x / 0.5 / 0.1 + 0.5))) for x in d]
     assert k.tolist() == hand == [1, 1, 1, 1, 3, 5, 8, 10, 10]
-    # v_t below v_min (and negative) -> v_bar = v_min = 0.2
+    # v_t below v_bar_min (and negative) -> v_bar = v_bar_min = 0.2
     d = np.array([0.0, 0.005, 0.12, 0.29, 0.5, 3.0])
-    k = arrival_index(d, v_t=-0.1, v_min=0.2, dt=0.1, tau=TAU)
+    k = arrival_index(d, v_t=-0.1, v_bar_min=0.2, dt=0.1, tau=TAU)
     hand = [min(TAU, max(1, math.floor(x / 0.2 / 0.1 + 0.5))) for x in d]
     assert k.tolist() == hand == [1, 1, 6, 10, 10, 10]
 

@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import forte_gym  # noqa: F401  (registers the envs)
 from forte_gym.config import ConfigError
-from policies import POLICIES, STAGES, FortePolicy, make_policy
+from policies import FORTE_VARIANTS, STAGES, FortePolicy, make_policy
 
 N_BEAMS = 1080
 
@@ -32,7 +32,7 @@ def _fast(name: str, **kw) -> FortePolicy:
     return make_policy(name, **kw)
 
 
-@pytest.mark.parametrize("name", sorted(POLICIES))
+@pytest.mark.parametrize("name", sorted(FORTE_VARIANTS))
 def test_evaluate_policy_runs_every_variant(name):
     env = gym.make("ForteScenario1-v0", max_episode_steps=8)
     policy = _fast(name)
@@ -49,7 +49,11 @@ def test_oracle_combines_with_each_variant():
     for name in ("forte-no-tsr", "forte-no-dir", "forte-teb"):
         p = make_policy(name, predictor="oracle")
         assert p.predictor_name == "oracle"
-    assert make_policy("forte-no-dir", predictor="oracle", tsr={"eta": 2.0}).config.tsr["w_dir"] == 0.0
+    cfg = make_policy("forte-no-dir", predictor="oracle", tsr={"eta": 2.0}).config
+    assert cfg.planners["tsr"]["w_dir"] == 0.0 and cfg.planners["tsr"]["eta"] == 2.0
+    # the same through the namespace mapping
+    cfg = make_policy("forte-no-dir", planners={"tsr": {"eta": 2.0}}).config
+    assert cfg.planners["tsr"]["w_dir"] == 0.0 and cfg.planners["tsr"]["eta"] == 2.0
 
 
 def test_strict_overrides():
@@ -184,13 +188,14 @@ def test_oracle_with_vec_env_attaches_per_index():
 
 def test_sample_aggregate_reaches_the_sampling_predictor():
     """FORTE hands the LDM its sample aggregation (default "max", the paper's "mean" a switch);
-    an explicit predictor_kwargs aggregate wins; a bad value fails at construction."""
+    it is the one setting (predictor_kwargs may not carry it); a bad value fails at construction."""
     from policies.forte import FORTE_SAMPLE_AGGREGATE
 
     assert make_policy("forte-dwa", predictor="ldm")._new_predictor().aggregate == FORTE_SAMPLE_AGGREGATE == "max"
     assert make_policy("forte-dwa", predictor="ldm", sample_aggregate="mean")._new_predictor().aggregate == "mean"
-    p = make_policy("forte-dwa", predictor="ldm", predictor_kwargs={"aggregate": "q75"})
-    assert p._new_predictor().aggregate == "q75"
+    assert make_policy("forte-dwa", predictor="ldm", sample_aggregate="q75")._new_predictor().aggregate == "q75"
+    with pytest.raises(ConfigError, match="sample_aggregate"):
+        make_policy("forte-dwa", predictor="ldm", predictor_kwargs={"aggregate": "q75"})
     assert not hasattr(make_policy("forte-dwa", predictor="cv-track")._new_predictor(), "aggregate")
     with pytest.raises(ConfigError, match="sample_aggregate"):
         make_policy("forte-dwa", sample_aggregate="median")

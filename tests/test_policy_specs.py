@@ -12,7 +12,7 @@ import pytest
 
 import forte_gym  # noqa: F401
 from envs.base import ForteEnv
-from envs.scenario import Scenario, ScenarioParams
+from envs.scenario_base import Scenario, ScenarioParams
 from forte_gym.config import ConfigError
 from forte_gym.mapping.grid import DEFAULT_GRID
 from forte_gym.sim.world import StaticWorld

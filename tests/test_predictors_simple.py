@@ -68,13 +68,13 @@ def test_oracle_casts_from_the_forte_frame():
     assert OraclePredictor(env=env).forecast(h).probs.shape == (10, 64, 64)
 
 
-def test_oracle_with_the_real_env():
-    gym = pytest.importorskip("gymnasium")
-    pytest.importorskip("forte_gym.registration")
-    import forte_gym  # noqa: F401
+def _oracle_forecast(**env_kwargs) -> np.ndarray:
+    import gymnasium as gym
+
+    import forte_gym  # noqa: F401  (registers the envs)
     from forte_gym.mapping import HistoryBuffer
 
-    env = gym.make("ForteCorridor-v0")
+    env = gym.make("ForteCorridor-v0", **env_kwargs)
     try:
         obs, _ = env.reset(seed=0)
         buf = HistoryBuffer()
@@ -82,10 +82,22 @@ def test_oracle_with_the_real_env():
             buf.push(obs["scan"], obs["pose"], obs["velocity"])
             obs, *_ = env.step(np.array([0.3, 0.0], np.float32))
         buf.push(obs["scan"], obs["pose"], obs["velocity"])
-        fc = OraclePredictor(env=env).forecast(buf.as_history())
-        assert fc.probs.shape == (10, 64, 64) and fc.probs.sum() > 0
+        return OraclePredictor(env=env).forecast(buf.as_history()).probs
     finally:
         env.close()
+
+
+def test_oracle_with_the_real_env_moves_only_the_pedestrians():
+    """Known answers: every layer is cast from the one frame F^_{t+1}, so without pedestrians
+    the ten layers are identical (the walls); with them the layers differ, and the cells that
+    are occupied in every layer (the walls) are the empty corridor's."""
+    empty = _oracle_forecast(n_pedestrians=0)
+    assert empty.shape == (10, 64, 64) and empty.sum() > 0
+    assert all(np.array_equal(empty[0], layer) for layer in empty[1:])
+    crowd = _oracle_forecast()
+    assert not all(np.array_equal(crowd[0], layer) for layer in crowd[1:])
+    walls = np.logical_and.reduce(crowd >= 0.5)
+    assert (walls & ~(empty[0] >= 0.5)).sum() <= 0.02 * walls.sum()  # walls, up to a walker standing still
 
 
 def test_registry_and_unknown_name():
@@ -157,9 +169,9 @@ def test_env_frames_agree_with_the_mapping_conventions():
     """With a steady command, F^_{t+1} is where the robot really is one step later: the
     oracle's step 1 (cast from F^_{t+1}) matches the next real scan, and the dataset-style
     ground truth (next scan at its true pose, in F^_{t+1}) matches too."""
-    gym = pytest.importorskip("gymnasium")
-    pytest.importorskip("forte_gym.registration")
-    import forte_gym  # noqa: F401
+    import gymnasium as gym
+
+    import forte_gym  # noqa: F401  (registers the envs)
     from forte_gym.mapping import HistoryBuffer
     from forte_gym.metrics import iou
 

@@ -5,8 +5,6 @@ import re
 import warnings
 from pathlib import Path
 
-import pytest
-
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
@@ -18,7 +16,6 @@ def _python_block(containing: str) -> str:
 def test_environments_snippet_runs_without_warnings():
     """The Environments snippet (incl. SB3's RescaleAction) triggers no Gymnasium warning, in
     particular not Box's float32 precision warning."""
-    pytest.importorskip("forte_gym.registration")
     code = _python_block("RescaleAction")
     with warnings.catch_warnings():
         warnings.simplefilter("error")

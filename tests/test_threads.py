@@ -81,7 +81,6 @@ def test_ldm_predictor_thread_choice(restore_threads, tmp_path):
 
 
 def test_measure_step_reports_every_stage():
-    pytest.importorskip("policies")
     from forte_gym.commands.bench_step import measure_step
 
     t = measure_step(predictor="copy-last", steps=3, warmup=1)

@@ -60,6 +60,7 @@ from baselines.height.policy import (
 )
 from baselines.height.scenarios import ScenarioMix, eval_episodes
 from forte_gym.registration import ENV_IDS
+from forte_gym.rollout import rollout
 
 EVAL_FIELDS = ("timesteps", "success_rate", "mean_return", "std_return", "mean_length", "wall_s")
 
@@ -305,15 +306,10 @@ def evaluate_agent(model: PPO, cfg: TrainConfig, episodes: list[tuple[str, dict[
     agent = agent_config(cfg)
     env = wrap_height_env(ScenarioMix(cfg.env_ids, episodes=episodes), agent, monitor=False)
     outcomes, returns = [], []
-    for _ in episodes:
-        obs, _ = env.reset()
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, r, term, trunc, info = env.step(action)
-            total, done = total + r, term or trunc
-        outcomes.append(info.get("outcome"))
-        returns.append(total)
+    for _ in episodes:  # the mix plays its fixed episodes in order (reset without a seed)
+        ro = rollout(env, model, record=False)
+        outcomes.append(ro.info.get("outcome"))
+        returns.append(ro.total_reward)
     env.close()
     return {"success_rate": float(np.mean([o == "success" for o in outcomes])), "mean_return": float(np.mean(returns)),
             "outcomes": outcomes}

@@ -64,6 +64,11 @@ class ScopePredictor:
         self.tau, self.keep_samples, self.threads = int(tau), keep_samples, threads
         self.entropy_table = EntropyTable.from_meta(self.meta) if method == "so-scope" else None
 
+    @property
+    def history_length(self) -> int:
+        """The past scans the network reads (its ConvLSTM's sequence length, as the reference)."""
+        return int(self.net.cfg.seq_len)
+
     @torch.no_grad()
     def forecast_from_inputs(self, aligned: np.ndarray, static: np.ndarray | None = None, n_samples: int = 8,
                              generator: torch.Generator | None = None) -> np.ndarray:

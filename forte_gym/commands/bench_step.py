@@ -24,7 +24,7 @@ SPIN_ENV = "GOMP_SPINCOUNT"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--policy", default="forte-dwa", help="a policies.POLICIES name")
+    parser.add_argument("--policy", default="forte-dwa", help="a FORTE method of the registry (forte-gym eval-nav --list)")
     parser.add_argument("--predictor", default="default", help="default | ldm | copy-last | cv-flow | oracle")
     parser.add_argument("--env-id", default="ForteCorridor-v0", help="registered env id")
     parser.add_argument("--steps", type=int, default=100, help="timed control steps per process")
@@ -40,26 +40,26 @@ def measure_step(policy: str = "forte-dwa", predictor: str = "default", env_id: 
     """Median wall time in ms per FORTE stage (and ``total``) over ``steps`` control steps of
     ``policy`` on ``env_id`` after ``warmup`` untimed ones; episodes restart with seed + 1."""
     import gymnasium as gym
-    import numpy as np
 
     import forte_gym  # noqa: F401  (registers the envs)
+    from forte_gym.rollout import rollout
     from policies import make_policy
 
     env = gym.make(env_id)
     overrides = {} if predictor == "default" else {"predictor": predictor}
     pol = make_policy(policy, **overrides)
     pol.attach_env(env)
-    obs, _ = env.reset(seed=seed)
-    start = True
-    for k in range(warmup + steps):
-        if k == warmup:
+    done = 0
+
+    def count(*_: object) -> None:
+        nonlocal done
+        done += 1
+        if done == warmup:
             pol.clear_timings()
-        action, _ = pol.predict(obs, episode_start=np.array([start]))
-        obs, _, terminated, truncated, _ = env.step(action)
-        start = terminated or truncated
-        if start:
-            seed += 1
-            obs, _ = env.reset(seed=seed)
+
+    while done < warmup + steps:  # episodes restart with seed + 1 until enough steps are timed
+        rollout(env, pol, seed, max_steps=warmup + steps - done, on_step=count, record=False)
+        seed += 1
     env.close()
     return pol.timing_summary()
 

@@ -3,8 +3,8 @@
 Runs the FORTE policy (by default FORTE (DWA) with the best predictor available: the shipped
 LDM weights, else copy-last) on ForteCorridor-v0 for a few episodes, prints each episode's
 outcome, time to goal and per-stage timings, and writes a GIF with the policy's overlays
-(OGM, forecast, TSR candidates and chosen path). ``--policy goal-seeking`` runs the simple
-built-in controller instead.
+(OGM, forecast, TSR candidates and chosen path). ``--policy`` takes any registered method
+(``policies.make_policy``: ``goal-seeking``, ``height``, ``scope-rt``, ...).
 """
 from __future__ import annotations
 
@@ -15,10 +15,11 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env-id", default="ForteCorridor-v0", help="registered env id")
     parser.add_argument("--policy", default="forte-dwa",
-                        help="a policies.POLICIES name (forte-dwa, forte-teb, forte-no-tsr, forte-no-dir, "
-                             "forte-oracle, dwa-plain) or 'goal-seeking'")
+                        help="a registered method (forte-gym eval-nav --list): forte-dwa, forte-teb, dwa-plain, "
+                             "goal-seeking, height, scope-rt, ...")
     parser.add_argument("--predictor", default="default",
-                        help="default (LDM if its weights ship, else copy-last) | ldm | copy-last | oracle")
+                        help="for methods that use one: default (LDM if its weights ship, else copy-last) | ldm | "
+                             "cv-track | copy-last | oracle | ...")
     parser.add_argument("--episodes", type=int, default=3, help="number of episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed+1, ...)")
     parser.add_argument("--gif", default="runs/demo/demo.gif", help="GIF of the first episode ('' to skip)")
@@ -32,41 +33,30 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     import forte_gym  # noqa: F401  (registers the envs)
+    from forte_gym.rollout import rollout
     from forte_gym.threads import set_torch_threads
 
     set_torch_threads(args.torch_threads)
     env = gym.make(args.env_id, render_mode="rgb_array" if args.gif else None)
-    if args.policy == "goal-seeking":
-        from forte_gym.sim.controllers import GoalSeekingController
+    from policies import get_method
 
-        policy = GoalSeekingController()
-        label = "GoalSeekingController"
-    else:
-        from policies import make_policy
-
-        overrides = {} if args.predictor == "default" or args.policy == "dwa-plain" else {
-            "predictor": args.predictor}
-        policy = make_policy(args.policy, **overrides)
+    method = get_method(args.policy)
+    policy = method.make(**method.options(None if args.predictor == "default" else args.predictor, {}))
+    if hasattr(policy, "attach_env"):
         policy.attach_env(env)
-        label = f"{args.policy} (predictor: {policy.predictor_name})"
+    predictor = getattr(policy, "predictor_name", None)
+    label = args.policy + (f" (predictor: {predictor})" if predictor else "")
     frames: list[np.ndarray] = []
     n_success = 0
     print(f"{args.env_id}: {label}, {args.episodes} episode(s), torch threads {args.torch_threads}")
     for ep in range(args.episodes):
-        obs, info = env.reset(seed=args.seed + ep)
         record = bool(args.gif) and ep == 0
         if record and hasattr(policy, "draw_overlay"):
             env.unwrapped.set_render_overlay(policy.draw_overlay)
         if hasattr(policy, "clear_timings"):
             policy.clear_timings()
-        done, start = False, True
-        while not done:
-            action, _ = policy.predict(obs, episode_start=np.array([start]))
-            start = False
-            obs, _, terminated, truncated, info = env.step(action)
-            if record:
-                frames.append(env.render())
-            done = terminated or truncated
+        ro = rollout(env, policy, args.seed + ep, on_frame=(lambda e: frames.append(e.render())) if record else None)
+        info = ro.info
         env.unwrapped.set_render_overlay(None)
         n_success += info["outcome"] == "success"
         ttg = f"{info['sim_time']:.1f} s" if info["outcome"] == "success" else "-"

@@ -18,10 +18,9 @@ unless ``--out``):
 
 Protocol: ``--episodes N`` (default 50, the paper's) takes the first N seeds of each
 scenario's fixed list (``forte_gym.commands.nav.protocol.PROTOCOL_SEEDS``: seeds 0..49), so
-every method meets the same episodes. Methods come from the registry
-(``forte_gym.commands.nav.methods``: the FORTE variants and ``dwa-plain`` from ``policies``,
-baselines from the ``baselines.nav_methods`` hook or the ``forte_gym.nav_methods`` entry
-points); ``--list`` prints them.
+every method meets the same episodes. Methods come from the library's registry
+(``policies.registry``: every name ``policies.make_policy`` builds, the baselines' included);
+``--list`` prints them.
 
 Resuming: run again with the same ``--out`` and the episodes whose rows exist are skipped; the
 rest are appended. Methods, scenarios and episodes may be added; a changed configuration
@@ -47,7 +46,6 @@ from typing import Any
 
 from forte_gym.commands.nav.backends import BACKENDS, make_backend
 from forte_gym.commands.nav.episode import CSV_FIELDS, STAGE_KEYS, EpisodeTask, run_episode
-from forte_gym.commands.nav.methods import NavMethod, available_methods
 from forte_gym.commands.nav.protocol import (
     PAPER_SCENARIOS,
     PROTOCOL_EPISODES,
@@ -58,6 +56,7 @@ from forte_gym.commands.nav.protocol import (
 from forte_gym.commands.nav.runfolder import RunFolder, next_run_dir, row_key
 from forte_gym.metrics.navigation import PERSONAL_SPACE_RADIUS
 from forte_gym.spec import CONTROL_DT
+from policies.registry import MethodSpec, available_methods
 
 __all__ = ["CSV_FIELDS", "STAGE_KEYS", "add_arguments", "run", "resolve_methods", "plan_tasks"]
 
@@ -103,7 +102,7 @@ def _names(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
 
 
-def resolve_methods(names: list[str]) -> list[NavMethod]:
+def resolve_methods(names: list[str]) -> list[MethodSpec]:
     """The registered methods called ``names``; ``SystemExit`` naming the unknown ones and
     listing the valid ones."""
     registry = available_methods()
@@ -113,7 +112,7 @@ def resolve_methods(names: list[str]) -> list[NavMethod]:
     return [registry[m] for m in names]
 
 
-def resolve_configs(methods: list[NavMethod], predictor: str | None,
+def resolve_configs(methods: list[MethodSpec], predictor: str | None,
                     overrides: dict[str, Any]) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
     """Per method: its ``make`` options and the resolved config of the policy they build (each
     built once here, so a bad override fails before any episode runs)."""
@@ -124,7 +123,7 @@ def resolve_configs(methods: list[NavMethod], predictor: str | None,
     return options, json.loads(json.dumps(resolved, default=str))  # as config.json holds it
 
 
-def build_config(args: argparse.Namespace, methods: list[NavMethod], envs: list[str],
+def build_config(args: argparse.Namespace, methods: list[MethodSpec], envs: list[str],
                  resolved: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """This invocation's config.json content (see :mod:`forte_gym.commands.nav.protocol`)."""
     import forte_gym
@@ -140,7 +139,7 @@ def build_config(args: argparse.Namespace, methods: list[NavMethod], envs: list[
             "resolved": resolved, "invocations": [invocation]}
 
 
-def plan_tasks(methods: list[NavMethod], envs: list[str], seeds: dict[str, list[int]],
+def plan_tasks(methods: list[MethodSpec], envs: list[str], seeds: dict[str, list[int]],
                options: dict[str, dict[str, Any]], args: argparse.Namespace, env_kwargs: dict[str, Any],
                done: set[tuple[str, str, int]]) -> list[EpisodeTask]:
     """The episodes still to run, seed-major (a run stopped early holds comparable seeds for
@@ -266,7 +265,8 @@ def _write_stills(folder: RunFolder, config: dict[str, Any], args: argparse.Name
 
 def _print_registry() -> None:
     for name, m in sorted(available_methods().items()):
-        print(f"{name:<16} [{m.local_planner}] {m.description}")
+        mark = " (privileged)" if m.privileged else ""
+        print(f"{name:<16} [{m.local_planner}] {m.description}{mark}")
     print("scenarios:", ", ".join(PROTOCOL_SEEDS))
 
 

@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=int, default=2, help="forecast every this many steps")
     parser.add_argument("--thresholds", default="0.5,0.2", help="comma-separated occupancy thresholds")
     parser.add_argument("--n-samples", type=int, default=8, help="N_s")
+    parser.add_argument("--aggregate", default=None,
+                        help="how a sampling predictor's N_s samples become its forecast (mean, max, q<percent>); "
+                             "default: what FORTE's planners read (policies.forte.FORTE_SAMPLE_AGGREGATE)")
     parser.add_argument("--torch-threads", type=int, default=2)
     parser.add_argument("--predictor-kwargs", default="{}", help='JSON {"name": {kwargs}} passed to make_predictor, '
                         'e.g. \'{"ldm": {"weights": "runs/ldm/ldm_ogm.safetensors"}}\'')
@@ -52,9 +55,11 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.mapping.history import HistoryBuffer
     from forte_gym.mapping.ogm import scans_to_ogm
     from forte_gym.mapping.transform import transform_grids
-    from forte_gym.prediction.base import make_predictor
+    from forte_gym.prediction.base import consumed_kwargs, make_predictor
+    from forte_gym.rollout import rollout
     from forte_gym.sim.controllers import GoalSeekingController
     from forte_gym.threads import set_torch_threads
+    from policies.forte import FORTE_SAMPLE_AGGREGATE
 
     set_torch_threads(args.torch_threads)
     names = [p.strip() for p in args.predictors.split(",") if p.strip()]
@@ -62,8 +67,15 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     pk = json.loads(args.predictor_kwargs)
-    preds = {n: make_predictor(n, **({} if n == "ldm" else {"tau": 10}), **pk.get(n, {})) for n in names}
     tau = 10
+    aggregate = args.aggregate or FORTE_SAMPLE_AGGREGATE
+    # each predictor gets what its registry entry consumes (as the FORTE policy hands it)
+    preds = {n: make_predictor(n, **{**consumed_kwargs(n, tau=tau, grid=g, aggregate=aggregate), **pk.get(n, {})})
+             for n in names}
+    short = [n for n, pr in preds.items() if pr.tau < tau]
+    if short:
+        raise SystemExit(f"predictor(s) {short} forecast fewer than {tau} layers")
+    history_length = max([tau] + [int(getattr(pr, "history_length", None) or tau) for pr in preds.values()])
     acc = {(n, t): np.zeros((4, tau)) for n in names for t in ths}  # inter, union, new_hit, new_pred
     new_true = np.zeros(tau)
     gen = torch.Generator().manual_seed(0)
@@ -77,40 +89,42 @@ def run(args: argparse.Namespace) -> int:
             for pr in preds.values():  # an "oracle" among the predictors is scored too (all 1)
                 if hasattr(pr, "attach_env"):
                     pr.attach_env(env)
-            obs, _ = env.reset(seed=seed)
-            hb, ctl = HistoryBuffer(tau, 0.1), GoalSeekingController()
-            for step in range(args.steps):
+            hb, step = HistoryBuffer(history_length, 0.1), 0
+
+            def score(obs, env, env_id=env_id, seed=seed, hb=hb, oracle=oracle) -> None:  # before each step
+                nonlocal n_fc, best, new_true, step
                 hb.push(obs["scan"], obs["pose"], obs["velocity"])
-                if step >= tau and step % args.every == 0:
-                    h, pose = hb.as_history(), np.asarray(obs["pose"], dtype=np.float64)
-                    fo = oracle.forecast(h, n_samples=1)
-                    truth = transform_grids(fo.probs, fo.frames, pose, g) >= 0.5
-                    now = ndimage.binary_dilation(scans_to_ogm(obs["scan"][None], g)[0] >= 0.5)
-                    new = truth & ~now[None]
-                    new_true += new.sum((1, 2))
-                    n_fc += 1
-                    probs_here = {}
-                    for n, pr in preds.items():
-                        fc = pr.forecast(h, n_samples=args.n_samples, generator=gen)
-                        prob = transform_grids(fc.probs, fc.frames, pose, g)
-                        probs_here[n] = prob
-                        for t in ths:
-                            p = prob >= t
-                            a = acc[(n, t)]
-                            a[0] += (p & truth).sum((1, 2))
-                            a[1] += (p | truth).sum((1, 2))
-                            a[2] += (p & new).sum((1, 2))
-                            a[3] += (p & ~now[None]).sum((1, 2))
-                    near = int(new[4, :20, 12:52].sum())  # moved-into cells within 2 m ahead, not far walls coming into view
-                    if args.figure and near > best["new"]:
-                        best = {"new": near, "truth": truth, "now": now, "probs": probs_here,
-                                "where": f"{env_id} seed {seed} step {step}"}
-                obs, _, te, tr, _ = env.step(np.asarray(ctl.predict(obs)[0], dtype=np.float32))
-                if te or tr:
-                    break
+                step += 1
+                if step - 1 < history_length or (step - 1) % args.every:
+                    return
+                h, pose = hb.as_history(), np.asarray(obs["pose"], dtype=np.float64)
+                fo = oracle.forecast(h, n_samples=1)
+                truth = transform_grids(fo.probs, fo.frames, pose, g) >= 0.5
+                now = ndimage.binary_dilation(scans_to_ogm(obs["scan"][None], g)[0] >= 0.5)
+                new = truth & ~now[None]
+                new_true += new.sum((1, 2))
+                n_fc += 1
+                probs_here = {}
+                for n, pr in preds.items():
+                    fc = pr.forecast(h, n_samples=args.n_samples, generator=gen)
+                    prob = transform_grids(fc.probs[:tau], np.asarray(fc.frames)[:tau], pose, g)
+                    probs_here[n] = prob
+                    for t in ths:
+                        p = prob >= t
+                        a = acc[(n, t)]
+                        a[0] += (p & truth).sum((1, 2))
+                        a[1] += (p | truth).sum((1, 2))
+                        a[2] += (p & new).sum((1, 2))
+                        a[3] += (p & ~now[None]).sum((1, 2))
+                near = int(new[4, :20, 12:52].sum())  # moved-into cells within 2 m ahead, not far walls coming into view
+                if args.figure and near > best["new"]:
+                    best = {"new": near, "truth": truth, "now": now, "probs": probs_here,
+                            "where": f"{env_id} seed {seed} step {step - 1}"}
+
+            rollout(env, GoalSeekingController(), seed, max_steps=args.steps, before_step=score, record=False)
             env.close()
     print(f"forte-gym forecast-closed-loop: {n_fc} forecasts, envs {args.envs}, seeds 0-{args.seeds - 1}, "
-          f"N_s={args.n_samples}, torch threads {args.torch_threads}, {platform.machine()} {os.cpu_count()} CPUs")
+          f"N_s={args.n_samples}, aggregate {aggregate}, torch threads {args.torch_threads}, {platform.machine()} {os.cpu_count()} CPUs")
     ks = [0, 4, 9]
     table = {}
     print(f"{'predictor':10s} {'thr':>4s}  {'IoU k=1/5/10':22s} {'new recall k=1/5/10':24s} {'new precision k=1/5/10':24s}")

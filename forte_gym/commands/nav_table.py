@@ -55,9 +55,9 @@ def read_method_rows(folder: Path, method: str) -> list[dict[str, str]]:
 
 def combined_table(entries: list[tuple[str, Path, str]]) -> str:
     """The Markdown of ``entries`` (label, folder, method) on their common episodes (module docstring)."""
-    from forte_gym.commands.nav.methods import available_methods
     from forte_gym.commands.nav.report import TTG_REFERENCE, markdown_table, summarize
     from forte_gym.registration import ENV_IDS, PROBE_ENV_IDS
+    from policies.registry import available_methods
 
     registry = available_methods()
     labelled: list[dict[str, Any]] = []

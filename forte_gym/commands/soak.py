@@ -41,13 +41,11 @@ def resident_mb() -> float:
 
 
 def run_episode(env, actor, seed: int, max_steps: int) -> int:
-    """One episode from ``reset(seed=seed)``; returns the number of steps taken."""
-    obs, _ = env.reset(seed=seed)
-    for k in range(max_steps):
-        obs, _, terminated, truncated, _ = env.step(actor(obs))
-        if terminated or truncated:
-            return k + 1
-    return max_steps
+    """One episode from ``reset(seed=seed)`` (``forte_gym.rollout``, nothing recorded); returns
+    the number of steps taken."""
+    from forte_gym.rollout import rollout
+
+    return rollout(env, actor, seed, max_steps=max_steps, record=False).steps
 
 
 def _actor(env, kind: str, seed: int):

@@ -162,24 +162,23 @@ def run_episode(spec: dict[str, Any], max_frames: int, driver_params: DriverPara
     import gymnasium as gym
 
     import forte_gym  # noqa: F401  (registers the envs)
+    from forte_gym.rollout import rollout
 
     env = gym.make(spec["env_id"], **spec["kwargs"])
     try:
-        obs, _ = env.reset(seed=spec["seed"])
         u = env.unwrapped
         rng = np.random.default_rng(spec["seed"] + 7)
         driver = RandomizedDriver(make_controller(), rng, env.action_space.low, env.action_space.high, driver_params)
         scans, poses, vels = [], [], []
-        outcome = "max_frames"
-        for _ in range(max_frames):
-            pose = np.asarray(getattr(u, "odom_pose", obs["pose"]), dtype=np.float64)
+
+        def frame(obs, env) -> None:  # the frame the driver acts on, with its odometry pose
             scans.append(np.asarray(obs["scan"], np.float32))
-            poses.append(pose)
+            poses.append(np.asarray(getattr(u, "odom_pose", obs["pose"]), dtype=np.float64))
             vels.append(np.asarray(obs["velocity"], np.float64))
-            obs, _, term, trunc, info = env.step(driver.act(obs, pose))
-            if term or trunc:
-                outcome = str(info.get("outcome", "terminated" if term else "truncated"))
-                break
+
+        ro = rollout(env, lambda obs: driver.act(obs, poses[-1]), spec["seed"], max_steps=max_frames,
+                     before_step=frame, record=False)
+        outcome = ro.outcome if ro.ended else "max_frames"
         poses_a = np.stack(poses)
         poses_a[:, 2] = wrap_angle(poses_a[:, 2])
         return np.stack(scans), poses_a, np.stack(vels), outcome

@@ -3,8 +3,8 @@
 the robot frame on the grid of :mod:`forte_gym.mapping.grid`."""
 from __future__ import annotations
 
+from forte_gym.planning.astar import AStarParams, AStarReferencePlanner, AStarResult
 from forte_gym.planning.dwa import DWAParams, DWAPlanner, DWAResult
-from forte_gym.planning.reference import AStarParams, AStarReferencePlanner, AStarResult
 from forte_gym.planning.teb import TEBParams, TEBPlanner, TEBResult, TEBState
 from forte_gym.planning.tsr import Candidate, TSRParams, TSRPlanner, TSRResult, select_guidance_path
 

@@ -30,7 +30,7 @@ see ``policies.forte.FORTE_DWA``):
 
 Besides the constant-(v, omega) lattice, one *braking* rollout per omega sample is checked:
 the command is the window's lowest v and the rollout keeps decelerating at ``acc_v`` to
-``v_min`` (what the robot does if it keeps braking), so that "stop and let it pass" is an
+``v_cmd_min`` (what the robot does if it keeps braking), so that "stop and let it pass" is an
 admissible choice even when every constant-speed arc would run into the forecast
 (``braking_rollouts``, on by default).
 
@@ -80,7 +80,7 @@ __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "ForecastCheck", "dynamic_win
 class DWAParams:
     """Parameters of the DWA local planner."""
 
-    v_min: float = 0.0  # m/s, lowest commanded speed (robot allows -0.2; DWA drives forward)
+    v_cmd_min: float = 0.0  # m/s, lowest commanded speed (the robot allows -0.2; DWA drives forward)
     v_max: float = DEFAULT_ROBOT.v_max  # m/s
     omega_max: float = DEFAULT_ROBOT.omega_max  # rad/s, |omega| limit
     acc_v: float = DEFAULT_ROBOT.acc_v  # m/s^2
@@ -109,14 +109,14 @@ class DWAParams:
     clearance_max: float = 0.5  # m, clearance beyond which the clearance cost is 0
     path_horizon: float = 2.0  # m, only this much of the guidance path is followed
     w_risk_speed: float = 1.5  # weight of the risk-scaled speed cost (see ``plan(risk_speed=...)``)
-    braking_rollouts: bool = True  # also check decelerate-to-v_min rollouts (one per omega sample)
+    braking_rollouts: bool = True  # also check decelerate-to-v_cmd_min rollouts (one per omega sample)
     fallback: str = "least_penetration"  # static_only choice: "least_penetration" | "latest_hit"
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
     def __post_init__(self) -> None:
-        if not (self.v_max > self.v_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
-            raise ValueError("DWAParams: need v_max > v_min, omega_max, acc_v, acc_omega > 0")
+        if not (self.v_max > self.v_cmd_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
+            raise ValueError("DWAParams: need v_max > v_cmd_min, omega_max, acc_v, acc_omega > 0")
         if self.fallback not in ("least_penetration", "latest_hit"):
             raise ValueError(f"DWAParams: fallback must be 'least_penetration' or 'latest_hit', got {self.fallback!r}")
         if self.n_v < 1 or self.n_omega < 1 or self.n_steps < 1 or not self.dt > 0 or not self.sim_dt > 0:
@@ -149,7 +149,7 @@ class DWAResult:
 def dynamic_window(v_t: float, omega_t: float, p: DWAParams) -> tuple[float, float, float, float]:
     """(v_lo, v_hi, w_lo, w_hi): velocities reachable in one period, within the limits.
 
-    A current velocity outside the limits (e.g. reversing while v_min = 0) is first brought
+    A current velocity outside the limits (e.g. reversing while v_cmd_min = 0) is first brought
     back toward the limits as fast as the acceleration allows.
     """
     def window(x: float, a: float, lo: float, hi: float) -> tuple[float, float]:
@@ -158,7 +158,7 @@ def dynamic_window(v_t: float, omega_t: float, p: DWAParams) -> tuple[float, flo
             a_lo = a_hi = x + a if x < lo else x - a
         return a_lo, a_hi
 
-    v_lo, v_hi = window(float(v_t), p.acc_v * p.dt, p.v_min, p.v_max)
+    v_lo, v_hi = window(float(v_t), p.acc_v * p.dt, p.v_cmd_min, p.v_max)
     w_lo, w_hi = window(float(omega_t), p.acc_omega * p.dt, -p.omega_max, p.omega_max)
     return v_lo, v_hi, w_lo, w_hi
 
@@ -255,7 +255,7 @@ def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams
     vv, ww = np.meshgrid(vs, ws, indexing="ij")
     samples = np.stack([vv.ravel(), ww.ravel()], axis=1)
     traj = rollout_arcs(samples[:, 0], samples[:, 1], p.n_steps, p.sim_dt)
-    if p.braking_rollouts and v_t > p.v_min + 1e-6:
+    if p.braking_rollouts and v_t > p.v_cmd_min + 1e-6:
         b_samples, b_traj = braking_rollouts(v_t, ws, v_lo, v_hi, p)
         samples = np.vstack([samples, b_samples])
         traj = np.concatenate([traj, b_traj], axis=0)
@@ -265,9 +265,9 @@ def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams
 def braking_rollouts(v_t: float, ws: np.ndarray, v_lo: float, v_hi: float,
                      p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
     """One rollout per omega sample that keeps decelerating at ``acc_v`` from ``v_t`` to
-    ``v_min`` (capped at the window's v_hi): ``(samples (W, 2) as (v_lo, omega), (W, n_steps + 1, 3))``."""
+    ``v_cmd_min`` (capped at the window's v_hi): ``(samples (W, 2) as (v_lo, omega), (W, n_steps + 1, 3))``."""
     t_end = np.arange(1, p.n_steps + 1) * p.sim_dt  # speed over step k: v at its end
-    v_prof = np.maximum(float(v_t) - p.acc_v * t_end, p.v_min)
+    v_prof = np.maximum(float(v_t) - p.acc_v * t_end, p.v_cmd_min)
     v_prof = np.minimum(v_prof, v_hi)
     bv = np.broadcast_to(v_prof, (len(ws), p.n_steps))
     bw = np.broadcast_to(ws[:, None], (len(ws), p.n_steps))

@@ -9,26 +9,29 @@ overrides: ``overrides`` hold only planner-specific knobs (a limit there is a ``
 Registered guidance planners: ``tsr`` (the TSR planner, paper Sec. V), ``astar`` (A* on the
 flattened forecast, the w/o-TSR ablation and the SCOPE pipeline's global planner) and
 ``straight`` (the straight line robot -> goal). Local planners: ``dwa`` and ``teb``.
-Add one with :func:`register_guidance` / :func:`register_local`.
+Add one with :func:`register_guidance` / :func:`register_local`: its parameter dataclass is
+its own namespace, ``ForteConfig.planners[name]`` (``make_policy("forte-dwa",
+local_planner="mine", planners={"mine": {...}})``), validated key by key.
 """
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from forte_gym.config import ConfigError, from_kwargs
+from forte_gym.planning.astar import AStarParams, AStarReferencePlanner
 from forte_gym.planning.dwa import DWAParams, DWAPlanner
 from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
-from forte_gym.planning.reference import AStarParams, AStarReferencePlanner
 from forte_gym.planning.teb import TEBParams, TEBPlanner, band_forecast_check
 from forte_gym.planning.tsr import TSRParams, TSRPlanner
-from forte_gym.spec import RobotSpec
+from forte_gym.spec import DEFAULT_ROBOT, RobotSpec
 
-__all__ = ["make_guidance", "make_local", "check_planner_overrides", "derived_limits", "register_guidance",
-           "register_local", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "TEBWithFallback",
+__all__ = ["make_guidance", "make_local", "check_planner_overrides", "check_planner_keys", "check_planner_name",
+           "derived_limits", "register_guidance", "register_local", "planner_names", "local_planner_label",
+           "PlannerEntry", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "TEBWithFallback",
            "risk_speed_weight"]
 
 
@@ -49,9 +52,9 @@ def _params(params_cls: type, overrides: dict[str, Any], robot: RobotSpec, dt: f
                           f"horizon (the env's, or FortePolicy(robot=..., dt=...) / ForteConfig.tau), not from "
                           f"planner overrides")
     params = from_kwargs(params_cls, **overrides, **limits)
-    v_min = getattr(params, "v_min", None)
-    if params_cls in (DWAParams, TEBParams) and v_min < robot.v_min:
-        raise ConfigError(f"{owner}: v_min={v_min} m/s is below the robot's v_min={robot.v_min} m/s")
+    v_cmd_min = getattr(params, "v_cmd_min", None)
+    if v_cmd_min is not None and v_cmd_min < robot.v_min:
+        raise ConfigError(f"{owner}: v_cmd_min={v_cmd_min} m/s is below the robot's v_min={robot.v_min} m/s")
     return params
 
 
@@ -204,51 +207,111 @@ class TEBWithFallback:
 
 # -- registries --------------------------------------------------------------------------------
 
-# name -> (parameter dataclass, factory(params, **extra))
-GUIDANCE_PLANNERS: dict[str, tuple[type, Callable[..., Any]]] = {
-    "tsr": (TSRParams, TSRGuidance),
-    "astar": (AStarParams, AStarGuidance),
-    "straight": (StraightParams, StraightGuidance),
+class PlannerEntry(NamedTuple):
+    """One registered planner: its parameter dataclass (the planner's own namespace in
+    ``ForteConfig.planners``), its factory and the label a results table shows for it."""
+
+    params_cls: type
+    factory: Callable[..., Any]
+    label: str
+
+
+GUIDANCE_PLANNERS: dict[str, PlannerEntry] = {
+    "tsr": PlannerEntry(TSRParams, TSRGuidance, "TSR"),
+    "astar": PlannerEntry(AStarParams, AStarGuidance, "A*"),
+    "straight": PlannerEntry(StraightParams, StraightGuidance, "straight line"),
 }
-LOCAL_PLANNERS: dict[str, tuple[type, Callable[..., Any]]] = {
-    "dwa": (DWAParams, DWALocal),
-    "teb": (TEBParams, TEBLocal),
+LOCAL_PLANNERS: dict[str, PlannerEntry] = {
+    "dwa": PlannerEntry(DWAParams, DWALocal, "DWA"),
+    "teb": PlannerEntry(TEBParams, TEBLocal, "TEB-like"),
 }
 
 
-def register_guidance(name: str, params_cls: type, factory: Callable[..., Any]) -> None:
-    """Add a guidance planner: ``factory(params)`` returns a ``GuidancePlanner``."""
-    GUIDANCE_PLANNERS[name] = (params_cls, factory)
+def register_guidance(name: str, params_cls: type, factory: Callable[..., Any], label: str | None = None) -> None:
+    """Add a guidance planner: ``factory(params)`` returns a ``GuidancePlanner``; ``params_cls``
+    is its parameter dataclass (configured through ``ForteConfig.planners[name]``)."""
+    _register(GUIDANCE_PLANNERS, LOCAL_PLANNERS, name, PlannerEntry(params_cls, factory, label or name))
 
 
-def register_local(name: str, params_cls: type, factory: Callable[..., Any]) -> None:
-    """Add a local planner: ``factory(params, risk_speed_span=...)`` returns a ``LocalPlanner``."""
-    LOCAL_PLANNERS[name] = (params_cls, factory)
+def register_local(name: str, params_cls: type, factory: Callable[..., Any], label: str | None = None) -> None:
+    """Add a local planner: ``factory(params, risk_speed_span=...)`` returns a ``LocalPlanner``;
+    ``params_cls`` is its parameter dataclass (configured through ``ForteConfig.planners[name]``)."""
+    _register(LOCAL_PLANNERS, GUIDANCE_PLANNERS, name, PlannerEntry(params_cls, factory, label or name))
 
 
-def _lookup(registry: dict[str, tuple[type, Callable[..., Any]]], kind: str, name: str):
+def _register(registry: dict[str, PlannerEntry], other: dict[str, PlannerEntry], name: str,
+              entry: PlannerEntry) -> None:
+    if name in registry or name in other:
+        raise ValueError(f"planner {name!r} is registered already (planner names share one namespace)")
+    registry[name] = entry
+
+
+# knobs renamed so that each name means one thing: (planner, old) -> new. v_min is the robot's
+# reverse limit (RobotSpec); the planners' floors are the lowest commanded speed (DWA, TEB) and
+# the floor of TSR's arrival-time speed v_bar
+RENAMED_KNOBS: dict[tuple[str, str], str] = {("tsr", "v_min"): "v_bar_min", ("dwa", "v_min"): "v_cmd_min",
+                                             ("teb", "v_min"): "v_cmd_min"}
+
+
+def planner_names() -> set[str]:
+    """Every registered planner name, guidance and local (one namespace)."""
+    return set(GUIDANCE_PLANNERS) | set(LOCAL_PLANNERS)
+
+
+def local_planner_label(name: str) -> str:
+    """The results-table label of local planner ``name`` ("DWA", "TEB-like", ...)."""
+    return _lookup(LOCAL_PLANNERS, "local", name).label
+
+
+def _lookup(registry: dict[str, PlannerEntry], kind: str, name: str) -> PlannerEntry:
     if name not in registry:
         raise ConfigError(f"unknown {kind} planner {name!r}; registered: {sorted(registry)}")
     return registry[name]
 
 
+def check_planner_name(kind: str, name: str) -> None:
+    """Raise ``ConfigError`` for a ``kind`` ("guidance" or "local") planner that is not registered."""
+    _lookup(GUIDANCE_PLANNERS if kind == "guidance" else LOCAL_PLANNERS, kind, name)
+
+
+def check_planner_keys(name: str, overrides: dict[str, Any]) -> None:
+    """Raise ``ConfigError`` for an unregistered planner, a knob its parameter dataclass lacks, or
+    a robot limit / control period / horizon among ``overrides`` (values are checked when the
+    planner is built with the robot it drives)."""
+    entry = GUIDANCE_PLANNERS.get(name) or LOCAL_PLANNERS.get(name)
+    if entry is None:
+        raise ConfigError(f"planners: unknown planner {name!r}; registered: {sorted(planner_names())}")
+    known = {f.name for f in fields(entry.params_cls)}
+    renamed = sorted(k for k in overrides if k not in known and (name, k) in RENAMED_KNOBS)
+    if renamed:
+        raise ConfigError(f"planners[{name!r}]: " + ", ".join(f"{k} is now {RENAMED_KNOBS[name, k]}" for k in renamed))
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ConfigError(f"planners[{name!r}]: unknown key(s) {unknown}; valid: {sorted(known)}")
+    limits = sorted(set(overrides) & set(derived_limits(entry.params_cls, DEFAULT_ROBOT, 0.1, 1)))
+    if limits:
+        raise ConfigError(f"planners[{name!r}]: {limits} come from the robot's RobotSpec, the control period and "
+                          f"the forecast horizon (the env's, or FortePolicy(robot=..., dt=...) / ForteConfig.tau), "
+                          f"not from planner overrides")
+
+
 def check_planner_overrides(kind: str, name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float,
                             tau: int) -> None:
-    """Raise ``ConfigError`` now for an unknown planner, an unknown knob or a robot limit in ``overrides``."""
+    """Raise ``ConfigError`` now for an unknown planner, an unknown knob, a robot limit in
+    ``overrides`` or a value the planner refuses with ``robot``'s limits."""
     registry = GUIDANCE_PLANNERS if kind == "guidance" else LOCAL_PLANNERS
-    params_cls, _ = _lookup(registry, kind, name)
-    _params(params_cls, overrides, robot, dt, tau, f"{kind} planner {name!r}")
+    _params(_lookup(registry, kind, name).params_cls, overrides, robot, dt, tau, f"{kind} planner {name!r}")
 
 
 def make_guidance(name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int):
     """The guidance planner ``name`` with the robot's limits and the planner ``overrides``."""
-    params_cls, factory = _lookup(GUIDANCE_PLANNERS, "guidance", name)
+    params_cls, factory, _ = _lookup(GUIDANCE_PLANNERS, "guidance", name)
     return factory(_params(params_cls, overrides, robot, dt, tau, f"guidance planner {name!r}"))
 
 
 def make_local(name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int,
                risk_speed_span: float | None = None):
     """The local planner ``name`` with the robot's limits and the planner ``overrides``."""
-    params_cls, factory = _lookup(LOCAL_PLANNERS, "local", name)
+    params_cls, factory, _ = _lookup(LOCAL_PLANNERS, "local", name)
     return factory(_params(params_cls, overrides, robot, dt, tau, f"local planner {name!r}"),
                    risk_speed_span=risk_speed_span)

@@ -1,7 +1,7 @@
 """Spatiotemporal risk of a guidance path (Sec. V-C, Eqs. 2-3 of the FORTE paper).
 
 A path pi_i = (p^0, ..., p^N) (robot frame, m; p^0 the robot) is mapped into space-time:
-d^j is the cumulative distance from p^0 to p^j, v_bar = max(v_t, v_min), a^j = d^j / v_bar
+d^j is the cumulative distance from p^0 to p^j, v_bar = max(v_t, v_bar_min), a^j = d^j / v_bar
 and k^j = min(tau, max(1, floor(a^j / dt + 1/2))) indexes the forecast layer
 o~_{t+k} (layer ``k`` is ``forecast[k - 1]``).
 
@@ -45,9 +45,9 @@ def cumulative_distance(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
-def arrival_index(d: np.ndarray, v_t: float, v_min: float, dt: float, tau: int) -> np.ndarray:
-    """k^j = min(tau, max(1, floor(d^j / max(v_t, v_min) / dt + 1/2))), int array like ``d``."""
-    v_bar = max(float(v_t), float(v_min))
+def arrival_index(d: np.ndarray, v_t: float, v_bar_min: float, dt: float, tau: int) -> np.ndarray:
+    """k^j = min(tau, max(1, floor(d^j / max(v_t, v_bar_min) / dt + 1/2))), int array like ``d``."""
+    v_bar = max(float(v_t), float(v_bar_min))
     a = np.asarray(d, dtype=np.float64) / v_bar
     return np.clip(np.floor(a / dt + 0.5), 1, tau).astype(np.int64)
 
@@ -114,7 +114,7 @@ def spatiotemporal_risk(
     v_t: float,
     grid: GridSpec,
     *,
-    v_min: float,
+    v_bar_min: float,
     dt: float,
     tau: int,
     peak_threshold: float,
@@ -124,7 +124,7 @@ def spatiotemporal_risk(
 ) -> tuple[float, float, float, np.ndarray]:
     """J_risk = w_arr J_arr + w_dir J_dir for one path: ``(J_risk, J_arr, J_dir, k)``."""
     r = occupancy_profile(forecast, path, grid)
-    k = arrival_index(cumulative_distance(path), v_t, v_min, dt, tau)
+    k = arrival_index(cumulative_distance(path), v_t, v_bar_min, dt, tau)
     j_arr = arrival_time_cost(r, k)
     j_dir = directivity_cost(path, r, peak_threshold, B, dt)
     return w_arr * j_arr + w_dir * j_dir, j_arr, j_dir, k

@@ -11,7 +11,7 @@ inequalities):
   distance field (m) of o_t (``w_obstacle``);
 * time-indexed clearance on the forecast: the same against the distance field of the layer
   o~_{t+k}, k = clip(round(t_i / dt), 1, tau), t_i the band's time at s_i (``w_dynamic``);
-* velocity limits v_i in [v_min, v_max], |omega_i| <= omega_max (``w_velocity``);
+* velocity limits v_i in [v_cmd_min, v_max], |omega_i| <= omega_max (``w_velocity``);
 * acceleration limits, the first one against the current (v_t, omega_t) (``w_acceleration``);
 * differential-drive kinematics (non-holonomic arc condition, ``w_kinematics``);
 * forward driving (``w_forward``), time optimality (``w_time * dT_i``).
@@ -41,80 +41,24 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
-from forte_gym.config import from_kwargs
 from forte_gym.geometry import constant_velocity_pose, se2_inverse, transform_points, wrap_angle
-from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
+from forte_gym.mapping.grid import GridSpec
 from forte_gym.planning.collision import lookup
 from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.grid_search import obstacle_clearance
 from forte_gym.planning.teb_problem import (
     WEIGHTS,
     BandObjective,
+    TEBParams,
     TEBProblem,
     band_index,
     forecast_layer,
     unpack_band,
 )
-from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["TEBParams", "TEBState", "TEBResult", "TEBPlanner", "init_band_from_path", "teb_sparsity", "warm_start",
            "static_layer", "forecast_clearance", "build_problem", "initial_guess", "solve_band", "band_velocities",
            "collides_ahead", "BandForecastCheck", "band_forecast_check"]
-
-
-@dataclass(frozen=True)
-class TEBParams:
-    """Parameters of the TEB-like planner."""
-
-    n_poses: int = 12  # band poses including the robot's
-    horizon: float = 1.5  # m, guidance path length the band covers
-    v_min: float = 0.0  # m/s (robot allows -0.2; driving forward by default)
-    v_max: float = DEFAULT_ROBOT.v_max  # m/s
-    omega_max: float = DEFAULT_ROBOT.omega_max  # rad/s
-    acc_v: float = DEFAULT_ROBOT.acc_v  # m/s^2
-    acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2
-    dt: float = CONTROL_DT  # s, control period and forecast step
-    tau: int = 10  # forecast layers
-    dT_min: float = 0.02  # s, bounds of each band interval
-    dT_max: float = 1.0  # s
-    robot_radius: float = DEFAULT_ROBOT.radius  # m
-    min_obstacle_dist: float = 0.12  # m, wanted clearance beyond the robot radius
-    occupancy_threshold: float = 0.5
-    forecast_threshold: float = 0.5
-    use_forecast: bool = True
-    w_path: float = 0.3
-    w_goal: float = 3.0
-    w_goal_heading: float = 0.2
-    w_obstacle: float = 20.0
-    w_dynamic: float = 10.0
-    w_velocity: float = 10.0
-    w_acceleration: float = 3.0
-    w_kinematics: float = 30.0
-    w_forward: float = 10.0
-    w_time: float = 0.5
-    max_nfev: int = 10  # least-squares budget per cycle (function evaluations; warm start carries on)
-    sparse_jacobian: bool = True  # analytic Jacobian as scipy.sparse CSR + LSMR; False: dense + exact
-    reinit_distance: float = 0.3  # m, path-end jump that discards the warm start
-    n_check: int = 5  # poses checked against o_t before the command is issued
-    forecast_check_margin: float = 0.1  # m beyond robot_radius, band_forecast_check's inflation
-    risk_speed_cut: float = 0.8  # plan(risk_speed=r): the band's v_max becomes v_max * (1 - cut * r)
-    grid: GridSpec = DEFAULT_GRID
-    local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
-
-    def __post_init__(self) -> None:
-        if self.n_poses < 3:
-            raise ValueError("TEBParams.n_poses must be >= 3")
-        if not (self.v_max > self.v_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
-            raise ValueError("TEBParams: need v_max > v_min and positive omega_max, acc_v, acc_omega")
-        if not 0 < self.dT_min < self.dT_max:
-            raise ValueError("TEBParams: need 0 < dT_min < dT_max")
-        if self.forecast_check_margin + 0.5 * self.grid.resolution > self.robot_radius + 2 * self.min_obstacle_dist:
-            raise ValueError("TEBParams: forecast_check_margin + half a cell must stay within the forecast fields' "
-                             "cap 2 (robot_radius + min_obstacle_dist) - robot_radius")
-
-    @classmethod
-    def from_kwargs(cls, **kwargs) -> TEBParams:
-        return from_kwargs(cls, **kwargs)
 
 
 @dataclass
@@ -381,7 +325,7 @@ class TEBPlanner:
         p = self.params
         r = float(np.clip(risk_speed, 0.0, 1.0))
         if r > 0.0:
-            p = replace(p, v_max=max(p.v_min + 1e-3, p.v_max * (1.0 - p.risk_speed_cut * r)))
+            p = replace(p, v_max=max(p.v_cmd_min + 1e-3, p.v_max * (1.0 - p.risk_speed_cut * r)))
         t0 = time.perf_counter()
         n = p.n_poses
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
@@ -437,5 +381,5 @@ class TEBPlanner:
             r_lo, r_hi = max(lo, x_t - a), min(hi, x_t + a)
             return float(np.clip(x, r_lo, r_hi)) if r_lo <= r_hi else (r_hi if x_t < lo else r_lo)
 
-        return (clip(v, v_t, p.acc_v * p.dt, p.v_min, p.v_max),
+        return (clip(v, v_t, p.acc_v * p.dt, p.v_cmd_min, p.v_max),
                 clip(w, omega_t, p.acc_omega * p.dt, -p.omega_max, p.omega_max))

@@ -8,7 +8,7 @@ order (m = n - 1; see :mod:`forte_gym.planning.teb` for the terms):
 * ``2 m`` path following (x, y of poses 1..n-1; the last pose toward the path end), then
   ``1`` goal heading;
 * ``m`` clearance on o_t, ``m`` time-indexed clearance on the forecast (zero without one);
-* ``5 m`` per segment i: v_i above v_max, v_i below v_min, |omega_i| above omega_max,
+* ``5 m`` per segment i: v_i above v_max, v_i below v_cmd_min, |omega_i| above omega_max,
   kinematics, forward driving;
 * ``2 m`` accelerations (v, omega) per segment, the first against (v_t, omega_t);
 * ``m`` time optimality.
@@ -20,19 +20,72 @@ cycle's optimisation holds fixed); its sparsity pattern is
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import csr_matrix
 
+from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
-from forte_gym.mapping.grid import GridSpec
+from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
+from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
-if TYPE_CHECKING:
-    from forte_gym.planning.teb import TEBParams
-
-__all__ = ["TEBProblem", "BandIndex", "band_index", "unpack_band", "forecast_layer", "interpolate_field", "band_residuals",
+__all__ = ["TEBParams", "TEBProblem", "BandIndex", "band_index", "unpack_band", "forecast_layer", "interpolate_field", "band_residuals",
            "BandObjective", "WEIGHTS"]
+
+@dataclass(frozen=True)
+class TEBParams:
+    """Parameters of the TEB-like planner."""
+
+    n_poses: int = 12  # band poses including the robot's
+    horizon: float = 1.5  # m, guidance path length the band covers
+    v_cmd_min: float = 0.0  # m/s, lowest band speed (the robot allows -0.2; forward by default)
+    v_max: float = DEFAULT_ROBOT.v_max  # m/s
+    omega_max: float = DEFAULT_ROBOT.omega_max  # rad/s
+    acc_v: float = DEFAULT_ROBOT.acc_v  # m/s^2
+    acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2
+    dt: float = CONTROL_DT  # s, control period and forecast step
+    tau: int = 10  # forecast layers
+    dT_min: float = 0.02  # s, bounds of each band interval
+    dT_max: float = 1.0  # s
+    robot_radius: float = DEFAULT_ROBOT.radius  # m
+    min_obstacle_dist: float = 0.12  # m, wanted clearance beyond the robot radius
+    occupancy_threshold: float = 0.5
+    forecast_threshold: float = 0.5
+    use_forecast: bool = True
+    w_path: float = 0.3
+    w_goal: float = 3.0
+    w_goal_heading: float = 0.2
+    w_obstacle: float = 20.0
+    w_dynamic: float = 10.0
+    w_velocity: float = 10.0
+    w_acceleration: float = 3.0
+    w_kinematics: float = 30.0
+    w_forward: float = 10.0
+    w_time: float = 0.5
+    max_nfev: int = 10  # least-squares budget per cycle (function evaluations; warm start carries on)
+    sparse_jacobian: bool = True  # analytic Jacobian as scipy.sparse CSR + LSMR; False: dense + exact
+    reinit_distance: float = 0.3  # m, path-end jump that discards the warm start
+    n_check: int = 5  # poses checked against o_t before the command is issued
+    forecast_check_margin: float = 0.1  # m beyond robot_radius, band_forecast_check's inflation
+    risk_speed_cut: float = 0.8  # plan(risk_speed=r): the band's v_max becomes v_max * (1 - cut * r)
+    grid: GridSpec = DEFAULT_GRID
+    local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
+
+    def __post_init__(self) -> None:
+        if self.n_poses < 3:
+            raise ValueError("TEBParams.n_poses must be >= 3")
+        if not (self.v_max > self.v_cmd_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
+            raise ValueError("TEBParams: need v_max > v_cmd_min and positive omega_max, acc_v, acc_omega")
+        if not 0 < self.dT_min < self.dT_max:
+            raise ValueError("TEBParams: need 0 < dT_min < dT_max")
+        if self.forecast_check_margin + 0.5 * self.grid.resolution > self.robot_radius + 2 * self.min_obstacle_dist:
+            raise ValueError("TEBParams: forecast_check_margin + half a cell must stay within the forecast fields' "
+                             "cap 2 (robot_radius + min_obstacle_dist) - robot_radius")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> TEBParams:
+        return from_kwargs(cls, **kwargs)
+
 
 WEIGHTS = ("w_path", "w_goal", "w_goal_heading", "w_obstacle", "w_dynamic", "w_velocity", "w_acceleration",
            "w_kinematics", "w_forward", "w_time")
@@ -204,7 +257,7 @@ def forecast_layer(dts: np.ndarray, n_layers: int, dt: float) -> np.ndarray:
 
 
 def _segment_residuals(sg: _Segments, pb: TEBProblem, J: _Triplets) -> np.ndarray:
-    """Per segment: v above v_max, v below v_min, |omega| above omega_max, kinematics and
+    """Per segment: v above v_max, v below v_cmd_min, |omega| above omega_max, kinematics and
     forward driving; (m, 5) rows."""
     ix, sw, p = pb.index, pb.sqrt_weights, pb.params
     m, cx0, cy0, cth0, cx1, cT = ix.m, ix.cx0, ix.cy0, ix.cth0, ix.cx1, ix.cT
@@ -212,7 +265,7 @@ def _segment_residuals(sg: _Segments, pb: TEBProblem, J: _Triplets) -> np.ndarra
     rs = ix.r_seg0 + 5 * ix.seg
     sv, sk, sf = sw["w_velocity"], sw["w_kinematics"], sw["w_forward"]
     a_hi = (v > p.v_max).astype(np.float64) * sv
-    a_lo = (v < p.v_min).astype(np.float64) * -sv
+    a_lo = (v < p.v_cmd_min).astype(np.float64) * -sv
     for off, a in ((0, a_hi), (1, a_lo)):
         J.put(rs + off, cx1, a * sg.dv_dx1)
         J.put(rs + off, cx1 + 1, a * sg.dv_dy1)
@@ -231,7 +284,7 @@ def _segment_residuals(sg: _Segments, pb: TEBProblem, J: _Triplets) -> np.ndarra
     J.put(rs + 3, cy0, -sk * cs)
     J.put(rs + 3, cth0, sk * (-s_[:-1] * dy - c[:-1] * dx))
     J.put(rs + 3, cx1 + 2, sk * (-s_[1:] * dy - c[1:] * dx))
-    if p.v_min >= 0:
+    if p.v_cmd_min >= 0:
         r_fwd = sf * np.maximum(0.0, -sg.fwd)
         af = (sg.fwd < 0).astype(np.float64) * -sf
         J.put(rs + 4, cx1, af * c[:-1])
@@ -241,7 +294,7 @@ def _segment_residuals(sg: _Segments, pb: TEBProblem, J: _Triplets) -> np.ndarra
         J.put(rs + 4, cth0, af * (-dx * s_[:-1] + dy * c[:-1]))
     else:
         r_fwd = np.zeros(m)
-    return np.stack([np.maximum(0.0, v - p.v_max) * sv, np.maximum(0.0, p.v_min - v) * sv,
+    return np.stack([np.maximum(0.0, v - p.v_max) * sv, np.maximum(0.0, p.v_cmd_min - v) * sv,
                      np.maximum(0.0, np.abs(w) - p.omega_max) * sv, r_kin, r_fwd], axis=1)
 
 

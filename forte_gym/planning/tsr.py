@@ -109,7 +109,7 @@ class TSRParams:
     path_clearance_weight: float = 1.0  # -, Nav2-style extra edge cost near obstacles (0: pure length)
     path_clearance_range: float = 0.4  # m, clearance below which that extra cost applies
     n_occupied_samples: int = 64  # |O_s|, occupied cells sampled for the topology check
-    v_min: float = 0.2  # m/s, lower bound of v_bar = max(v_t, v_min)
+    v_bar_min: float = 0.2  # m/s, floor of the arrival-time speed v_bar = max(v_t, v_bar_min)
     peak_threshold: float = 0.3  # occupancy a peak must exceed
     B: int = 3  # temporal window (layers) of directivity edges
     w_arr: float = 1.0  # weight of J_arr
@@ -123,7 +123,7 @@ class TSRParams:
     grid: GridSpec = DEFAULT_GRID
 
     def __post_init__(self) -> None:
-        pos = ("dt", "v_max", "goal_line_half_width", "goal_line_step", "v_min", "robot_radius")
+        pos = ("dt", "v_max", "goal_line_half_width", "goal_line_step", "v_bar_min", "robot_radius")
         for name in pos:
             if not getattr(self, name) > 0:
                 raise ValueError(f"TSRParams.{name} must be > 0, got {getattr(self, name)}")
@@ -478,7 +478,7 @@ class TSRPlanner:
         """Arrival-time and directivity costs of one path (Sec. V-C): ``(J_risk, J_arr, J_dir, k)``."""
         p = self.params
         return spatiotemporal_risk(
-            path, forecast, v_t, p.grid, v_min=p.v_min, dt=p.dt, tau=p.tau,
+            path, forecast, v_t, p.grid, v_bar_min=p.v_bar_min, dt=p.dt, tau=p.tau,
             peak_threshold=p.peak_threshold, B=p.B, w_arr=p.w_arr, w_dir=p.w_dir,
         )
 

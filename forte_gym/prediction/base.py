@@ -37,9 +37,16 @@ class Forecast:
 
 @runtime_checkable
 class Predictor(Protocol):
-    """An OGM predictor. ``name`` is the key used by the benchmark and the policies."""
+    """An OGM predictor. ``name`` is the key used by the benchmark and the policies.
+
+    ``tau`` is the number of future layers every forecast holds (its horizon, in control
+    periods). A predictor that reads a fixed number of past scans (a trained model) declares it
+    as ``history_length``; without the attribute it reads whatever history it is given (the
+    policy then keeps ``tau`` scans).
+    """
 
     name: str
+    tau: int
 
     def forecast(
         self, history: History, n_samples: int = 8, generator: torch.Generator | None = None
@@ -47,26 +54,113 @@ class Predictor(Protocol):
         ...
 
 
-PREDICTOR_REGISTRY: dict[str, str] = {
-    # name -> "module:factory"; factories take **kwargs and return a Predictor.
-    "copy-last": "forte_gym.prediction.simple:CopyLastPredictor",
-    "oracle": "forte_gym.prediction.simple:OraclePredictor",
-    "cv-flow": "forte_gym.prediction.simple:ConstantVelocityFlowPredictor",
-    "cv-track": "forte_gym.prediction.track:ConstantVelocityTrackPredictor",
-    "ldm": "forte_gym.prediction.ldm.predictor:make_ldm_predictor",
-    "vdt": "forte_gym.prediction.ldm.predictor:make_vdt_predictor",  # the LDM with VDT's transformer denoiser
-    # the SCOPE family (baselines/scope); named by string, so forte_gym never imports baselines
-    "scope": "baselines.scope.predictor:make_scope_predictor",
-    "scope++": "baselines.scope.predictor:make_scope_plus_plus_predictor",
-    "so-scope": "baselines.scope.predictor:make_so_scope_predictor",
+# What a predictor factory may take from the policy that runs it (PredictorEntry.consumes):
+#   "tau"       -- the planners' horizon, as ``tau=`` (predictors that forecast any horizon)
+#   "grid"      -- the forecast grid, as ``grid=`` (predictors that build their grids from the scans)
+#   "aggregate" -- how N_s samples become the forecast, as ``aggregate=`` (sampling predictors)
+CONSUMABLE = ("tau", "grid", "aggregate")
+ENTRY_POINT_GROUP = "forte_gym.predictors"
+
+
+@dataclass(frozen=True)
+class PredictorEntry:
+    """One registered predictor.
+
+    factory: ``"module:attr"`` (imported on first use, so ``import forte_gym`` stays light) or a
+        callable; ``factory(**kwargs)`` returns a :class:`Predictor`
+    consumes: the policy settings it takes (``CONSUMABLE``); the policy passes exactly these
+    description: one line for listings
+    privileged: it reads the simulator's true state (the oracle), never a sensor-only method
+    """
+
+    factory: str | Any
+    consumes: tuple[str, ...] = ()
+    description: str = ""
+    privileged: bool = False
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.consumes) - set(CONSUMABLE))
+        if unknown:
+            raise ValueError(f"PredictorEntry.consumes: unknown {unknown}; valid: {list(CONSUMABLE)}")
+
+    def load(self) -> Any:
+        """The factory callable."""
+        if not isinstance(self.factory, str):
+            return self.factory
+        import importlib
+
+        module, attr = self.factory.split(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+_SCAN_GRID = ("tau", "grid")
+PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
+    "copy-last": PredictorEntry("forte_gym.prediction.simple:CopyLastPredictor", _SCAN_GRID,
+                                "the current OGM held over the horizon"),
+    "oracle": PredictorEntry("forte_gym.prediction.simple:OraclePredictor", _SCAN_GRID,
+                             "the privileged true future (the simulator rolled forward)", privileged=True),
+    "cv-flow": PredictorEntry("forte_gym.prediction.simple:ConstantVelocityFlowPredictor", _SCAN_GRID,
+                              "cell-wise constant-velocity flow of the dynamic cells"),
+    "cv-track": PredictorEntry("forte_gym.prediction.track:ConstantVelocityTrackPredictor", _SCAN_GRID,
+                               "blob tracking with constant-velocity extrapolation"),
+    "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", ("aggregate",),
+                          "FORTE's latent diffusion model (shipped weights)"),
+    "vdt": PredictorEntry("forte_gym.prediction.ldm.predictor:make_vdt_predictor", ("aggregate",),
+                          "the LDM with VDT's transformer denoiser (shipped weights)"),
 }
+_ENTRY_POINTS_LOADED = False
+
+
+def register_predictor(name: str, factory: str | Any, consumes: tuple[str, ...] = (), description: str = "",
+                       privileged: bool = False) -> PredictorEntry:
+    """Add a predictor by name (``factory``: ``"module:attr"`` or a callable); a taken name
+    raises ``ValueError``. Installed packages register theirs through the ``forte_gym.predictors``
+    entry-point group (each entry point loads a mapping name -> PredictorEntry or dict of its
+    fields, e.g. the SCOPE family in ``baselines``)."""
+    _load_entry_points()
+    return _add(name, PredictorEntry(factory, tuple(consumes), description, privileged))
+
+
+def _add(name: str, entry: PredictorEntry) -> PredictorEntry:
+    if name in PREDICTOR_REGISTRY:
+        raise ValueError(f"predictor {name!r} is registered twice")
+    PREDICTOR_REGISTRY[name] = entry
+    return entry
+
+
+def _load_entry_points() -> None:
+    global _ENTRY_POINTS_LOADED
+    if _ENTRY_POINTS_LOADED:
+        return
+    _ENTRY_POINTS_LOADED = True
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        table = ep.load()
+        for name, spec in (table() if callable(table) else table).items():
+            _add(name, spec if isinstance(spec, PredictorEntry) else PredictorEntry(**spec))
+
+
+def available_predictors() -> dict[str, PredictorEntry]:
+    """Every registered predictor by name (built-ins and entry points; a copy)."""
+    _load_entry_points()
+    return dict(PREDICTOR_REGISTRY)
+
+
+def predictor_entry(name: str) -> PredictorEntry:
+    """The entry of predictor ``name``; ``KeyError`` listing the registered names otherwise."""
+    predictors = available_predictors()
+    if name not in predictors:
+        raise KeyError(f"unknown predictor {name!r}; registered: {sorted(predictors)}")
+    return predictors[name]
 
 
 def make_predictor(name: str, **kwargs: Any) -> Predictor:
-    """Build a registered predictor by name (lazy import, so ``import forte_gym`` stays light)."""
-    import importlib
+    """Build a registered predictor by name with its factory's keyword arguments."""
+    return predictor_entry(name).load()(**kwargs)
 
-    if name not in PREDICTOR_REGISTRY:
-        raise KeyError(f"unknown predictor {name!r}; registered: {sorted(PREDICTOR_REGISTRY)}")
-    module, attr = PREDICTOR_REGISTRY[name].split(":")
-    return getattr(importlib.import_module(module), attr)(**kwargs)
+
+def consumed_kwargs(name: str, **settings: Any) -> dict[str, Any]:
+    """Of the policy ``settings`` (keys of ``CONSUMABLE``), the ones predictor ``name`` takes."""
+    consumes = predictor_entry(name).consumes
+    return {k: v for k, v in settings.items() if k in consumes}

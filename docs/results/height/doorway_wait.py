@@ -19,7 +19,7 @@ import numpy as np
 
 import forte_gym  # noqa: F401  (registers the envs)
 from envs.scenarios import Scenario6
-from forte_gym.commands.nav.episode import rollout
+from forte_gym.rollout import rollout
 
 ENV_ID = "ForteScenario6-v0"
 STILL = 0.05  # m/s
@@ -51,7 +51,7 @@ def doorway_record(xy: np.ndarray, humans: np.ndarray, dt: float, wall_x: float 
 
 
 def run(method: str, seeds: range, weights: str | None) -> list[dict]:
-    from forte_gym.commands.nav.methods import get_method
+    from policies import get_method
 
     opts = {"weights": weights} if (weights and method == "height") else {}
     rows = []
@@ -60,7 +60,7 @@ def run(method: str, seeds: range, weights: str | None) -> list[dict]:
         policy = get_method(method).make(**opts)
         if hasattr(policy, "attach_env"):
             policy.attach_env(env)
-        ro = rollout(policy, env, seed)
+        ro = rollout(env, policy, seed)
         rows.append({"method": method, "seed": seed, "outcome": ro.info["outcome"],
                      **doorway_record(ro.xy, ro.humans, env.unwrapped.dt)})
         env.close()

@@ -1,6 +1,6 @@
 """The navigation benchmark behind ``forte-gym eval-nav`` (paper Sec. VI-C, Table I).
 
-``methods`` (the registry of methods by name), ``protocol`` (scenarios, seed lists, what a
+Methods come from the library's registry (``policies.registry``). ``protocol`` (scenarios, seed lists, what a
 run folder fixes), ``episode`` (one episode -> one CSV row), ``runfolder`` (resumable
 storage), ``backends`` (in-process, process pool, Ray), ``progress`` (tqdm with a per-method
 ETA), ``report`` (summary.json, table.md) and ``plots`` (path PNGs, GIF clips).

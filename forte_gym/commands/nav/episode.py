@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from forte_gym.commands.nav.methods import NavMethod
 from forte_gym.metrics.navigation import (
     PERSONAL_SPACE_RADIUS,
     count_entries,
@@ -26,6 +25,8 @@ from forte_gym.metrics.navigation import (
     static_distances,
     time_inside,
 )
+from forte_gym.rollout import Rollout, rollout
+from policies.registry import MethodSpec
 
 STAGE_KEYS = ("prediction", "transform", "guidance", "local_planner", "total")
 # the columns of the first eval-nav (the README's tables were made with them); *_ms = median
@@ -38,8 +39,7 @@ STAT_FIELDS = [f"{s}_{stat}_ms" for stat in ("mean", "p95") for s in STAGE_KEYS]
 CSV_FIELDS = BASE_FIELDS + SAFETY_FIELDS + STAT_FIELDS
 TIMING_FIELDS = ("wall_s", *(f for f in CSV_FIELDS if f.endswith("_ms")))  # differ run to run
 
-__all__ = ["STAGE_KEYS", "CSV_FIELDS", "TIMING_FIELDS", "EpisodeTask", "EpisodeResult", "Rollout",
-           "run_episode", "rollout", "episode_row"]
+__all__ = ["STAGE_KEYS", "CSV_FIELDS", "TIMING_FIELDS", "EpisodeTask", "EpisodeResult", "run_episode", "episode_row"]
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class EpisodeTask:
     ``personal_space_radius`` in m (surface to surface).
     """
 
-    method: NavMethod
+    method: MethodSpec
     options: dict[str, Any]
     env_id: str
     seed: int
@@ -63,20 +63,6 @@ class EpisodeTask:
     @property
     def key(self) -> tuple[str, str, int]:
         return self.method.name, self.env_id, self.seed
-
-
-@dataclass
-class Rollout:
-    """The record of one episode: ``xy`` (T+1, 2) true robot positions in m from the reset on,
-    ``humans`` (T, N, 5) pedestrian states after each step, the last ``info``, the number of
-    ``steps``, and the smallest ``info["min_dist_pedestrian"]`` (m) over the steps.
-    ``info["outcome"]`` is always set (``"timeout"`` when only a step cap truncated it)."""
-
-    xy: np.ndarray
-    humans: np.ndarray
-    info: dict[str, Any]
-    steps: int
-    min_dist: float
 
 
 @dataclass
@@ -98,32 +84,6 @@ def make_env(task: EpisodeTask):
     if task.max_steps is not None:
         kw["max_episode_steps"] = task.max_steps
     return gym.make(task.env_id, **kw)
-
-
-def rollout(policy: Any, env: Any, seed: int, on_frame: Callable[[Any], None] | None = None) -> Rollout:
-    """Run ``policy`` on ``env`` from ``reset(seed=seed)`` to termination or truncation;
-    ``on_frame(env)`` (e.g. a clip recorder) is called after the reset and after every step."""
-    obs, info = env.reset(seed=seed)
-    xy, humans = [info["robot_pose"][:2]], []
-    start, steps, min_dist = True, 0, math.inf
-    if on_frame is not None:
-        on_frame(env)
-    while True:
-        action, _ = policy.predict({k: v[None] for k, v in obs.items()}, episode_start=np.array([start]),
-                                   deterministic=True)  # SB3 agents sample unless told otherwise
-        start = False
-        obs, _, terminated, truncated, info = env.step(action[0])
-        steps += 1
-        xy.append(info["robot_pose"][:2])
-        humans.append(info["privileged_humans"])
-        min_dist = min(min_dist, float(info.get("min_dist_pedestrian", math.inf)))
-        if on_frame is not None:
-            on_frame(env)
-        if terminated or truncated:
-            if not info.get("outcome"):
-                info["outcome"] = "timeout" if truncated else "unknown"
-            break
-    return Rollout(np.asarray(xy, dtype=np.float64), np.asarray(humans, dtype=np.float64), info, steps, min_dist)
 
 
 def _round_or_blank(x: float, digits: int) -> float | str:
@@ -164,7 +124,7 @@ def episode_row(task: EpisodeTask, ro: Rollout, env: Any, timings: list[dict[str
 def run_episode(task: EpisodeTask, on_frame: Callable[[Any], None] | None = None) -> EpisodeResult:
     """Build env and policy, roll out one episode, return its row and trajectory.
 
-    With ``on_frame`` (see :func:`rollout`), the env renders with the policy's
+    With ``on_frame`` (see :func:`forte_gym.rollout.rollout`), the env renders with the policy's
     ``draw_overlay`` as its overlay, when the policy has one (for clips).
     """
     from forte_gym.threads import set_torch_threads
@@ -177,7 +137,7 @@ def run_episode(task: EpisodeTask, on_frame: Callable[[Any], None] | None = None
     if on_frame is not None and hasattr(policy, "draw_overlay"):
         env.unwrapped.set_render_overlay(policy.draw_overlay)
     t0 = time.perf_counter()
-    ro = rollout(policy, env, task.seed, on_frame)
+    ro = rollout(env, policy, task.seed, on_frame=on_frame)
     wall_s = time.perf_counter() - t0
     env.close()
     row = episode_row(task, ro, env, getattr(policy, "timings", None), wall_s)

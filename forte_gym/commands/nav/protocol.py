@@ -31,7 +31,9 @@ PROTOCOL_KEYS = ("env_kwargs", "max_steps", "personal_space_radius")
 # ForteConfig fields added after run folders existed -> the value that reproduces the earlier
 # behaviour (each was added switched off); a folder without the field agrees with that value
 ADDED_FIELDS: dict[str, Any] = {"forecast_grid": "forward", "teb_fallback": False, "teb_risk_speed": False,
-                                "forecast_every": 1}
+                                "forecast_every": 1, "horizon_extension": "none"}
+# ForteConfig's one field per planner before the planner namespaces (ForteConfig.planners)
+LEGACY_PLANNER_FIELDS = ("tsr", "dwa", "teb", "astar")
 
 __all__ = ["ADDED_FIELDS", "PROTOCOL_EPISODES", "PROTOCOL_SEEDS", "PAPER_SCENARIOS", "PROTOCOL_KEYS", "check_envs",
            "protocol_seeds", "config_differences", "merge_config"]
@@ -71,6 +73,32 @@ def _diff(old: Any, new: Any, path: str) -> list[str]:
     return [] if old == new else [f"{path}: {old!r} in the run folder, {new!r} now"]
 
 
+def used_planner_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """A recorded ForteConfig (``asdict``) as far as rows depend on it: only the namespaces of
+    the planners it runs (guidance, local, and DWA under the TEB fallback), and a folder written
+    before the planner namespaces (one field per planner, ``aggregate`` / ``tau`` in
+    ``predictor_kwargs``) in today's shape. Anything else is returned as it is."""
+    if not isinstance(cfg, Mapping) or "guidance" not in cfg or "local_planner" not in cfg:
+        return dict(cfg) if isinstance(cfg, Mapping) else cfg
+    out = {k: v for k, v in cfg.items() if k not in LEGACY_PLANNER_FIELDS}
+    planners = dict(cfg.get("planners") or {k: cfg[k] for k in LEGACY_PLANNER_FIELDS if k in cfg})
+    used = {cfg["guidance"], cfg["local_planner"]}
+    if cfg.get("teb_fallback") and cfg["local_planner"] == "teb":
+        used.add("dwa")
+    out["planners"] = {k: v for k, v in planners.items() if k in used and v}
+    kw = dict(cfg.get("predictor_kwargs") or {})
+    if "aggregate" in kw:
+        out["sample_aggregate"] = kw.pop("aggregate")
+    if kw.get("tau") == cfg.get("tau"):
+        kw.pop("tau", None)
+    out["predictor_kwargs"] = kw
+    return out
+
+
+def _resolved(entry: Mapping[str, Any]) -> dict[str, Any]:
+    return {**entry, "config": used_planner_config(entry.get("config"))} if isinstance(entry, Mapping) else entry
+
+
 def config_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
     """Where a resumed run's config ``new`` disagrees with the folder's ``old`` on what its rows
     depend on: ``PROTOCOL_KEYS``, the resolved config of every method in both, and the seed
@@ -79,7 +107,7 @@ def config_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[s
     for k in PROTOCOL_KEYS:
         out += _diff(old.get(k), new.get(k), k)
     for m in set(old["resolved"]) & set(new["resolved"]):
-        out += _diff(old["resolved"][m], new["resolved"][m], f"resolved.{m}")
+        out += _diff(_resolved(old["resolved"][m]), _resolved(new["resolved"][m]), f"resolved.{m}")
     for e in set(old["seeds"]) & set(new["seeds"]):
         a, b = old["seeds"][e], new["seeds"][e]
         n = min(len(a), len(b))

@@ -72,6 +72,12 @@ class LDMPredictor:
 
     @property
     def tau(self) -> int:
+        """Forecast layers (the model's horizon)."""
+        return self.model.cfg.tau
+
+    @property
+    def history_length(self) -> int:
+        """Past scans the model reads (as many as it forecasts, the paper's T = tau)."""
         return self.model.cfg.tau
 
     @torch.no_grad()
