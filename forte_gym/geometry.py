@@ -1,6 +1,6 @@
 """SE(2) helpers shared by every part of forte-gym (the one place frames are handled).
 
-Conventions (DESIGN.md): world frame x right, y up, yaw CCW from +x; robot frame x forward,
+Conventions (docs/design.md, "Frames"): world frame x right, y up, yaw CCW from +x; robot frame x forward,
 y left. A pose is a float array ``(x, y, yaw)`` in metres and radians; batched poses have
 shape ``(..., 3)``. ``T_a_b`` denotes the pose of frame b expressed in frame a.
 """

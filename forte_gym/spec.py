@@ -5,7 +5,7 @@ the env builds its robot, LiDAR and spaces from a :class:`RobotSpec` and a
 :class:`SensorSpec` (``ForteEnvConfig.robot`` / ``.lidar``) and exposes them
 (``env.unwrapped.robot_spec``, ``.sensor_spec``, ``.dt``); the FORTE policy takes them once,
 from the env it is attached to or given, and derives every planner's limits and the OGM
-construction from them. Defaults are DESIGN.md's: a TurtleBot2-like disk and the
+construction from them (docs/design.md). Defaults: a TurtleBot2-like disk and the
 OGM-Turtlebot2 LiDAR (1080 beams over 270 deg, 20 m no-return range).
 """
 from __future__ import annotations

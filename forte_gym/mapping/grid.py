@@ -1,4 +1,4 @@
-"""The occupancy-grid convention shared by every part (OGM-Turtlebot2 / SOGMP, DESIGN.md).
+"""The occupancy-grid convention shared by every part (OGM-Turtlebot2 / SOGMP, docs/design.md).
 
 64 x 64 cells of 0.1 m covering x in [0, 6.4) ahead of the robot and y in [-3.2, 3.2) in
 the robot frame; cell ``[i, j]`` with ``i = floor(x / 0.1)`` (row, forward) and

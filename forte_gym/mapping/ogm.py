@@ -1,4 +1,4 @@
-"""Scan -> binary occupancy grid (the OGM-Turtlebot2 / SOGMP convention, DESIGN.md).
+"""Scan -> binary occupancy grid (the OGM-Turtlebot2 / SOGMP convention, docs/design.md).
 
 A scan is a vector of ``n_beams`` ranges in m at beam angles ``SensorSpec.angles`` in the
 robot frame (x forward, y left); without ``angles`` the default LiDAR's ``linspace(-135 deg,
@@ -16,7 +16,7 @@ import numpy as np
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
 from forte_gym.spec import DEFAULT_SENSOR, SensorSpec
 
-MAX_RANGE = DEFAULT_SENSOR.max_range  # m, the default LiDAR's no-return value (DESIGN.md)
+MAX_RANGE = DEFAULT_SENSOR.max_range  # m, the default LiDAR's no-return value (docs/design.md)
 
 
 @lru_cache(maxsize=8)

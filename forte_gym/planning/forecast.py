@@ -1,8 +1,9 @@
 """The forecast as the planners read it: one (tau, H, W) probability sequence.
 
-Stochastic samples are averaged once, at the ``Forecast`` boundary (``Forecast.probs`` is
-their mean, then ``transform_grids`` brings it into the robot frame); planners never see a
-stack of samples, so none of them averages on its own.
+Stochastic samples are aggregated once, at the ``Forecast`` boundary (``Forecast.probs`` is the
+predictor's per-cell aggregate of them, in FORTE by default their per-cell max, see
+``policies.forte.FORTE_SAMPLE_AGGREGATE``; then ``transform_grids`` brings it into the robot
+frame); planners never see a stack of samples, so none of them aggregates on its own.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ __all__ = ["planner_forecast"]
 
 def planner_forecast(forecast: np.ndarray) -> np.ndarray:
     """``forecast`` as (tau, H, W) float64 probabilities; anything else is a ``ValueError``
-    (an (N_s, tau, H, W) stack must be averaged first: ``Forecast.probs`` is that mean)."""
+    (an (N_s, tau, H, W) stack must be aggregated first: ``Forecast.probs`` is that aggregate)."""
     f = np.asarray(forecast, dtype=np.float64)
     if f.ndim != 3:
         raise ValueError(f"planners read one (tau, H, W) forecast, got shape {f.shape}; average samples at the "

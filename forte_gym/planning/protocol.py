@@ -28,7 +28,8 @@ class PlanContext:
     """What every planner of one cycle sees (robot frame of this cycle).
 
     o_t: (H, W) current OGM from the scan (1 = an endpoint), on the forward grid
-    forecast: (tau, H, W) forecast probabilities o~_{t+1:t+tau} (the mean over the samples), or
+    forecast: (tau, H, W) forecast probabilities o~_{t+1:t+tau} (``Forecast.probs``: the predictor's
+        per-cell aggregate of its samples, in FORTE by default their per-cell max), or
         None without a predictor
     goal: (2,) goal position in m
     v, omega: measured velocity (m/s, rad/s)

@@ -1,4 +1,4 @@
-"""The Predictor interface every OGM predictor implements (DESIGN.md).
+"""The Predictor interface every OGM predictor implements (docs/design.md, "Predictors").
 
 ``forecast(history, n_samples, generator) -> Forecast``. ``history`` holds the last tau scans,
 poses and velocities (oldest first); ``Forecast.probs`` holds tau future occupancy
@@ -22,7 +22,10 @@ from forte_gym.mapping.history import History  # noqa: F401  (re-exported: the p
 class Forecast:
     """A probability forecast of tau future OGMs.
 
-    probs: (tau, H, W) float32 in [0, 1], the mean over ``n_samples`` stochastic samples
+    probs: (tau, H, W) float32 in [0, 1], one per-cell aggregate of the ``n_samples`` samples:
+        the predictor's choice (LDM and VDT: their ``aggregate``, "mean" unless given; the FORTE
+        policy passes ``ForteConfig.sample_aggregate``, by default the per-cell max; the SCOPE
+        family: the mean)
     frames: (tau, 3) world poses of the frame each step is expressed in
     samples: optional (n_samples, tau, H, W) individual samples
     info: free-form diagnostics (e.g. per-stage timings)

@@ -2,7 +2,8 @@
 
 ``forecast(history)``: scans -> ``prepare_forte_inputs`` (past scans aligned to the one-step
 ahead frame F^_{t+1}, Bayesian static map) -> c_t -> DDIM over all tau future latents for
-N_s samples in one batch -> decode -> mean over samples. All tau steps are expressed in
+N_s samples in one batch -> decode -> per-cell aggregate over the samples (``aggregate``: the
+mean by default, the paper's; FORTE's policy asks for the max). All tau steps are expressed in
 F^_{t+1}, so ``Forecast.frames`` repeats that pose.
 """
 from __future__ import annotations
@@ -82,7 +83,7 @@ class LDMPredictor:
         n_samples: int = 8,
         generator: torch.Generator | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Aligned (tau, 64, 64) past OGMs + (64, 64) static map -> (mean (tau, 64, 64), samples)."""
+        """Aligned (tau, 64, 64) past OGMs + (64, 64) static map -> (aggregate (tau, 64, 64), samples)."""
         with torch_threads(self.threads or predictor_threads()):  # every torch op of the forecast
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
