@@ -11,7 +11,7 @@ Changed from HEIGHT: 28 -> 2 envs, 30 -> 128 rollout steps (256 samples per upda
 see ``network.py``). The action space is HEIGHT's increments: in two 20k-step runs side by
 side (1 env each, same seed) the held-out return of the increment agent rose from -47.0 to
 -21.6 while the continuous-box agent's fell from -20.1 to -28.4 (neither succeeded yet). At 16
-envs x 64 steps in 8 minibatches (a later stop; ``docs/results/height/``) the continuous box
+envs x 64 steps in 8 minibatches (a later measurement; ``docs/baselines.md``, ``docs/results/height/``) the continuous box
 (``log_std_init`` -1) learned at least as fast as the increments, and neither beat the shipped
 increment agent on the held-out episodes within 0.5-1.2M steps. The defaults are the shipped
 agent's settings (its run added ``--total-steps 600000``).

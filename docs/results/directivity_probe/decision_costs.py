@@ -1,5 +1,5 @@
 """J_arr and J_dir of the two lanes' representative paths on every cycle where TSR re-decides,
-in the directivity probes (README "Planning ceiling", directivity). Oracle forecast, 2 s
+in the directivity probes (docs/planning_ceiling.md, "Directivity"). Oracle forecast, 2 s
 horizon, 3 s DWA rollouts, guidance paths 5 m ahead; seeds 0-9.
 
     python docs/results/directivity_probe/decision_costs.py ForteDirectivityProbeFast-v0

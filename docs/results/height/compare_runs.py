@@ -1,4 +1,4 @@
-"""The HEIGHT-style training configurations of README "Baselines" side by side.
+"""The HEIGHT-style training configurations of docs/baselines.md side by side.
 
 For every run folder of ``train-height`` given, its ``eval_log.csv`` and ``config.json`` and
 the training rollouts' curve (``rollouts.csv``, from SB3's ``progress.csv``) are copied to
