@@ -192,3 +192,32 @@ def test_forecast_closed_loop_runs_every_registered_predictor(capsys):
     assert "1 forecasts" in out
     for n in names:
         assert any(line.split()[:1] == [n] for line in out.splitlines()), n
+
+
+def test_renamed_knobs_say_their_new_names():
+    with pytest.raises(ConfigError, match="v_min is now v_cmd_min"):
+        make_policy("forte-dwa", predictor="copy-last", dwa={"v_min": -0.2})
+    with pytest.raises(ConfigError, match="v_min is now v_bar_min"):
+        make_policy("forte-dwa", predictor="copy-last", tsr={"v_min": 0.3})
+    assert make_policy("forte-dwa", predictor="copy-last", dwa={"v_cmd_min": -0.2}).config.planners["dwa"][
+        "v_cmd_min"] == -0.2
+    with pytest.raises(ConfigError, match="below the robot's v_min"):
+        make_policy("forte-dwa", predictor="copy-last", dwa={"v_cmd_min": -0.5})
+
+
+def test_a_run_folder_from_before_the_planner_namespaces_resumes():
+    """A config.json written with one field per planner (and the aggregate in predictor_kwargs)
+    agrees with today's config of the same policy; a changed knob still differs."""
+    from forte_gym.commands.nav.protocol import config_differences, used_planner_config
+
+    new_cfg = dataclasses.asdict(make_policy("forte-dwa", predictor="ldm", sample_aggregate="mean").config)
+    old_cfg = {k: v for k, v in new_cfg.items() if k not in ("planners", "horizon_extension")}
+    old_cfg.update(tsr=dict(new_cfg["planners"]["tsr"]), dwa=dict(new_cfg["planners"]["dwa"]), teb={}, astar={},
+                   sample_aggregate="max", predictor_kwargs={"aggregate": "mean"})
+    assert used_planner_config(old_cfg) == used_planner_config(new_cfg)
+    base = {"env_kwargs": {}, "max_steps": None, "personal_space_radius": 0.5, "seeds": {}}
+    old = {**base, "resolved": {"m": {"config": old_cfg}}}
+    new = {**base, "resolved": {"m": {"config": new_cfg}}}
+    assert config_differences(old, new) == []
+    old_cfg["dwa"]["n_steps"] = 10
+    assert config_differences(old, new) == ["resolved.m.config.planners.dwa.n_steps: 10 in the run folder, 20 now"]
