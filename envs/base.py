@@ -4,8 +4,12 @@ Its config is ``envs/config.py``, the scenario base ``envs/scenario.py``, the hu
 ``envs/viewer.py``. Scenario classes (``envs/corridor.py``, ``envs/scenarios.py``) only
 build the static world, the pedestrians' routes and the robot's start and goal;
 ``ForteEnv.step`` runs the fixed
-pipeline: validate action -> physics substeps (robot smoother + kinematics, social-force
-crowd, pymunk contact test) -> observe -> reward terms -> terminated/truncated -> info.
+pipeline: validate action -> physics substeps (robot smoother + kinematics, crowd model,
+pymunk contact test) -> observe -> reward terms -> terminated/truncated -> info.
+
+The crowd has two orthogonal settings (``ForteEnvConfig``): ``crowd_model``
+(``"social_force"``, ``"pedsim"``) and ``robot_interaction`` (``"invisible"``, ``"visible"``,
+``"partial"``); see ``docs/crowd.md``.
 """
 from __future__ import annotations
 
@@ -23,7 +27,7 @@ from envs.scenario import Scenario, ScenarioParams
 from envs.viewer import HumanWindow
 from forte_gym.config import ConfigError
 from forte_gym.geometry import se2_compose, se2_relative
-from forte_gym.sim.crowd import Crowd
+from forte_gym.sim.crowd import Crowd, make_crowd
 from forte_gym.sim.lidar import Lidar
 from forte_gym.sim.render import Overlay, TopDownRenderer
 from forte_gym.sim.robot import DiffDriveRobot
@@ -43,8 +47,12 @@ class ForteEnv(gym.Env):
 
     ## Description
     A TurtleBot2-like robot (disk, 0.18 m) must reach a fixed goal through pedestrians moved
-    by a social-force model (pymunk bodies) among walls, door frames and pillars. One env step
-    is 0.1 s. By default pedestrians do not react to the robot.
+    by a crowd model (pymunk bodies) among walls, door frames and pillars. One env step
+    is 0.1 s. The crowd model is ``crowd_model`` (``"social_force"``, default, or
+    ``"pedsim"``, a port of libpedsim); whether pedestrians react to the robot is
+    ``robot_interaction``: ``"invisible"`` (default: they do not), ``"visible"`` (the robot is
+    an agent of the crowd model with its true velocity) or ``"partial"`` (each pedestrian
+    sees it with probability ``reaction_probability``, drawn per episode from its seed).
 
     ## Observation Space
     ``Dict``: ``scan`` (n_beams,) float32 ranges in m (beams at ``linspace(-135, 135 deg)``,
@@ -92,12 +100,16 @@ class ForteEnv(gym.Env):
         self.scenario = scenario
         self.config = ForteEnvConfig.from_kwargs(**kwargs)
         c = self.config
+        speed_normal = None
+        if c.crowd_model == "pedsim" and c.ped_speed_range is None and c.pedsim.desired_speed is not None:
+            speed_normal = (*c.pedsim.desired_speed, *c.pedsim.speed_bounds())
         self.params = ScenarioParams(
             n_pedestrians=scenario.n_pedestrians if c.n_pedestrians is None else c.n_pedestrians,
             speed_range=scenario.speed_range if c.ped_speed_range is None else c.ped_speed_range,
             radius_range=c.ped_radius_range,
             width=scenario.width if c.corridor_width is None else c.corridor_width,
             robot_radius=c.robot.radius,
+            speed_normal=speed_normal,
         )
         if self.params.n_pedestrians > c.max_humans:
             raise ConfigError(f"n_pedestrians={self.params.n_pedestrians} exceeds max_humans={c.max_humans}")
@@ -151,11 +163,25 @@ class ForteEnv(gym.Env):
     # -- reset / step ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        c = self.config
+        # an independent stream for who sees the robot, derived from the episode's RNG state
+        # without advancing it (so every other draw is the same in every interaction setting)
+        reaction_rng = np.random.default_rng(np.random.SeedSequence(
+            [int(v) for v in np.atleast_1d(self.np_random.bit_generator.state["state"]["state"])]
+            + [0x5EE5]))
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.world.add_to_space(self.space)
         specs = self.scenario.sample_pedestrians(self.np_random, self.params)
-        self.crowd = Crowd(specs, self.space, self.config.social_force, self.world.segments, self.world.circles)
+        sees = np.ones(len(specs), dtype=bool)
+        if c.robot_interaction == "invisible":
+            sees[:] = False
+        elif c.robot_interaction == "partial":
+            sees = reaction_rng.random(len(specs)) < c.reaction_probability
+        crowd_cfg = c.pedsim if c.crowd_model == "pedsim" else c.social_force
+        self.crowd = make_crowd(c.crowd_model, specs, self.space, crowd_cfg, self.world.segments,
+                                self.world.circles, sees, c.robot_distance_scale)
+        self._last_command = (0.0, 0.0)
         self.routes = [np.array((s.start, *s.waypoints)) for s in specs]
         self.robot.reset(self.start_pose)
         self.odom_pose = self.start_pose.copy()
@@ -176,15 +202,13 @@ class ForteEnv(gym.Env):
         v_cmd, w_cmd = self._validate_action(action)
         c = self.config
         h = self.dt / c.physics_substeps
-        robot_disk = None
         hit_static = hit_ped = False
         pose_before = self.robot.pose
-        if c.pedestrians_see_robot:
-            robot_disk = (self.robot.pose[0], self.robot.pose[1], self.robot_spec.radius)
+        self._last_command = (v_cmd, w_cmd)
         # pedestrians decide at the control rate; robot and bodies move together per substep
-        self.crowd.plan(self.dt, robot_disk)
+        self.crowd.plan(self.dt, self._robot_agent(self.robot))
         # (the robot stops at its first contact; the crowd always completes the step, so its
-        # evolution never depends on the robot unless pedestrians_see_robot)
+        # evolution never depends on the robot when it is invisible to the crowd)
         for _ in range(c.physics_substeps):
             self.crowd.integrate(h)
             if not (hit_static or hit_ped):
@@ -222,6 +246,15 @@ class ForteEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
+
+    def _robot_agent(self, robot: DiffDriveRobot) -> np.ndarray | None:
+        """The robot as an agent of the crowd model, (x, y, radius, vx, vy) with its true
+        world velocity, or None when no pedestrian sees it."""
+        if not self.crowd.sees_robot.any():
+            return None
+        x, y, th = robot.pose
+        v = float(robot.velocity[0])
+        return np.array([x, y, self.robot_spec.radius, v * math.cos(th), v * math.sin(th)])
 
     def _validate_action(self, action) -> tuple[float, float]:
         a = np.asarray(action, dtype=np.float64)
@@ -314,17 +347,33 @@ class ForteEnv(gym.Env):
         if self.crowd is None:
             raise gym.error.ResetNeeded("call reset() before using the privileged API")
         clone = self.crowd.clone()
-        disk = None
-        if self.config.pedestrians_see_robot:  # approximate: the robot is held at its current pose
-            disk = (self.robot.pose[0], self.robot.pose[1], self.robot_spec.radius)
+        if not clone.sees_robot.any():  # the crowd ignores the robot: the future is exact
+            for _ in range(k):
+                clone.step(self.dt, None, self.config.physics_substeps)
+                yield clone
+            return
+        # a reacting crowd: roll it forward with a copy of the robot that keeps following its
+        # last command (its velocity smoother and kinematics, no collisions), re-derived at
+        # every call; exact as long as the robot repeats that command and touches nothing
+        robot = DiffDriveRobot(self.robot_spec)
+        robot.pose, robot.velocity = self.robot.pose.copy(), self.robot.velocity.copy()
+        v_cmd, w_cmd = self._last_command
+        n_sub = self.config.physics_substeps
         for _ in range(k):
-            clone.step(self.dt, disk, self.config.physics_substeps)
+            clone.plan(self.dt, self._robot_agent(robot))
+            for _ in range(n_sub):
+                clone.integrate(self.dt / n_sub)
+                robot.step(v_cmd, w_cmd, self.dt / n_sub)
+            clone.finish(self.dt)
             yield clone
 
     def privileged_future_humans(self, k: int) -> np.ndarray:
         """(k, N, 5) true future pedestrian states (x, y, vx, vy, radius), world frame, at steps
         t+1 ... t+k. Rolls a copy of the crowd; the episode is not disturbed. Exact when
-        pedestrians do not react to the robot."""
+        pedestrians do not react to the robot (``robot_interaction="invisible"``, or nobody
+        drawn under ``"partial"``); when they do, the copy reacts to a copy of the robot that
+        keeps following its last command (acceleration limits, unicycle, no collisions):
+        exact while the robot repeats that command, an approximation otherwise."""
         n = self.crowd.n if self.crowd is not None else 0
         out = np.zeros((k, n, 5))
         for j, c in enumerate(self._future_crowd(int(k))):
@@ -333,7 +382,8 @@ class ForteEnv(gym.Env):
 
     def privileged_future_scans(self, poses: np.ndarray) -> np.ndarray:
         """(k, n_beams) float32 noise-free scans: scan j cast from world pose ``poses[j]`` with
-        the crowd advanced j+1 steps (a copy; the episode is not disturbed)."""
+        the crowd advanced j+1 steps (a copy; the episode is not disturbed; a reacting crowd
+        is advanced as in :meth:`privileged_future_humans`)."""
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         out = np.zeros((len(poses), self.sensor_spec.n_beams), np.float32)
         for j, c in enumerate(self._future_crowd(len(poses))):

@@ -2,7 +2,8 @@
 
 Sub-systems are nested configs (``robot``: :class:`~forte_gym.spec.RobotSpec`, ``lidar``:
 :class:`~forte_gym.spec.SensorSpec`, ``social_force``:
-:class:`~forte_gym.sim.config.SocialForceConfig`), each given as an instance or as a dict of
+:class:`~forte_gym.sim.config.SocialForceConfig`, ``pedsim``:
+:class:`~forte_gym.sim.pedsim.PedsimConfig`), each given as an instance or as a dict of
 its fields; the env-level knobs (crowd, geometry, episode, rewards) are flat. Every numeric
 field is checked (finite, sign, integer where it is a count) and a bad one raises
 ``ConfigError`` naming it.
@@ -14,6 +15,8 @@ from typing import Any
 
 from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.sim.config import SocialForceConfig
+from forte_gym.sim.crowd import CROWD_MODELS
+from forte_gym.sim.pedsim import PedsimConfig
 from forte_gym.spec import (
     DEFAULT_ROBOT,
     DEFAULT_SENSOR,
@@ -31,6 +34,12 @@ MOVED_KEYS = {
     "lidar_fov_deg": "lidar={'fov_deg': ...}", "lidar_max_range": "lidar={'max_range': ...}",
     "lidar_noise_std": "lidar={'noise_std': ...}",
 }
+# kwargs that were replaced by others (a clear error saying what to pass instead)
+REPLACED_KEYS = {
+    "pedestrians_see_robot": "robot_interaction='visible' (was True) or 'invisible' (was False, the default); "
+                             "crowd_model='social_force' (the default) or 'pedsim' picks the crowd model",
+}
+ROBOT_INTERACTIONS = ("invisible", "visible", "partial")
 
 
 @dataclass(frozen=True)
@@ -52,8 +61,15 @@ class ForteEnvConfig:
     n_pedestrians: int | None = None  # count; scenario default if None
     ped_speed_range: tuple[float, float] | None = None  # m/s, preferred speeds drawn uniformly
     ped_radius_range: tuple[float, float] = (0.2, 0.3)  # m
-    pedestrians_see_robot: bool = False  # if True the social force also repels from the robot
+    crowd_model: str = "social_force"  # "social_force" (Helbing-Molnar, this package) or "pedsim" (libpedsim port)
+    # how the crowd treats the robot: "invisible" (ignore it, CrowdNav), "visible" (an agent of
+    # the crowd model, the paper/pedsim), "partial" (each pedestrian sees it with
+    # reaction_probability, drawn per episode, HEIGHT)
+    robot_interaction: str = "invisible"
+    robot_distance_scale: float = 2.0  # pedsim: the robot's position difference is divided by this (TempleRAIL)
+    reaction_probability: float = 0.2  # "partial": probability that a pedestrian sees the robot (HEIGHT visible_prob)
     social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
+    pedsim: PedsimConfig = field(default_factory=PedsimConfig)
     # geometry
     corridor_width: float | None = None  # m, the scenario's main passage (corridor or doorway) width
     time_limit: float | None = None  # s, truncation time (scenario default if None)
@@ -80,6 +96,15 @@ class ForteEnvConfig:
         put("robot", coerce_spec(RobotSpec, self.robot, "robot"))
         put("lidar", coerce_spec(SensorSpec, self.lidar, "lidar"))
         put("social_force", coerce_spec(SocialForceConfig, self.social_force, "social_force"))
+        put("pedsim", coerce_spec(PedsimConfig, self.pedsim, "pedsim"))
+        for name, options in (("crowd_model", CROWD_MODELS), ("robot_interaction", ROBOT_INTERACTIONS)):
+            if getattr(self, name) not in options:
+                raise ConfigError(f"{name} must be one of {options}, got {getattr(self, name)!r}")
+        put("robot_distance_scale", check_number("", "robot_distance_scale", self.robot_distance_scale, positive=True))
+        put("reaction_probability", check_number("", "reaction_probability", self.reaction_probability,
+                                                 nonnegative=True))
+        if self.reaction_probability > 1.0:
+            raise ConfigError(f"reaction_probability must be in [0, 1], got {self.reaction_probability}")
         for name in ("ped_speed_range", "ped_radius_range"):
             v = getattr(self, name)
             if v is not None:
@@ -89,8 +114,6 @@ class ForteEnvConfig:
                 if v[0] > v[1]:
                     raise ConfigError(f"{name} must be (low, high) with 0 < low <= high, got {v}")
                 put(name, v)
-        if not isinstance(self.pedestrians_see_robot, bool):
-            raise ConfigError(f"pedestrians_see_robot must be a bool, got {self.pedestrians_see_robot!r}")
         counts = {"n_pedestrians": 0, "max_humans": 0, "physics_substeps": 1}
         for name, lo in counts.items():
             if getattr(self, name) is not None:
@@ -109,4 +132,7 @@ class ForteEnvConfig:
         if moved:
             raise ConfigError("the robot and LiDAR settings are nested specs now: "
                               + ", ".join(f"{k} -> {MOVED_KEYS[k]}" for k in moved))
+        replaced = sorted(set(kwargs) & set(REPLACED_KEYS))
+        if replaced:
+            raise ConfigError("; ".join(f"{k} was replaced: pass {REPLACED_KEYS[k]}" for k in replaced))
         return from_kwargs(cls, **kwargs)

@@ -12,7 +12,7 @@ import numpy as np
 
 from envs.base import ForteEnv
 from envs.layout import corridor_walls, sample_free_point
-from envs.scenario import Scenario, ScenarioParams, lane_min_width
+from envs.scenario import Scenario, ScenarioParams, draw_speed, lane_min_width
 from forte_gym.sim.crowd import PedestrianSpec
 from forte_gym.sim.world import StaticWorld
 
@@ -29,7 +29,7 @@ def _head_on(rng, p: ScenarioParams, taken, x_range, depart) -> PedestrianSpec:
     r = float(rng.uniform(*p.radius_range))
     x, y = sample_free_point(rng, x_range, (-(p.width / 2 - LANE_MARGIN), p.width / 2 - LANE_MARGIN), r, taken)
     y_end = float(np.clip(y + rng.uniform(-0.3, 0.3), -(p.width / 2 - LANE_MARGIN), p.width / 2 - LANE_MARGIN))
-    return PedestrianSpec((x, y), ((REAR_X, y_end),), float(rng.uniform(*p.speed_range)), r,
+    return PedestrianSpec((x, y), ((REAR_X, y_end),), draw_speed(rng, p), r,
                           float(rng.uniform(*depart)), "once")
 
 
@@ -37,7 +37,7 @@ def _same_direction(rng, p: ScenarioParams, taken, x_range, depart) -> Pedestria
     r = float(rng.uniform(*p.radius_range))
     x, y = sample_free_point(rng, x_range, (-(p.width / 2 - LANE_MARGIN), p.width / 2 - LANE_MARGIN), r, taken)
     wps = ((FAR_X, _lane(rng, p.width)), (REAR_X, _lane(rng, p.width)))
-    return PedestrianSpec((x, y), wps, float(rng.uniform(*p.speed_range)), r, float(rng.uniform(*depart)), "once")
+    return PedestrianSpec((x, y), wps, draw_speed(rng, p), r, float(rng.uniform(*depart)), "once")
 
 
 def _zigzag(rng, p: ScenarioParams, taken, x_range, depart) -> PedestrianSpec:

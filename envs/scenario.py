@@ -25,6 +25,9 @@ class ScenarioParams:
     radius_range: tuple[float, float]  # m
     width: float  # m
     robot_radius: float = 0.18  # m (from the env's RobotSpec)
+    # (mean, std, low, high) m/s: draw speeds from a clipped normal instead of U[speed_range]
+    # (the pedsim crowd model's N(1.34, 0.26)); None keeps the uniform draws
+    speed_normal: tuple[float, float, float, float] | None = None
 
 
 class Scenario:
@@ -56,6 +59,15 @@ class Scenario:
 
     def sample_pedestrians(self, rng: np.random.Generator, p: ScenarioParams) -> list[PedestrianSpec]:
         raise NotImplementedError
+
+
+def draw_speed(rng: np.random.Generator, p: ScenarioParams) -> float:
+    """A pedestrian's preferred speed (m/s): U[speed_range], or the clipped normal of
+    ``p.speed_normal`` when set. Scenarios call this wherever they draw from ``speed_range``."""
+    if p.speed_normal is None:
+        return float(rng.uniform(*p.speed_range))
+    mean, std, lo, hi = p.speed_normal
+    return float(np.clip(rng.normal(mean, std), lo, hi))
 
 
 def lane_min_width(base: tuple[float, str], margin: float, body: float, what: str) -> tuple[float, str]:

@@ -11,7 +11,7 @@ import numpy as np
 
 from envs.base import ForteEnv
 from envs.layout import corridor_walls, rectangle_segments, sample_free_point
-from envs.scenario import WALL_CLEARANCE, Scenario, ScenarioParams, lane_min_width
+from envs.scenario import WALL_CLEARANCE, Scenario, ScenarioParams, draw_speed, lane_min_width
 from forte_gym.sim.crowd import PedestrianSpec
 from forte_gym.sim.world import StaticWorld
 
@@ -23,7 +23,7 @@ def _radius(rng: np.random.Generator, p: ScenarioParams) -> float:
 
 
 def _speed(rng: np.random.Generator, p: ScenarioParams) -> float:
-    return float(rng.uniform(*p.speed_range))
+    return draw_speed(rng, p)
 
 
 def _timed_departure(arrive_at: float, path_length: float, speed: float) -> float:
@@ -263,7 +263,7 @@ class Scenario5(Scenario):
                 wps = ((-0.7, float(rng.uniform(-lane, lane))),)
                 peds.append(PedestrianSpec((x, y), wps, v, r, float(rng.uniform(0.0, 15.0)), "once"))
             else:
-                v = self.receding_factor * float(rng.uniform(*p.speed_range))
+                v = self.receding_factor * draw_speed(rng, p)
                 x, y = sample_free_point(rng, (2.0, 14.0), (-lane, lane), r, taken)
                 wps = ((20.0, float(rng.uniform(-lane, lane))), (-0.7, float(rng.uniform(-lane, lane))))
                 peds.append(PedestrianSpec((x, y), wps, v, r, float(rng.uniform(0.0, 3.0)), "once"))
@@ -380,7 +380,7 @@ class DirectivityProbe(Scenario):
             else:  # away from it, slower than the robot
                 y = -oncoming * c + jitter
                 x, _ = sample_free_point(rng, (4.0, 7.5), (y, y), r, taken)
-                v = float(rng.uniform(*(self.receding_speed or p.speed_range)))
+                v = draw_speed(rng, p) if self.receding_speed is None else float(rng.uniform(*self.receding_speed))
                 peds.append(PedestrianSpec((x, y), ((17.0, y),), v, r, 0.0, "once"))
         return peds
 

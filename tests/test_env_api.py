@@ -137,7 +137,7 @@ def test_unknown_config_key_and_unknown_id():
 def test_config_kwargs_take_effect():
     env = gym.make("ForteCrowdedCorridor-v0", n_pedestrians=15, ped_speed_range=(1.0, 1.0),
                    corridor_width=4.0, lidar={"n_beams": 360, "fov_deg": 180.0, "max_range": 10.0,
-                   "noise_std": 0.0}, robot={"v_max": 0.8}, time_limit=5.0, pedestrians_see_robot=True,
+                   "noise_std": 0.0}, robot={"v_max": 0.8}, time_limit=5.0, robot_interaction="visible",
                    reward_time=-0.5)
     obs, _ = env.reset(seed=0)
     u = env.unwrapped

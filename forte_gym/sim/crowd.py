@@ -66,6 +66,7 @@ def social_force(
     circles: np.ndarray,
     others: np.ndarray | None = None,
     static: tuple[np.ndarray, np.ndarray] | None = None,
+    others_mask: np.ndarray | None = None,
 ) -> np.ndarray:
     """Social-force accelerations (N, 2) in m/s^2.
 
@@ -77,6 +78,8 @@ def social_force(
         others: optional (M, 3) extra agents (x, y, radius) that repel but are not moved
             (the robot, when pedestrians see it).
         static: optional precomputed ``static_geometry(pos, radius, segments, circles)``.
+        others_mask: optional (N, M) bool, which pedestrian is repelled by which extra agent
+            (all of them if None).
     """
     acc = (desired_vel - vel) / cfg.relaxation_time
     n = len(pos)
@@ -96,6 +99,8 @@ def social_force(
         cos_phi = -(nrm * e[:, None, :]).sum(-1)  # 1 when the source is straight ahead
         w = cfg.anisotropy + (1.0 - cfg.anisotropy) * 0.5 * (1.0 + cos_phi)
         mag = np.where(dist < cfg.interaction_cutoff, mag * w, 0.0)
+        if others_mask is not None and src_pos.shape[0] > n:
+            mag[:, n:] = np.where(others_mask, mag[:, n:], 0.0)
         acc = acc + (mag[..., None] * nrm).sum(1)
         # sidestep to the right of the walking direction for people ahead (breaks the
         # symmetric head-on deadlock of the pure model; right-hand traffic convention)
@@ -181,6 +186,8 @@ class Crowd:
         space: the pymunk space to add the bodies to (a private one if None).
         cfg: social-force parameters.
         segments, circles: static geometry the pedestrians avoid (arrays as in StaticWorld).
+        sees_robot: (N,) bool, which pedestrians react to the robot when one is passed to
+            ``plan``/``step`` (all if None; the env's ``robot_interaction="partial"`` draws it).
     """
 
     def __init__(
@@ -190,6 +197,7 @@ class Crowd:
         cfg: SocialForceConfig | None = None,
         segments: np.ndarray | None = None,
         circles: np.ndarray | None = None,
+        sees_robot: np.ndarray | None = None,
     ) -> None:
         self.cfg = cfg or SocialForceConfig()
         self.space = space if space is not None else _empty_space()
@@ -207,7 +215,10 @@ class Crowd:
             self.routes[i, : len(s.waypoints)] = s.waypoints
         self.modes = [s.mode for s in specs]
         self._stops_at_end = np.array([m == "once" for m in self.modes], dtype=bool)
-        self._vmax = self.cfg.max_speed_factor * self.pref_speed
+        self.sees_robot = np.ones(n, dtype=bool) if sees_robot is None else np.asarray(sees_robot, dtype=bool).copy()
+        if self.sees_robot.shape != (n,):
+            raise ValueError(f"sees_robot must have shape ({n},), got {self.sees_robot.shape}")
+        self._vmax = self._speed_cap()
         self._rows = np.arange(n)
         self.wp_index = np.zeros(n, dtype=np.int64)
         self.wp_step = np.ones(n, dtype=np.int64)  # +1 / -1 for pingpong
@@ -219,6 +230,10 @@ class Crowd:
         self._add_bodies()
 
     # -- construction ------------------------------------------------------------------
+    def _speed_cap(self) -> np.ndarray:
+        """(N,) m/s, the speed no pedestrian exceeds."""
+        return self.cfg.max_speed_factor * self.pref_speed
+
     def _add_bodies(self) -> None:
         filt = pymunk.ShapeFilter(categories=CAT_PEDESTRIAN, mask=CAT_ROBOT)
         for i in range(self.n):
@@ -233,10 +248,10 @@ class Crowd:
 
     def clone(self) -> Crowd:
         """An independent copy in a private space whose future is bit-identical to this one's."""
-        c = Crowd.__new__(Crowd)
+        c = type(self).__new__(type(self))
         c.cfg, c.space, c.segments, c.circles, c.n = self.cfg, _empty_space(), self.segments, self.circles, self.n
         for name in ("radius", "pref_speed", "depart_time", "routes", "n_waypoints", "wp_index",
-                     "wp_step", "finished", "pos", "vel", "_stops_at_end", "_vmax", "_rows"):
+                     "wp_step", "finished", "pos", "vel", "_stops_at_end", "_vmax", "_rows", "sees_robot"):
             setattr(c, name, getattr(self, name).copy())
         c.modes, c.time, c.bodies = list(self.modes), self.time, []
         c._add_bodies()
@@ -278,7 +293,8 @@ class Crowd:
         """Advance by ``dt`` seconds: one social-force evaluation (pedestrians decide at the
         control rate), held over ``substeps`` pymunk integration steps.
 
-        ``robot`` (x, y, radius) makes pedestrians avoid the robot.
+        ``robot`` (x, y, radius[, vx, vy]) makes the pedestrians in ``sees_robot`` avoid the
+        robot (this model uses its disk only).
         """
         self.plan(dt, robot)
         for _ in range(substeps):
@@ -292,10 +308,13 @@ class Crowd:
             return
         self._update_waypoints()
         dv = self.desired_velocity()
-        others = None if robot is None else np.asarray(robot, dtype=np.float64).reshape(1, 3)
+        others = mask = None
+        if robot is not None:
+            others = np.asarray(robot, dtype=np.float64).reshape(1, -1)[:, :3]
+            mask = None if self.sees_robot.all() else self.sees_robot[:, None]
         static = static_geometry(self.pos, self.radius, self.segments, self.circles)
         acc = social_force(self.pos, self.vel, self.radius, dv, self.cfg, self.segments, self.circles,
-                           others, static)
+                           others, static, mask)
         # contacts act like a solver would: an impulse removes the closing velocity now ...
         vel0 = pedestrian_constraint(self.pos, self.vel, self.radius, dt)
         vel0 = wall_constraint(vel0, *static, dt)
@@ -343,3 +362,21 @@ def _empty_space() -> pymunk.Space:
     space = pymunk.Space()
     space.gravity = (0.0, 0.0)
     return space
+
+
+CROWD_MODELS = ("social_force", "pedsim")
+
+
+def make_crowd(model: str, specs: Sequence[PedestrianSpec], space: pymunk.Space | None = None,
+               cfg=None, segments: np.ndarray | None = None, circles: np.ndarray | None = None,
+               sees_robot: np.ndarray | None = None, robot_distance_scale: float = 2.0) -> Crowd:
+    """The crowd of ``model``: ``"social_force"`` (:class:`Crowd`, ``cfg`` a SocialForceConfig)
+    or ``"pedsim"`` (:class:`forte_gym.sim.pedsim.PedsimCrowd`, ``cfg`` a PedsimConfig, the
+    robot's position difference divided by ``robot_distance_scale``)."""
+    if model == "social_force":
+        return Crowd(specs, space, cfg, segments, circles, sees_robot)
+    if model == "pedsim":
+        from forte_gym.sim.pedsim import PedsimCrowd
+
+        return PedsimCrowd(specs, space, cfg, segments, circles, sees_robot, robot_distance_scale)
+    raise ValueError(f"crowd model must be one of {CROWD_MODELS}, got {model!r}")
