@@ -15,7 +15,7 @@ from typing import Any
 
 from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.sim.config import SocialForceConfig
-from forte_gym.sim.crowd import CROWD_MODELS
+from forte_gym.sim.crowd import CROWD_MODELS, ROBOT_INTERACTIONS
 from forte_gym.sim.pedsim import PedsimConfig
 from forte_gym.spec import (
     DEFAULT_ROBOT,
@@ -39,7 +39,6 @@ REPLACED_KEYS = {
     "pedestrians_see_robot": "robot_interaction='visible' (was True) or 'invisible' (was False, the default); "
                              "crowd_model='social_force' (the default) or 'pedsim' picks the crowd model",
 }
-ROBOT_INTERACTIONS = ("invisible", "visible", "partial")
 
 
 @dataclass(frozen=True)

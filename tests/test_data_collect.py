@@ -15,7 +15,6 @@ from forte_gym.data.collect import (
     plan_episodes,
 )
 
-pytest.importorskip("forte_gym.registration")
 FRAMES = {"train": 160, "val": 60, "test": 90}
 ENVS = ("ForteCorridor-v0", "ForteScenario3-v0")
 
@@ -91,3 +90,30 @@ def test_collect_command_line(tmp_path, capfd):
     from forte_gym.spec import DEFAULT_SENSOR
 
     assert meta["sensor"] == {"n_beams": 1080, "fov_deg": 270.0, "max_range": 20.0, "noise_std": DEFAULT_SENSOR.noise_std}
+
+
+def test_collect_takes_and_records_the_crowd_setting(tmp_path):
+    import json
+
+    from forte_gym.cli import main
+    from forte_gym.commands import collect as collect_cmd
+    from forte_gym.config import ConfigError
+    from forte_gym.sim.crowd import CROWD_MODELS, ROBOT_INTERACTIONS
+
+    assert collect_cmd.CROWD_MODELS == CROWD_MODELS and collect_cmd.ROBOT_INTERACTIONS == ROBOT_INTERACTIONS
+    args = ["--small", "--frames", "40,20,20", "--envs", "ForteScenario2-v0", "--no-progress"]
+    assert main(["collect", "--out", str(tmp_path / "default"), *args]) == 0
+    assert main(["collect", "--out", str(tmp_path / "pedsim"), *args, "--crowd-model", "pedsim",
+                 "--robot-interaction", "visible"]) == 0
+    meta = {k: json.loads((tmp_path / k / "meta.json").read_text()) for k in ("default", "pedsim")}
+    assert meta["default"]["crowd"] == {"crowd_model": "social_force", "robot_interaction": "invisible"}
+    assert meta["pedsim"]["crowd"] == {"crowd_model": "pedsim", "robot_interaction": "visible"}
+    assert meta["pedsim"]["config"]["crowd_model"] == "pedsim"
+    # the setting reached the episodes: same seeds and driver, another crowd
+    a, b = read_split(tmp_path / "default", "train"), read_split(tmp_path / "pedsim", "train")
+    assert not np.array_equal(a.scans[:40], b.scans[:40])
+    with pytest.raises(ConfigError, match="CollectConfig.robot_interaction"):
+        CollectConfig(robot_interaction="seen")
+    assert all(s["crowd"] == {"crowd_model": "pedsim", "robot_interaction": "partial"}
+               for s in plan_episodes(CollectConfig(crowd_model="pedsim", robot_interaction="partial"), ENVS,
+                                      "train", 5))

@@ -4,6 +4,10 @@ from __future__ import annotations
 import argparse
 import time
 
+# forte_gym.sim.crowd's CROWD_MODELS and ROBOT_INTERACTIONS (spelt out: the CLI stays light)
+CROWD_MODELS = ("social_force", "pedsim")
+ROBOT_INTERACTIONS = ("invisible", "visible", "partial")
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="dataset root to create")
@@ -14,6 +18,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1, help="rollout processes (results are identical for any count)")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs and CI)")
+    p.add_argument("--crowd-model", choices=CROWD_MODELS, default="social_force",
+                   help="crowd model of every episode (recorded in meta.json; see docs/crowd.md)")
+    p.add_argument("--robot-interaction", choices=ROBOT_INTERACTIONS, default="invisible",
+                   help="whether pedestrians react to the robot (recorded in meta.json; the shipped LDM "
+                        "was trained on invisible social_force data)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -21,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = CollectConfig.small(args.seed) if args.small else CollectConfig(seed=args.seed)
     kw = {}
+    if args.crowd_model != "social_force" or args.robot_interaction != "invisible":
+        kw.update(crowd_model=args.crowd_model, robot_interaction=args.robot_interaction)
     if args.envs:
         kw["env_ids"] = tuple(e.strip() for e in args.envs.split(",") if e.strip())
     if args.frames:

@@ -5,6 +5,10 @@ ego-motion with turning, stops, speed changes and detours toward random goals, a
 pedestrians walking in every direction. Episodes are assigned to splits by seed (disjoint
 seed ranges), and the test split holds scenario variants (crowd sizes and speeds) that the
 training split never sees. Deterministic for a seed.
+
+The crowd setting (``crowd_model``, ``robot_interaction``: see ``docs/crowd.md``) applies to
+every episode and is recorded in ``meta.json`` under ``"crowd"``; the default is the
+invisible-crowd social-force setting the shipped LDM was trained on.
 """
 from __future__ import annotations
 
@@ -42,6 +46,20 @@ class CollectConfig:
     max_episode_frames: int = 600  # frames (60 s at 10 Hz)
     min_episode_frames: int = 20  # frames; shorter episodes (early collisions) are dropped
     heldout_test_fraction: float = 0.5  # share of test episodes on held-out variants
+    crowd_model: str = "social_force"  # env kwarg of every episode: "social_force" or "pedsim"
+    robot_interaction: str = "invisible"  # env kwarg of every episode: "invisible", "visible", "partial"
+
+    def __post_init__(self) -> None:
+        from forte_gym.config import ConfigError
+        from forte_gym.sim.crowd import CROWD_MODELS, ROBOT_INTERACTIONS
+
+        for name, options in (("crowd_model", CROWD_MODELS), ("robot_interaction", ROBOT_INTERACTIONS)):
+            if getattr(self, name) not in options:
+                raise ConfigError(f"CollectConfig.{name} must be one of {options}, got {getattr(self, name)!r}")
+
+    def crowd(self) -> dict[str, str]:
+        """The crowd setting as env kwargs (given to every episode)."""
+        return {"crowd_model": self.crowd_model, "robot_interaction": self.robot_interaction}
 
     @staticmethod
     def small(seed: int = 0) -> CollectConfig:
@@ -153,7 +171,7 @@ def plan_episodes(cfg: CollectConfig, env_ids: tuple[str, ...], split: str, n: i
         else:
             name, kw = TRAIN_VARIANTS[int(rng.integers(len(TRAIN_VARIANTS)))]
         seed = cfg.seed * 10_000_000 + SPLIT_SEED_OFFSET[split] + i
-        specs.append(dict(env_id=env_id, variant=name, kwargs=kw, seed=int(seed)))
+        specs.append(dict(env_id=env_id, variant=name, kwargs=kw, seed=int(seed), crowd=cfg.crowd()))
     return specs
 
 
@@ -163,7 +181,7 @@ def run_episode(spec: dict[str, Any], max_frames: int, driver_params: DriverPara
 
     import forte_gym  # noqa: F401  (registers the envs)
 
-    env = gym.make(spec["env_id"], **spec["kwargs"])
+    env = gym.make(spec["env_id"], **{**spec["kwargs"], **spec.get("crowd", {})})
     try:
         obs, _ = env.reset(seed=spec["seed"])
         u = env.unwrapped
@@ -245,6 +263,6 @@ def collect(out: str, cfg: CollectConfig, workers: int = 1, overwrite: bool = Fa
             bar.close()
     meta = dict(config={**asdict(cfg), "env_ids": list(env_ids)}, driver=asdict(DriverParams()),
                 train_variants=[v[0] for v in TRAIN_VARIANTS], test_heldout_variants=[v[0] for v in TEST_HELDOUT_VARIANTS],
-                outcomes=outcomes, dt=0.1, layout="OGM-Turtlebot2")
+                outcomes=outcomes, dt=0.1, layout="OGM-Turtlebot2", crowd=cfg.crowd())
     writer.close(meta)
     return writer.counts()

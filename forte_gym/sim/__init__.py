@@ -6,7 +6,14 @@ from __future__ import annotations
 
 from forte_gym.sim.config import SocialForceConfig
 from forte_gym.sim.controllers import GoalSeekingController, GoalSeekingParams
-from forte_gym.sim.crowd import CROWD_MODELS, Crowd, PedestrianSpec, make_crowd, social_force
+from forte_gym.sim.crowd import (
+    CROWD_MODELS,
+    ROBOT_INTERACTIONS,
+    Crowd,
+    PedestrianSpec,
+    make_crowd,
+    social_force,
+)
 from forte_gym.sim.lidar import Lidar, beam_angles
 from forte_gym.sim.pedsim import PedsimConfig, PedsimCrowd
 from forte_gym.sim.render import TopDownRenderer
@@ -14,7 +21,7 @@ from forte_gym.sim.robot import DiffDriveRobot
 from forte_gym.sim.world import StaticWorld
 
 __all__ = [
-    "CROWD_MODELS", "Crowd", "DiffDriveRobot", "GoalSeekingController", "GoalSeekingParams", "Lidar",
+    "CROWD_MODELS", "ROBOT_INTERACTIONS", "Crowd", "DiffDriveRobot", "GoalSeekingController", "GoalSeekingParams", "Lidar",
     "PedestrianSpec", "PedsimConfig", "PedsimCrowd", "SocialForceConfig", "StaticWorld",
     "TopDownRenderer", "beam_angles", "make_crowd", "social_force",
 ]

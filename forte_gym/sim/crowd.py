@@ -365,6 +365,9 @@ def _empty_space() -> pymunk.Space:
 
 
 CROWD_MODELS = ("social_force", "pedsim")
+# how the crowd treats the robot (the env's robot_interaction): ignores it, sees it as an agent
+# of the crowd model, or a per-episode random subset of pedestrians sees it
+ROBOT_INTERACTIONS = ("invisible", "visible", "partial")
 
 
 def make_crowd(model: str, specs: Sequence[PedestrianSpec], space: pymunk.Space | None = None,
