@@ -54,6 +54,12 @@ class ForteEnvConfig:
     default. To lengthen an episode pass both, e.g.
     ``gymnasium.make(id, time_limit=120.0, max_episode_steps=1200)`` (a wrapper truncation
     before the env's own limit has ``info["outcome"] is None``).
+
+    Crowd: ``crowd_model`` picks the model that moves the pedestrians (``"social_force"``,
+    ``"pedsim"``: a port of libpedsim with its own ``pedsim`` config), ``robot_interaction``
+    whether they react to the robot (``"invisible"``, ``"visible"``, ``"partial"`` with
+    ``reaction_probability``); see ``docs/crowd.md``. ``pedestrians_see_robot`` is gone: passing
+    it raises a ``ConfigError`` naming its replacement.
     """
 
     # crowd

@@ -293,6 +293,22 @@ def test_oracle_of_a_reacting_crowd_is_exact_while_the_command_is_held(model):
     assert not np.array_equal(future, np.array(real))
 
 
+def test_oracle_scans_of_a_reacting_crowd_are_the_real_scans_while_the_command_is_held():
+    kw = {"crowd_model": "pedsim", "robot_interaction": "visible", "lidar": {"noise_std": 0.0}}
+    envs = [gym.make("ForteScenario2-v0", **kw) for _ in range(2)]
+    for env in envs:
+        env.reset(seed=3)
+        for _ in range(12):
+            env.step(np.array([0.4, -0.3], np.float32))
+    poses, scans = [], []
+    for _ in range(8):
+        obs, _, term, _, _ = envs[0].step(np.array([0.4, -0.3], np.float32))
+        assert not term
+        poses.append(envs[0].unwrapped.robot_pose)
+        scans.append(obs["scan"])
+    np.testing.assert_array_equal(envs[1].unwrapped.privileged_future_scans(np.array(poses)), np.array(scans))
+
+
 # -- every registered id, every setting --------------------------------------------------------
 
 @pytest.mark.parametrize(("model", "interaction"), COMBOS)

@@ -110,6 +110,16 @@ class OraclePredictor:
     the simulator's true pose through the relative motion from the last history pose, so
     odometry drift does not misplace it. On a dataset the oracle is the ground truth itself
     (the prediction benchmark handles that case without an env).
+
+    A crowd that reacts to the robot (env ``robot_interaction="visible"``, or ``"partial"``
+    with someone drawn) has no single true future: it depends on what the robot will do.
+    There the oracle shows the crowd rolled forward with a copy of the robot that keeps
+    following its last command (the robot's velocity smoother and unicycle kinematics, no
+    collisions), recomputed at every ``forecast`` call, i.e. every planning cycle. It is exact
+    while the robot repeats that command and an approximation otherwise; along plain-DWA
+    drives in the pedsim/visible crowd its mean pedestrian position error 10 steps ahead is
+    about 4 mm near the robot (``docs/crowd.md``, ``docs/crowd/oracle_error.py``). With an
+    invisible crowd it is exact.
     """
 
     name = "oracle"
