@@ -372,8 +372,9 @@ class ForteEnv(gym.Env):
         t+1 ... t+k. Rolls a copy of the crowd; the episode is not disturbed. Exact when
         pedestrians do not react to the robot (``robot_interaction="invisible"``, or nobody
         drawn under ``"partial"``); when they do, the copy reacts to a copy of the robot that
-        keeps following its last command (acceleration limits, unicycle, no collisions):
-        exact while the robot repeats that command, an approximation otherwise."""
+        keeps following its last command (zero before the first step; acceleration limits,
+        unicycle, no collisions): exact while the robot repeats that command, an
+        approximation otherwise."""
         n = self.crowd.n if self.crowd is not None else 0
         out = np.zeros((k, n, 5))
         for j, c in enumerate(self._future_crowd(int(k))):
