@@ -17,7 +17,7 @@ from typing import Any
 
 from forte_gym.config import ConfigError
 from forte_gym.spec import RobotSpec, SensorSpec
-from policies.forte import FORTE_PLANNERS, STAGES, ForteConfig, FortePolicy, StepRecord
+from policies.forte import FORTE_PLANNERS, FORTE_TSR, STAGES, ForteConfig, FortePolicy, StepRecord
 from policies.registry import (
     MethodSpec,
     available_methods,
@@ -29,12 +29,14 @@ from policies.registry import (
 __all__ = ["make_policy", "register_method", "available_methods", "get_method", "MethodSpec", "METHODS",
            "FORTE_VARIANTS", "make_forte", "ForteConfig", "FortePolicy", "StepRecord", "STAGES"]
 
-# name -> (description, ForteConfig kwargs); planner namespaces merge over FORTE_PLANNERS
+# name -> (description, ForteConfig kwargs). A variant's planner namespace replaces the default
+# one of that planner (FORTE_PLANNERS): plain DWA runs DWA's own defaults, not FORTE's DWA
+# settings; make_policy's options then merge into the variant's namespaces.
 FORTE_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "forte-dwa": ("FORTE (DWA): forecast -> TSR -> DWA", {}),
     "forte-teb": ("FORTE (TEB): forecast -> TSR -> TEB-like", {"local_planner": "teb"}),
     "forte-no-tsr": ("FORTE w/o TSR planner: A* on the flattened forecast -> DWA", {"guidance": "astar"}),
-    "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"planners": {"tsr": {"w_dir": 0.0}}}),
+    "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"planners": {"tsr": {**FORTE_TSR, "w_dir": 0.0}}}),
     "forte-oracle": ("FORTE (DWA) with oracle prediction (privileged upper bound)", {"predictor": "oracle"}),
     "dwa-plain": ("plain DWA reference: straight line to the goal, DWA on o_t only",
                   {"predictor": "none", "guidance": "straight", "planners": {"dwa": {"use_forecast": False}}}),
@@ -62,8 +64,8 @@ def make_forte(variant: str, robot: RobotSpec | None = None, sensor: SensorSpec 
     given = dict(overrides)
     names = planner_names()
     by_name = {k: given.pop(k) for k in list(given) if k in names and k not in ForteConfig.__dataclass_fields__}
-    kwargs["planners"] = _merge_planners(FORTE_PLANNERS, kwargs.get("planners", {}), given.pop("planners", {}),
-                                         by_name)
+    variant_planners = {**FORTE_PLANNERS, **kwargs.get("planners", {})}  # a variant's namespace replaces
+    kwargs["planners"] = _merge_planners(variant_planners, given.pop("planners", {}), by_name)
     kwargs.update(given)
     try:
         cfg = ForteConfig.from_kwargs(**kwargs)

@@ -22,9 +22,11 @@ from forte_gym.prediction.base import Forecast, available_predictors, consumed_k
 from policies import available_methods, get_method, make_policy
 from policies.forte import fit_horizon
 
-# the SCOPE rows at the paper's N_s = 8 over 10 steps take ~10 s per forecast on one core here:
-# their step is in the slow suite; every other method steps in the default one
-HEAVY = {"scope", "scope++"}
+# the SCOPE rows at the paper's N_s = 8 over 10 steps take ~10 s per forecast on one core, and
+# the -rt rows run the network in bfloat16, which a CPU without bf16 units (e.g. AMD EPYC
+# before Zen 4) emulates at minutes per forecast: their step is in the slow suite; every
+# method is built in the default one, and every other method steps there
+HEAVY = {"scope", "scope++", "scope-rt", "scope++-rt", "so-scope-rt"}
 
 
 @pytest.fixture(autouse=True)
@@ -60,6 +62,12 @@ def _step_once(name: str) -> np.ndarray:
     return action
 
 
+@pytest.mark.parametrize("name", sorted(available_methods()))
+def test_make_policy_builds_every_listed_method(name):
+    policy = make_policy(name)
+    assert hasattr(policy, "predict")
+
+
 @pytest.mark.parametrize("name", sorted(set(available_methods()) - HEAVY))
 def test_make_policy_builds_every_method_and_it_steps(name):
     action = _step_once(name)
@@ -68,7 +76,7 @@ def test_make_policy_builds_every_method_and_it_steps(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(HEAVY))
-def test_make_policy_builds_the_heavy_scope_rows_and_they_step(name):
+def test_make_policy_builds_the_heavy_scope_rows_and_they_step(name):  # 1-10 min each
     action = _step_once(name)
     assert action.shape == (2,) and np.all(np.isfinite(action))
 
