@@ -222,7 +222,8 @@ def test_a_run_folder_from_before_the_planner_namespaces_resumes():
     old_cfg = {k: v for k, v in new_cfg.items() if k not in ("planners", "horizon_extension")}
     old_cfg.update(tsr=dict(new_cfg["planners"]["tsr"]), dwa=dict(new_cfg["planners"]["dwa"]), teb={}, astar={},
                    sample_aggregate="max", predictor_kwargs={"aggregate": "mean"})
-    assert used_planner_config(old_cfg) == used_planner_config(new_cfg)
+    later = {"horizon_extension"}  # added at its off value (protocol.ADDED_FIELDS)
+    assert used_planner_config(old_cfg) == {k: v for k, v in used_planner_config(new_cfg).items() if k not in later}
     base = {"env_kwargs": {}, "max_steps": None, "personal_space_radius": 0.5, "seeds": {}}
     old = {**base, "resolved": {"m": {"config": old_cfg}}}
     new = {**base, "resolved": {"m": {"config": new_cfg}}}
