@@ -85,7 +85,7 @@ def test_distillation_loss_trains_the_student_only():
     student = copy.deepcopy(teacher).train()
     with torch.no_grad():
         z0 = teacher.encode_latents(data.future_ogm)
-    loss = distillation_loss(student, teacher, data.past_ogm, data.static_map, z0, 4,
+    loss = distillation_loss(teacher, student, data.past_ogm, data.static_map, z0, 4,
                              torch.Generator().manual_seed(0))
     assert torch.isfinite(loss) and float(loss.detach()) > 0.0
     loss.backward()

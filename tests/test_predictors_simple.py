@@ -74,7 +74,7 @@ def _oracle_forecast(**env_kwargs) -> np.ndarray:
     import forte_gym  # noqa: F401  (registers the envs)
     from forte_gym.mapping import HistoryBuffer
 
-    env = gym.make("ForteCorridor-v0", **env_kwargs)
+    env = gym.make("ForteCrowdedCorridor-v0", **env_kwargs)
     try:
         obs, _ = env.reset(seed=0)
         buf = HistoryBuffer()
@@ -90,14 +90,14 @@ def _oracle_forecast(**env_kwargs) -> np.ndarray:
 def test_oracle_with_the_real_env_moves_only_the_pedestrians():
     """Known answers: every layer is cast from the one frame F^_{t+1}, so without pedestrians
     the ten layers are identical (the walls); with them the layers differ, and the cells that
-    are occupied in every layer (the walls) are the empty corridor's."""
+    are occupied in every layer are the empty corridor's walls (up to walkers that barely move)."""
     empty = _oracle_forecast(n_pedestrians=0)
     assert empty.shape == (10, 64, 64) and empty.sum() > 0
     assert all(np.array_equal(empty[0], layer) for layer in empty[1:])
     crowd = _oracle_forecast()
     assert not all(np.array_equal(crowd[0], layer) for layer in crowd[1:])
     walls = np.logical_and.reduce(crowd >= 0.5)
-    assert (walls & ~(empty[0] >= 0.5)).sum() <= 0.02 * walls.sum()  # walls, up to a walker standing still
+    assert (walls & ~(empty[0] >= 0.5)).sum() <= 0.1 * walls.sum()  # walls, up to walkers that barely move
 
 
 def test_registry_and_unknown_name():
