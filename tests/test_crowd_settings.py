@@ -1,4 +1,4 @@
-"""The crowd settings (issue 23): crowd_model x robot_interaction, the pedsim port, the oracle."""
+"""The crowd settings: crowd_model x robot_interaction, the pedsim port, the oracle."""
 from __future__ import annotations
 
 import hashlib

@@ -1,4 +1,4 @@
-"""The two-lane directivity probe (ForteDirectivityProbe-v0, issue 14): per seed one lane holds
+"""The two-lane directivity probe (ForteDirectivityProbe-v0): per seed one lane holds
 walkers coming toward the robot and the other slower walkers going its way, the side drawn per
 seed; and TSR's directivity cost prefers the receding lane on the oracle forecast."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Bad env config is rejected at ``gymnasium.make`` with a ConfigError naming the field (issue 11)."""
+"""Bad env config is rejected at ``gymnasium.make`` with a ConfigError naming the field."""
 from __future__ import annotations
 
 import math

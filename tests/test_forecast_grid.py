@@ -1,4 +1,4 @@
-"""The wide forecast grid (ForteConfig.forecast_grid="wide", issue 14): geometry, the local
+"""The wide forecast grid (ForteConfig.forecast_grid="wide"): geometry, the local
 planners' checks on it, and a walker beside the robot entering the oracle's wide forecast."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The policy takes the robot, sensor and control period from its env (issue 10, part 1).
+"""The policy takes the robot, sensor and control period from its env.
 
 Known answers: a wall 2 m ahead lands in the policy's o_t at x = 2 m whatever the LiDAR's
 field of view; a no-return beam of a short-range LiDAR marks nothing; an env with

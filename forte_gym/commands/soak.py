@@ -6,7 +6,7 @@ goal-seeking controller), each up to ``--max-steps`` steps, and prints every ``-
 episodes the resident set size (RSS, MB), its change since the first report at or after
 ``--warmup`` episodes (caches and allocator pools fill during the warm-up) and the number of
 live Python objects. A leak grows without bound; allocator noise and
-caches that fill once level off. The bar (issue 11): after warm-up RSS stays within
+caches that fill once level off. The bar: after warm-up RSS stays within
 ``--tolerance-mb`` (1 MB); the command exits 1 when it does not. ``--tracemalloc`` adds the
 five source lines whose Python allocations grew most since warm-up.
 
