@@ -14,3 +14,15 @@ os.environ.setdefault("GOMP_SPINCOUNT", "20000")  # as forte_gym/cli.py
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+@pytest.fixture
+def one_torch_thread():
+    """One torch thread for the test (torch's intra-op pool spins badly on a shared 2-core
+    machine, and the grids are tiny); the previous count is restored."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

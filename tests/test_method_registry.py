@@ -12,7 +12,6 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch
 
 import forte_gym  # noqa: F401  (registers the envs)
 from forte_gym.config import ConfigError
@@ -30,11 +29,8 @@ HEAVY = {"scope", "scope++", "scope-rt", "scope++-rt", "so-scope-rt"}
 
 
 @pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
+def _one_torch_thread(one_torch_thread):
     yield
-    torch.set_num_threads(n)
 
 
 def test_every_registered_method_is_listed_with_the_baselines_and_privileged_marked():

@@ -5,7 +5,6 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -17,12 +16,8 @@ N_BEAMS = 1080
 
 
 @pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # torch's intra-op pool spins badly on a shared 2-core machine; the grids are tiny
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
+def _one_torch_thread(one_torch_thread):
     yield
-    torch.set_num_threads(n)
 
 
 def _fast(name: str, **kw) -> FortePolicy:
