@@ -18,6 +18,7 @@ from typing import Any
 from forte_gym.config import ConfigError
 from forte_gym.spec import RobotSpec, SensorSpec
 from policies.forte import FORTE_PLANNERS, STAGES, ForteConfig, FortePolicy, StepRecord
+from policies.privileged import make_privileged
 from policies.registry import (
     MethodSpec,
     available_methods,
@@ -92,4 +93,7 @@ METHODS: tuple[MethodSpec, ...] = (
     *(_forte_method(name, d, kw) for name, (d, kw) in FORTE_VARIANTS.items()),
     MethodSpec("goal-seeking", _make_goal_seeking, "goal-seeking controller: head to the goal, brake and turn "
                "away from a close frontal sector (forte_gym.sim.controllers)"),
+    MethodSpec("privileged", make_privileged, "privileged upper bound (never a baseline): kinodynamic search over the "
+               "true crowd future, replayed open loop (policies.privileged)", local_planner="--",
+               accepts_overrides=True, privileged=True),
 )
