@@ -80,7 +80,7 @@ class PrivilegedConfig:
 
     margin: float = 0.0
     weight: float = 2.0
-    max_expansions: int = 100000
+    max_expansions: int = 25000
     astar_batch: int = 32
     beam_widths: tuple[int, ...] = (256, 1024, 4096)
     beam_cell: float = 0.25
@@ -222,6 +222,20 @@ class _World:
             out = np.minimum(out, (np.sqrt((w * w).sum(-1)) - self.circ[None, :, 2]).min(axis=1))
         return out
 
+    def collision_free(self, pts: np.ndarray) -> np.ndarray:
+        """(M,) whether the robot disk (radius + margin) at points (M, 2) clears every static
+        shape: the grid's clearance at the nearest cell centre minus the distance to it is a
+        lower bound (1-Lipschitz); the exact distance only where that bound is not enough."""
+        g = self.cfg.grid_res
+        ix = np.clip(np.rint((pts[:, 0] - self.lo[0]) / g).astype(np.int64), 0, self.nx - 1)
+        iy = np.clip(np.rint((pts[:, 1] - self.lo[1]) / g).astype(np.int64), 0, self.ny - 1)
+        off = np.hypot(pts[:, 0] - (self.lo[0] + g * ix), pts[:, 1] - (self.lo[1] + g * iy))
+        ok = self._clear_grid[iy, ix] - off > self.r + _EPS
+        unsure = np.flatnonzero(~ok)
+        if len(unsure):
+            ok[unsure] = self.clearance(pts[unsure]) > self.r + _EPS
+        return ok
+
     def _grid(self, u: Any) -> None:
         """Geodesic distance to the goal region over the statically free cells (permissive)."""
         from scipy import ndimage
@@ -241,6 +255,7 @@ class _World:
         # positions through it) could be collision-free, so "unreachable" is a certificate
         slack = g * math.sqrt(0.5) + 0.5 * self.max_step + 1e-6
         free = (clear >= self.r - slack).reshape(ny, nx)
+        self._clear_grid = clear.reshape(ny, nx)
         dgoal = np.sqrt(((centers - self.goal) ** 2).sum(-1)).reshape(ny, nx)
         goal_mask = free & (dgoal <= self.tol + g * math.sqrt(0.5) + 1e-9)
         # the certificate: 8-connected components of the permissive free cells
@@ -404,7 +419,7 @@ class _Search:
         (states, commands, parent indices, reached-goal mask)."""
         Y, U, par, P = self.motion.expand(X)
         n = len(Y)
-        ok = (self.world.clearance(P.reshape(-1, 2)).reshape(n, self.S) > self.world.r + _EPS).all(axis=1)
+        ok = self.world.collision_free(P.reshape(-1, 2)).reshape(n, self.S).all(axis=1)
         if self.future.n:
             if np.ndim(k) == 0:
                 peds = self.future.upto(int(k) + 1)[int(k) * self.S:(int(k) + 1) * self.S][None]  # (1, S, N, 2)
@@ -425,9 +440,14 @@ class _Search:
                          np.floor((Y[:, 2] + math.pi) / self.th_res) % self.cfg.heading_bins,
                          np.rint(Y[:, 3] / self.v_res), np.rint(Y[:, 4] / self.w_res)], axis=1).astype(np.int64)
 
-    def _note_partial(self, h: float, k: int, path_fn) -> None:
-        if self.best is None or (h, -k) < self.best[:2]:
-            self.best = (h, -k, path_fn())
+    def packed_keys(self, Y: np.ndarray, k: np.ndarray) -> list[int]:
+        """The (k, cell) duplicate keys of states Y at steps k packed into one int each."""
+        c = self.keys(Y)
+        c = c + np.array([2048, 2048, 0, 128, 128])
+        c &= np.array([4095, 4095, 255, 255, 255])
+        packed = ((((((np.asarray(k, np.int64) & 4095) << 12 | c[:, 0]) << 12 | c[:, 1]) << 8 | c[:, 2]) << 8
+                   | c[:, 3]) << 8) | c[:, 4]
+        return packed.tolist()
 
     def astar(self, root: np.ndarray) -> tuple[str, list | None]:
         """Weighted A* on time, expanding the ``astar_batch`` best open states at a time (one
@@ -446,7 +466,7 @@ class _Search:
         h0 = float(self.world.time_to_go(root[None, :2], root[None, 3])[0])
         self.best = (h0, 0, list)
         heap = [(wgt * h0, 0, 0)]
-        seen = {(0, *self.keys(root[None])[0].tolist())}
+        seen = set(self.packed_keys(root[None], np.zeros(1, np.int64)))
         while heap:
             if self.expansions >= cfg.max_expansions or time.perf_counter() > self.deadline:
                 return "budget", None
@@ -469,18 +489,19 @@ class _Search:
                 continue
             H = self.world.time_to_go(Y[:, :2], Y[:, 3])
             kc = ks[par] + 1
-            for j, key in enumerate(self.keys(Y).tolist()):
-                key = (int(kc[j]), *key)
-                if key in seen or not H[j] < math.inf:
+            F = (kc * self.dt + wgt * H).tolist()
+            Hl, kl, pl = H.tolist(), kc.tolist(), ids[par].tolist()
+            for j, key in enumerate(self.packed_keys(Y, kc)):
+                if key in seen or not Hl[j] < math.inf:
                     continue
                 seen.add(key)
                 states.append(Y[j])
-                parent.append(int(ids[par[j]]))
+                parent.append(pl[j])
                 cmd.append(U[j])
                 n = len(states) - 1
-                if (H[j], -kc[j]) < self.best[:2]:
-                    self.best = (float(H[j]), -int(kc[j]), partial(path, n))
-                heapq.heappush(heap, (kc[j] * self.dt + wgt * H[j], -int(kc[j]), n))
+                if (Hl[j], -kl[j]) < self.best[:2]:
+                    self.best = (Hl[j], -kl[j], partial(path, n))
+                heapq.heappush(heap, (F[j], -kl[j], n))
         return "exhausted", None
 
     def beam(self, root: np.ndarray, width: int) -> tuple[str, list | None]:
@@ -515,10 +536,11 @@ class _Search:
             order = order[np.isfinite(H[order])]
             if not len(order):
                 return "dead", None
-            _, first = np.unique(self.keys(Y[order]), axis=0, return_index=True)
+            _, first = np.unique(np.asarray(self.packed_keys(Y[order], np.zeros(len(order), np.int64))),
+                                 return_index=True)
             order = order[np.sort(first)]  # distinct cells, best first
             cell = np.floor(Y[order, :2] / cfg.beam_cell).astype(np.int64)
-            _, inv = np.unique(cell, axis=0, return_inverse=True)
+            _, inv = np.unique(cell[:, 0] * 1_000_003 + cell[:, 1], return_inverse=True)
             inv = inv.ravel()
             srt = np.argsort(inv, kind="stable")
             rank = np.empty(len(inv), np.int64)

@@ -88,10 +88,11 @@ def test_a_crossing_pedestrian_makes_it_wait_or_detour_and_the_replay_reaches_th
     env.reset(seed=0)
     naive = np.tile([0.5, 0.0], (_straight_steps(6.0), 1))
     assert replay_plan(env, naive)["outcome"] == "collision_pedestrian"  # the straight run is hit
-    res = plan_episode(env)
+    quick = {"max_expansions": 2000}  # A* gives up early here: the beam finds the wait
+    res = plan_episode(env, PrivilegedConfig(**quick))
     assert res.status == "solvable" and res.verified
     assert len(res.commands) > _straight_steps(6.0)  # it lost time waiting or going around
-    policy = make_policy("privileged")
+    policy = make_policy("privileged", **quick)
     policy.attach_env(env)
     ro = rollout(env, policy, seed=0)
     assert ro.outcome == "success" and ro.min_dist > 0.0
