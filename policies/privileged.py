@@ -23,11 +23,13 @@ The search (docs/privileged.md has the details and the figures):
   of the crowd stepped exactly as the env steps it) and against the static segments and
   circles; success as the env counts it (within ``goal_tolerance`` at the end of a step);
 * weighted A* on time: g = k dt, h = the least time to cover the static shortest-path
-  distance to the goal (a geodesic over a 5 cm grid of the walls inflated by the robot) from
-  the current speed at the acceleration limit; f = g + weight h; duplicates pruned on a
-  (k, x, y, theta, v, omega) lattice;
-* fallback when A* spends its expansion budget: a time-layered beam search (at each step the
-  ``beam_width`` best distinct states by h), with growing widths;
+  distance to the goal (a 16-connected geodesic over a 5 cm grid of the walls inflated by the
+  robot, bilinear) from the current speed at the acceleration limit; f = g + weight h (2);
+  duplicates pruned on a (k, x, y, theta, v, omega) lattice (5 cm, 5 deg, the velocity
+  levels); 32 open states expanded per vectorized step; 100 000 expansions at most;
+* fallback when A* spends its expansion budget: a time-layered beam search (at each step
+  ``width`` distinct states, taken round robin over 0.25 m squares by least h, so states that
+  wait stay beside those that rush ahead), widths 256, 1024, 4096;
 * every found plan is replayed once through a twin of the env's step (the crowd clone, the
   robot class and pymunk's contact test) before it is reported as solvable.
 
@@ -69,8 +71,10 @@ class PrivilegedConfig:
 
     ``margin`` inflates the robot radius in every collision test (m; 0 = the physical limit).
     ``weight`` is the A* heuristic weight (1 = plain A*, larger = greedier and faster).
-    ``max_expansions`` caps A*'s node expansions, ``beam_widths`` are the beam fallback's
-    widths tried in order, ``time_budget_s`` caps the wall-clock time of one plan (all
+    ``max_expansions`` caps A*'s node expansions (``astar_batch`` open states are expanded
+    per vectorized step), ``beam_widths`` are the beam fallback's widths tried in order (a
+    ``beam_greedy`` share of each layer is its best states, the rest is taken round robin over
+    ``beam_cell`` m squares), ``time_budget_s`` caps the wall-clock time of one plan (all
     stages), after which the status is ``"unknown"``. ``xy_res`` (m), ``heading_bins`` and
     the velocity lattice define which states count as duplicates; ``grid_res`` (m) is the
     heuristic's grid. ``n_v`` / ``n_omega`` are the commands per axis of the reachable
@@ -80,11 +84,11 @@ class PrivilegedConfig:
 
     margin: float = 0.0
     weight: float = 2.0
-    max_expansions: int = 25000
+    max_expansions: int = 100000
     astar_batch: int = 32
     beam_widths: tuple[int, ...] = (256, 1024, 4096)
     beam_cell: float = 0.25
-    beam_cell_cap: int = 4
+    beam_greedy: float = 0.0
     time_budget_s: float = 120.0
     xy_res: float = 0.05
     heading_bins: int = 72
@@ -98,10 +102,12 @@ class PrivilegedConfig:
         for name in ("margin",):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ConfigError(f"PrivilegedConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if not 0.0 <= self.beam_greedy <= 1.0:
+            raise ConfigError(f"PrivilegedConfig.beam_greedy must be in [0, 1], got {self.beam_greedy!r}")
         for name in ("weight", "time_budget_s", "xy_res", "grid_res", "beam_cell"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ConfigError(f"PrivilegedConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("max_expansions", "astar_batch", "heading_bins", "n_v", "n_omega", "beam_cell_cap"):
+        for name in ("max_expansions", "astar_batch", "heading_bins", "n_v", "n_omega"):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
                 raise ConfigError(f"PrivilegedConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
         object.__setattr__(self, "beam_widths", tuple(int(b) for b in self.beam_widths))
@@ -506,9 +512,9 @@ class _Search:
 
     def beam(self, root: np.ndarray, width: int) -> tuple[str, list | None]:
         """Time-layered beam search: at each step keep the ``width`` distinct states of least
-        time-to-go, taken round robin over ``beam_cell`` squares (the best state of every
-        square, then the second best, ...), so states that wait or step aside stay in the beam
-        beside those that rush ahead. ('found' | 'dead' | 'budget', path)."""
+        time-to-go: a ``beam_greedy`` share of the best ones, the rest taken round robin over
+        ``beam_cell`` squares (the best state of every square, then the second best, ...), so
+        states that wait or step aside stay in the beam beside those that rush ahead. ('found' | 'dead' | 'budget', path)."""
         cfg = self.cfg
         X = root[None]
         layers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (states, commands, parents)
@@ -547,8 +553,11 @@ class _Search:
             starts = np.r_[0, np.flatnonzero(np.diff(inv[srt])) + 1]
             counts = np.diff(np.r_[starts, len(inv)])
             rank[srt] = np.arange(len(inv)) - np.repeat(starts, counts)
-            # round robin over the cells: the best of every cell, then the second best, ...
-            order = order[np.lexsort((np.arange(len(order)), rank))][:width]
+            # half the beam: the best states; the other half round robin over the cells (the
+            # best of every cell, then the second best, ...)
+            n_best = int(width * cfg.beam_greedy)
+            rr = order[n_best:][np.lexsort((np.arange(len(order) - n_best), rank[n_best:]))]
+            order = np.concatenate([order[:n_best], rr])[:width]
             layers.append((Y[order], U[order], par[order]))
             X = Y[order]
             if (H[order[0]], -(k + 1)) < self.best[:2]:
