@@ -710,7 +710,7 @@ class PrivilegedPlanner:
         self.last_plan: PlanResult | None = None
         self.plans: list[dict[str, Any]] = []
         self.timings: list[dict[str, float]] = []
-        self._crowd_id: int | None = None
+        self._crowd: Any = None  # the crowd object the plan was made for (a new one each reset)
 
     def attach_env(self, env: Any) -> None:
         why = _crowd_reacts(env.unwrapped)
@@ -720,12 +720,12 @@ class PrivilegedPlanner:
         self.env = env
 
     def reset(self) -> None:
-        self.last_plan, self._crowd_id = None, None
+        self.last_plan, self._crowd = None, None
 
     def _plan(self) -> None:
         u = self.env.unwrapped
         self.last_plan = plan_episode(self.env, self.config)
-        self._crowd_id = id(u.crowd)
+        self._crowd = u.crowd
         self.plans.append(self.last_plan.summary())
         t = self.last_plan.plan_time_s
         self.timings.append({"guidance": t, "total": t})
@@ -739,7 +739,7 @@ class PrivilegedPlanner:
             raise ValueError(f"the privileged planner drives the one env it is attached to; got a batch of {n}")
         u = self.env.unwrapped
         new = episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0])
-        if new or self.last_plan is None or self._crowd_id != id(u.crowd):
+        if new or self.last_plan is None or self._crowd is not u.crowd:
             self._plan()
         p = self.last_plan
         i = int(round((u.sim_time - p.sim_time_start) / u.dt))

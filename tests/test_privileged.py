@@ -135,6 +135,9 @@ def test_a_tiny_budget_gives_unknown_never_a_fake_success():
     obs, _ = env.reset(seed=0)
     a, _ = policy.predict({k: v[None] for k, v in obs.items()}, episode_start=np.array([True]))
     assert a.shape == (1, 2) and np.all(np.isfinite(a)) and policy.last_plan.status == "unknown"
+    obs, _ = env.reset(seed=1)  # a new episode is noticed without episode_start too
+    policy.predict({k: v[None] for k, v in obs.items()})
+    assert len(policy.plans) == 2 and len(policy.timings) == 2
 
 
 def test_a_benchmark_plan_replays_open_loop_through_rollout():
