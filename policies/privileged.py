@@ -647,14 +647,18 @@ def plan_episode(env: Any, config: PrivilegedConfig | None = None) -> PlanResult
     # certificates before any search
     radius = float(u.robot_spec.radius)
     start_clear = float(world.clearance(root[None, :2])[0]) - radius
-    ped_gap = math.inf
-    if u.crowd.n:
-        ped_gap = float((np.sqrt(((u.crowd.pos - root[:2]) ** 2).sum(-1)) - u.crowd.radius).min() - radius)
     reach = 2.0 * world.max_step  # more than the first substep can move the robot
-    if min(start_clear, ped_gap) < -reach:
-        what = "a static obstacle" if start_clear < -reach else "a pedestrian"
-        return done("unsolvable", f"the start overlaps {what} by more than the robot can move in one substep",
-                    certified=True)
+    if start_clear < -reach:
+        return done("unsolvable", "the start overlaps a static obstacle by more than the robot can move in one "
+                    "substep", certified=True)
+    if u.crowd.n:
+        c = u.crowd
+        gap = np.sqrt(((c.pos - root[:2]) ** 2).sum(-1)) - c.radius - radius
+        # what a pedestrian can move in the first substep (its speed is capped at _vmax)
+        v_ped = np.maximum(np.sqrt((c.vel ** 2).sum(-1)), getattr(c, "_vmax", 2.0 * c.pref_speed))
+        if np.any(gap < -(reach + 2.0 * v_ped * u.dt / u.config.physics_substeps)):
+            return done("unsolvable", "the start overlaps a pedestrian by more than the robot and the pedestrian "
+                        "can separate in one substep", certified=True)
     if not world.statically_connected(root[0], root[1]):
         return done("unsolvable", "the goal is not connected to the start in the static free space "
                     f"(robot radius {radius} m + margin {cfg.margin} m)", certified=True)
