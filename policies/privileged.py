@@ -42,7 +42,7 @@ plan that ends closest to the goal, then holds (0, 0).
 
 Reactive crowds: the plan is exact only when the crowd ignores the robot. ``attach_env``
 refuses (``ValueError``) an env whose pedestrians react to the robot
-(``pedestrians_see_robot=True`` or ``robot_interaction`` other than ``"invisible"``).
+(``robot_interaction`` other than ``"invisible"``).
 """
 from __future__ import annotations
 
@@ -153,8 +153,6 @@ def _crowd_reacts(u: Any) -> str | None:
     mode = getattr(cfg, "robot_interaction", "invisible")
     if mode not in (None, "invisible"):
         return f"robot_interaction={mode!r}"
-    if getattr(cfg, "pedestrians_see_robot", False):
-        return "pedestrians_see_robot=True"
     return None
 
 

@@ -156,10 +156,14 @@ def test_a_benchmark_plan_replays_open_loop_through_rollout():
 
 
 def test_a_crowd_that_reacts_to_the_robot_is_refused():
-    env = gym.make("ForteScenario1-v0", pedestrians_see_robot=True)
     policy = make_policy("privileged")
-    with pytest.raises(ValueError, match="react"):
-        policy.attach_env(env)
+    for setting in ({"robot_interaction": "visible"}, {"crowd_model": "pedsim", "robot_interaction": "partial"}):
+        env = gym.make("ForteScenario1-v0", **setting)
+        with pytest.raises(ValueError, match="react"):
+            policy.attach_env(env)
+        env.close()
+    env = gym.make("ForteScenario1-v0", crowd_model="pedsim")  # pedsim, invisible: a fixed future
+    policy.attach_env(env)
     fake = SimpleNamespace(unwrapped=SimpleNamespace(config=SimpleNamespace(robot_interaction="yield")))
     with pytest.raises(ValueError, match="robot_interaction='yield'"):
         policy.attach_env(fake)
