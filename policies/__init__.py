@@ -15,12 +15,13 @@ from policies.forte import FORTE_TSR, STAGES, ForteConfig, FortePolicy, StepReco
 
 __all__ = ["make_policy", "POLICIES", "ForteConfig", "FortePolicy", "StepRecord", "STAGES"]
 
-_PLANNER_DICTS = ("tsr", "dwa", "teb", "astar", "predictor_kwargs")
+_PLANNER_DICTS = ("tsr", "dwa", "teb", "mppi", "astar", "predictor_kwargs")
 
 # name -> (description, ForteConfig kwargs)
 POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
     "forte-dwa": ("FORTE (DWA): forecast -> TSR -> DWA", {}),
     "forte-teb": ("FORTE (TEB): forecast -> TSR -> TEB-like", {"local_planner": "teb"}),
+    "forte-mppi": ("FORTE (MPPI): forecast -> TSR -> MPPI", {"local_planner": "mppi"}),
     "forte-no-tsr": ("FORTE w/o TSR planner: A* on the flattened forecast -> DWA", {"guidance": "astar"}),
     "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"tsr": {**FORTE_TSR, "w_dir": 0.0}}),
     "forte-oracle": ("FORTE (DWA) with oracle prediction (privileged upper bound)", {"predictor": "oracle"}),

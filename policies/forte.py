@@ -123,7 +123,7 @@ class ForteConfig:
         planners see o_t only)
     guidance: "tsr" (the TSR planner), "astar" (A* to the goal on the flattened forecast,
         the w/o-TSR ablation) or "straight" (the straight line robot -> goal)
-    local_planner: "dwa" or "teb"
+    local_planner: "dwa", "teb" or "mppi"
     n_samples: N_s, stochastic forecast samples per cycle
     sample_aggregate: how a sampling predictor's (ldm, vdt) N_s samples become the planners'
         forecast: "max" (default, see FORTE_SAMPLE_AGGREGATE), "mean" (the paper) or "q<percent>";
@@ -149,7 +149,7 @@ class ForteConfig:
     forecast_grid: "forward" (the paper's grid ahead of the robot) or "wide" (our extension:
         ``WIDE_GRID``, which also covers the sides and rear; the local planner checks the whole
         of it, TSR its forward sub-block); "wide" needs a predictor of ``GRID_PREDICTORS``
-    tsr / dwa / teb / astar: overrides of the planners' parameter dataclasses (strict keys;
+    tsr / dwa / teb / mppi / astar: overrides of the planners' parameter dataclasses (strict keys;
         planner-specific knobs only: the robot's limits, the control period and tau come from
         the robot spec, the env and ``tau``)
     predictor_kwargs: extra kwargs of the predictor factory
@@ -171,6 +171,7 @@ class ForteConfig:
     tsr: dict[str, Any] = field(default_factory=lambda: dict(FORTE_TSR))
     dwa: dict[str, Any] = field(default_factory=lambda: dict(FORTE_DWA))
     teb: dict[str, Any] = field(default_factory=dict)
+    mppi: dict[str, Any] = field(default_factory=dict)
     astar: dict[str, Any] = field(default_factory=dict)
     predictor_kwargs: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -253,6 +254,8 @@ class _IndexState:
         self.generator.manual_seed(seed)
         self.guidance.reset()
         self.local.reset()
+        if hasattr(self.local, "seed"):  # a sampling local planner (MPPI) draws from the episode's seed
+            self.local.seed(seed)
         self.prev_path_world = None
         self.prev_pose = None
         self.last = None

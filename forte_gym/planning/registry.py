@@ -8,7 +8,7 @@ overrides: ``overrides`` hold only planner-specific knobs (a limit there is a ``
 
 Registered guidance planners: ``tsr`` (the TSR planner, paper Sec. V), ``astar`` (A* on the
 flattened forecast, the w/o-TSR ablation and the SCOPE pipeline's global planner) and
-``straight`` (the straight line robot -> goal). Local planners: ``dwa`` and ``teb``.
+``straight`` (the straight line robot -> goal). Local planners: ``dwa``, ``teb`` and ``mppi``.
 Add one with :func:`register_guidance` / :func:`register_local`.
 """
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 
 from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.planning.dwa import DWAParams, DWAPlanner
+from forte_gym.planning.mppi import MPPIParams, MPPIPlanner
 from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
 from forte_gym.planning.reference import AStarParams, AStarReferencePlanner
 from forte_gym.planning.teb import TEBParams, TEBPlanner, band_forecast_check
@@ -50,7 +51,7 @@ def _params(params_cls: type, overrides: dict[str, Any], robot: RobotSpec, dt: f
                           f"planner overrides")
     params = from_kwargs(params_cls, **overrides, **limits)
     v_min = getattr(params, "v_min", None)
-    if params_cls in (DWAParams, TEBParams) and v_min < robot.v_min:
+    if params_cls in (DWAParams, TEBParams, MPPIParams) and v_min < robot.v_min:
         raise ConfigError(f"{owner}: v_min={v_min} m/s is below the robot's v_min={robot.v_min} m/s")
     return params
 
@@ -202,6 +203,28 @@ class TEBWithFallback:
         return LocalCommand(dwa.v, dwa.omega, band)
 
 
+class MPPILocal:
+    """MPPI on the guidance path (``forte_gym.planning.mppi``), costed against the local planner's
+    forecast layer by layer; ``seed(s)`` restarts its sampler (the FORTE policy seeds it per
+    episode). ``risk_speed_span`` is accepted and not used: MPPI times its speed on the forecast."""
+
+    def __init__(self, params: MPPIParams, risk_speed_span: float | None = None) -> None:
+        self.planner = MPPIPlanner(params)
+        self.local_grid = params.local_grid
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def seed(self, seed: int) -> None:
+        self.planner.seed(seed)
+
+    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
+        forecast, forecast_grid = ctx.local_planner_forecast()
+        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
+                                forecast_grid=forecast_grid, goal=ctx.goal)
+        return LocalCommand(res.v, res.omega, res)
+
+
 # -- registries --------------------------------------------------------------------------------
 
 # name -> (parameter dataclass, factory(params, **extra))
@@ -213,6 +236,7 @@ GUIDANCE_PLANNERS: dict[str, tuple[type, Callable[..., Any]]] = {
 LOCAL_PLANNERS: dict[str, tuple[type, Callable[..., Any]]] = {
     "dwa": (DWAParams, DWALocal),
     "teb": (TEBParams, TEBLocal),
+    "mppi": (MPPIParams, MPPILocal),
 }
 
 

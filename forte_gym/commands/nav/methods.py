@@ -140,7 +140,7 @@ def _policy_methods() -> list[NavMethod]:
     for name, (description, kwargs) in POLICIES.items():
         out.append(NavMethod(
             name=name, make=functools.partial(make_policy, name), description=description,
-            local_planner="TEB-like" if kwargs.get("local_planner") == "teb" else "DWA",
+            local_planner={"teb": "TEB-like", "mppi": "MPPI"}.get(kwargs.get("local_planner"), "DWA"),
             uses_predictor=kwargs.get("predictor") != "none", accepts_overrides=True))
     return out
 
