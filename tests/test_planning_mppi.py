@@ -84,7 +84,7 @@ def test_forecast_cost_is_read_at_the_step_the_state_is_reached():
     occ[k - 1, cell[0], cell[1]] = True
     states = np.zeros((1, 21, 3))
     states[0, 1:, :2] = xy[0]
-    maps = CostMaps(PathField(straight(), 2.0, 0.05), None, None, LOCAL_GRID, layer_clearance(occ, 0.1),
+    maps = CostMaps(PathField(straight(), 2.0, 0.05), None, None, None, LOCAL_GRID, layer_clearance(occ, 0.1),
                     np.arange(20), WIDE_GRID, 1.0)
     terms, f_hit, _ = cost_terms(np.full((1, 20, 2), [0.5, 0.0]), states, 0.0, maps, p)
     assert np.isclose(terms["forecast"][0], p.w_forecast_collision * p.collision_discount ** (k - 1)

@@ -36,11 +36,15 @@ warm start), written for this package's robot and forecast. Per cycle:
      With ``static_from_forecast`` a scan cell that the forecast shows vacated (free at the
      middle and the last forecast layers, ``static_tolerance`` m around it) is a walker's, not
      a wall's: it is left to the forecast critic, so the robot may pass where a walker was;
-   * ``path``: mean distance (m) of the states to the guidance path; ``path_angle``: mean
+   * ``path``: mean distance (m) of the states to the guidance path;
+     ``goal_progress``: 1 - (|g| - |g - x_T|) / min(reach, |g|), the goal distance gained by the
+     last state (robust where the guidance path swings from side to side); ``path_angle``: mean
      |heading - path tangent| / pi; ``progress``: 1 - s_T / s_ref, the arc length reached on the
      path by the last state over what v_max allows (:class:`PathField` holds the distance, arc
-     length and tangent of the nearest path point on a fine grid); ``goal``: mean distance to
-     the goal over the reachable distance, when the goal is within reach;
+     length and tangent of the nearest path point on a fine grid); ``goal``: when the goal is within
+     reach, the mean over the steps of the distance still to go to it (beyond ``goal_tolerance``,
+     the closest approach so far: arriving early pays), over the reach. A state within
+     ``goal_tolerance`` of the goal ends the episode: no forecast or static cost after it;
    * ``forward``: mean reverse speed over |v_min| (prefer forward); ``smooth``: mean |d omega|
      per step over what the acceleration limit allows.
 
@@ -77,7 +81,7 @@ __all__ = ["MPPIParams", "MPPIResult", "MPPIPlanner", "PathField", "rollout", "f
            "weighted_cost", "mppi_weights", "window_grid", "crop_to_window", "sample_noise", "shift_controls", "speed_profiles",
            "structured_controls", "truncate_path", "COST_TERMS"]
 
-COST_TERMS = ("forecast", "static", "path", "path_angle", "progress", "goal", "forward", "smooth")
+COST_TERMS = ("forecast", "static", "path", "path_angle", "progress", "goal_progress", "goal", "forward", "smooth")
 
 
 @dataclass(frozen=True)
@@ -129,10 +133,12 @@ class MPPIParams:
     # path and goal critics
     path_horizon: float = 3.0  # m of the guidance path that are followed
     path_resolution: float = 0.05  # m, cells of the path field
-    w_path: float = 1.0  # per m of mean distance to the path
+    w_path: float = 0.5  # per m of mean distance to the path
     w_path_angle: float = 0.2
-    w_progress: float = 2.0
+    w_progress: float = 1.0
+    w_goal_progress: float = 1.5  # 1 - (|goal| - |goal - x_T|) / reach: the goal's distance gained
     w_goal: float = 1.0
+    goal_tolerance: float = 0.25  # m, a state this close to the goal has arrived (the env ends at 0.3 m)
     w_forward: float = 0.5
     w_smooth: float = 0.05
     grid: GridSpec = DEFAULT_GRID  # geometry of o_t (and of the forecast unless one is given)
@@ -351,15 +357,11 @@ def forecast_layers(forecast: np.ndarray, p: MPPIParams, grid: GridSpec | None =
 
 def layer_clearance(occupied: np.ndarray, resolution: float) -> np.ndarray:
     """Distance (m) of every cell centre to the nearest occupied cell centre of its own layer,
-    (L, H, W) -> (L, H, W), inf in an empty layer (one Euclidean transform over all layers, the
-    layer axis spaced so far apart that no layer sees another's cells)."""
+    (L, H, W) -> (L, H, W), inf in an empty layer."""
     occ = np.asarray(occupied, dtype=bool)
     out = np.full(occ.shape, np.inf)
-    has = occ.reshape(len(occ), -1).any(axis=1)
-    if has.any():
-        sub = occ[has]
-        far = 10.0 * max(sub.shape[1:]) * 2.0
-        out[has] = ndimage.distance_transform_edt(~sub, sampling=(far, 1.0, 1.0)) * resolution
+    for k in np.flatnonzero(occ.reshape(len(occ), -1).any(axis=1)):
+        out[k] = ndimage.distance_transform_edt(~occ[k]) * resolution
     return out
 
 
@@ -483,6 +485,7 @@ class CostMaps:
 
     path: PathField
     goal: np.ndarray | None  # (2,) m, robot frame, when within reach; else None
+    goal_far: np.ndarray | None  # (2,) m, robot frame, the goal wherever it is (None: unknown)
     static_clearance: np.ndarray | None  # (H, W) m on static_grid
     static_grid: GridSpec
     forecast_clearance: np.ndarray | None  # (L', H', W') m
@@ -498,37 +501,54 @@ def cost_terms(reached: np.ndarray, states: np.ndarray, w_prev: float, maps: Cos
     S, T = reached.shape[:2]
     xy = states[:, 1:, :2]
     disc = p.collision_discount ** np.arange(T)
+    # a sequence that reaches the goal ends the episode there: later steps cost nothing
+    if maps.goal is not None:
+        d_goal = np.hypot(xy[..., 0] - maps.goal[0], xy[..., 1] - maps.goal[1])
+        d_min = np.minimum.accumulate(d_goal, axis=1)
+        live = np.concatenate([np.ones((S, 1), dtype=bool), d_min[:, :-1] > p.goal_tolerance], axis=1)
+    else:
+        d_min, live = None, np.ones((S, T), dtype=bool)
     if maps.forecast_clearance is not None:
         f_hit, f_margin = forecast_step_cost(xy, maps.forecast_clearance, maps.forecast_layer, maps.forecast_grid, p)
+        f_hit &= live
         forecast = (p.w_forecast_collision * (f_hit * disc).sum(axis=1)
-                    + p.w_forecast_margin * f_margin.mean(axis=1))
+                    + p.w_forecast_margin * (f_margin * live).mean(axis=1))
     else:
         f_hit, forecast = np.zeros((S, T), dtype=bool), np.zeros(S)
     if maps.static_clearance is not None:
         s_hit, s_margin = static_step_cost(xy, maps.static_clearance, maps.static_grid, p)
-        static = p.w_static_collision * s_hit.sum(axis=1) + p.w_static_margin * s_margin.mean(axis=1)
+        s_hit &= live
+        static = p.w_static_collision * s_hit.sum(axis=1) + p.w_static_margin * (s_margin * live).mean(axis=1)
     else:
         s_hit, static = np.zeros((S, T), dtype=bool), np.zeros(S)
     d, s, tan = maps.path.lookup(xy)
     heading = np.abs(wrap_angle(states[:, 1:, 2] - tan)) / np.pi
     progress = np.clip(1.0 - s[:, -1] / max(maps.s_ref, 1e-6), 0.0, None)
-    if maps.goal is not None:
-        goal = np.hypot(xy[..., 0] - maps.goal[0], xy[..., 1] - maps.goal[1]).mean(axis=1) / max(p.reach, 1e-6)
+    if d_min is not None:  # the goal within reach: how long it stays unreached, and how far
+        goal = np.clip(d_min - p.goal_tolerance, 0.0, None).mean(axis=1) / max(p.reach, 1e-6)
     else:
         goal = np.zeros(S)
     v = reached[..., 0]
     forward = np.clip(-v, 0.0, None).mean(axis=1) / max(-p.v_min, 1e-6) if p.v_min < 0 else np.zeros(S)
     w = np.concatenate([np.full((S, 1), float(w_prev)), reached[..., 1]], axis=1)
     smooth = np.abs(np.diff(w, axis=1)).mean(axis=1) / (p.acc_omega * p.model_dt)
+    if maps.goal_far is not None:
+        d0 = float(np.hypot(*maps.goal_far))
+        d_T = np.hypot(xy[:, -1, 0] - maps.goal_far[0], xy[:, -1, 1] - maps.goal_far[1])
+        if d_min is not None:  # arrived: the closest approach counts
+            d_T = np.minimum(d_T, d_min[:, -1])
+        goal_progress = 1.0 - (d0 - d_T) / max(min(p.reach, d0), 1e-6)
+    else:
+        goal_progress = np.zeros(S)
     terms = {"forecast": forecast, "static": static, "path": d.mean(axis=1), "path_angle": heading.mean(axis=1),
-             "progress": progress, "goal": goal, "forward": forward, "smooth": smooth}
+             "progress": progress, "goal_progress": goal_progress, "goal": goal, "forward": forward, "smooth": smooth}
     return terms, f_hit, s_hit
 
 
 def weighted_cost(terms: dict[str, np.ndarray], p: MPPIParams) -> np.ndarray:
     """The total cost (S,): forecast and static are already weighted inside; the rest by ``w_<name>``."""
     return (terms["forecast"] + terms["static"] + p.w_path * terms["path"] + p.w_path_angle * terms["path_angle"]
-            + p.w_progress * terms["progress"] + p.w_goal * terms["goal"] + p.w_forward * terms["forward"]
+            + p.w_progress * terms["progress"] + p.w_goal_progress * terms["goal_progress"] + p.w_goal * terms["goal"] + p.w_forward * terms["forward"]
             + p.w_smooth * terms["smooth"])
 
 
@@ -567,7 +587,7 @@ class MPPIPlanner:
         fg = p.grid if forecast_grid is None else forecast_grid
         # the critics read the maps only where a state can be: crop them to that window (their
         # clearances are exact there up to the margins) before the distance transforms
-        half = p.reach + p.robot_radius + p.forecast_margin + p.forecast_clearance + max(p.clearance_max, 0.0) + 0.2
+        half = p.reach + p.robot_radius + p.forecast_margin + p.forecast_clearance + 0.1
         f_clear = f_layer = occ_f = None
         beyond = 0
         if forecast is not None:
@@ -580,7 +600,7 @@ class MPPIPlanner:
             f_grid = fg
         static, sg = (o_t, p.grid) if local_map is None else (local_map, p.local_grid)
         static_occ = static_occupancy(static, sg, occ_f, fg, p)
-        sw = window_grid(half, sg.resolution)
+        sw = window_grid(p.reach + p.robot_radius + max(p.clearance_max, 0.0) + 0.1, sg.resolution)
         cropped = crop_to_window(static_occ, sg, sw)
         if cropped is not None:
             static_occ, sg = cropped, sw
@@ -591,7 +611,8 @@ class MPPIPlanner:
         if goal is not None and float(np.hypot(*goal[:2])) < p.reach + 0.5:
             g = np.asarray(goal[:2], dtype=np.float64)
         s_ref = min(p.reach, field_.length) if field_.length > 1e-6 else p.reach
-        return CostMaps(field_, g, s_clear, sg, f_clear, f_layer, f_grid, s_ref), beyond
+        g_far = None if goal is None else np.asarray(goal[:2], dtype=np.float64)
+        return CostMaps(field_, g, g_far, s_clear, sg, f_clear, f_layer, f_grid, s_ref), beyond
 
     def evaluate(self, u: np.ndarray, v0: float, w0: float, maps: CostMaps):
         """Roll out and cost sequences (S, T, 2): ``(reached, states, cost (S,), terms, f_hit, s_hit)``."""
@@ -654,7 +675,9 @@ class MPPIPlanner:
             chose_sample = True
             chosen_c, chosen_u, chosen_x, chosen_terms = best[0], best[1], best[2], best[3]
             _, _, _, _, f_hit, s_hit = self.evaluate(chosen_u[None], v_t, omega_t, maps)
-        if s_hit[0].any():  # never drive into the static map: brake (and keep turning as planned)
+        inside_now = bool(maps.static_clearance is not None and static_step_cost(
+            np.zeros((1, 1, 2)), maps.static_clearance, maps.static_grid, p)[0][0, 0])
+        if s_hit[0].any() and not inside_now:  # never drive into the static map: brake (keep turning as planned)
             brake = np.zeros((p.n_steps, 2))
             brake[:, 1] = chosen_u[:, 1]
             r_b, x_b, c_b, t_b, _, s_b = self.evaluate(brake[None], v_t, omega_t, maps)
