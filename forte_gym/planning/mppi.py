@@ -133,10 +133,10 @@ class MPPIParams:
     # path and goal critics
     path_horizon: float = 3.0  # m of the guidance path that are followed
     path_resolution: float = 0.05  # m, cells of the path field
-    w_path: float = 0.5  # per m of mean distance to the path
+    w_path: float = 1.0  # per m of mean distance to the path
     w_path_angle: float = 0.2
-    w_progress: float = 1.0
-    w_goal_progress: float = 1.5  # 1 - (|goal| - |goal - x_T|) / reach: the goal's distance gained
+    w_progress: float = 2.0
+    w_goal_progress: float = 0.5  # 1 - (|goal| - |goal - x_T|) / reach: the goal's distance gained
     w_goal: float = 1.0
     goal_tolerance: float = 0.25  # m, a state this close to the goal has arrived (the env ends at 0.3 m)
     w_forward: float = 0.5
