@@ -273,3 +273,33 @@ def test_clearance_helper_agrees_with_obstacle_clearance():
     np.testing.assert_allclose(lc[0], obstacle_clearance(occ[0], 0.1))
     assert np.isinf(lc[1]).all()
     np.testing.assert_allclose(lc[2], obstacle_clearance(occ[2], 0.1))
+
+
+def test_arrival_ends_the_costs_and_heading_critic():
+    """After a state within goal_tolerance of the goal, no forecast cost; the goal-heading critic
+    is 0 within goal_heading_free of the goal's bearing and 1 facing straight away."""
+    from forte_gym.planning.mppi import CostMaps, cost_terms
+
+    p = params(n_steps=20, w_goal_heading=1.0)
+    xy = np.column_stack([0.05 * np.arange(1, 21), np.zeros(20)])
+    states = np.zeros((1, 21, 3))
+    states[0, 1:, :2] = xy
+    occ = np.zeros((TAU, WIDE_GRID.size, WIDE_GRID.size), dtype=bool)
+    cell = WIDE_GRID.point_to_cell(xy[15])
+    occ[15, cell[0], cell[1]] = True  # met at step 16, at x = 0.8 m
+    clear = layer_clearance(occ, 0.1)
+    u = np.full((1, 20, 2), [0.5, 0.0])
+
+    def forecast_cost(goal):
+        maps = CostMaps(PathField(straight(), 2.0, 0.05), goal, goal, None, LOCAL_GRID, clear, np.arange(20),
+                        WIDE_GRID, 1.0)
+        return cost_terms(u, states, 0.0, maps, p)[1][0]
+
+    assert forecast_cost(np.array([3.0, 0.0])).any()  # the goal beyond: the hit counts
+    assert not forecast_cost(np.array([0.5, 0.0])).any()  # arrived at step 10: it does not
+    far = np.array([10.0, 0.0])
+    maps = CostMaps(PathField(straight(), 2.0, 0.05), None, far, None, LOCAL_GRID, None, None, WIDE_GRID, 1.0)
+    for yaw, expect in ((0.0, 0.0), (1.5, 0.0), (np.pi, 1.0)):
+        st = states.copy()
+        st[0, 1:, 2] = yaw
+        assert np.isclose(cost_terms(u, st, 0.0, maps, p)[0]["goal_heading"][0], expect, atol=1e-3)

@@ -81,7 +81,8 @@ __all__ = ["MPPIParams", "MPPIResult", "MPPIPlanner", "PathField", "rollout", "f
            "weighted_cost", "mppi_weights", "window_grid", "crop_to_window", "sample_noise", "shift_controls", "speed_profiles",
            "structured_controls", "truncate_path", "COST_TERMS"]
 
-COST_TERMS = ("forecast", "static", "path", "path_angle", "progress", "goal_progress", "goal", "forward", "smooth")
+COST_TERMS = ("forecast", "static", "path", "path_angle", "progress", "goal_progress", "goal", "goal_heading",
+              "forward", "smooth")
 
 
 @dataclass(frozen=True)
@@ -139,6 +140,8 @@ class MPPIParams:
     w_goal_progress: float = 0.5  # 1 - (|goal| - |goal - x_T|) / reach: the goal's distance gained
     w_goal: float = 1.0
     goal_tolerance: float = 0.25  # m, a state this close to the goal has arrived (the env ends at 0.3 m)
+    w_goal_heading: float = 0.0  # heading turned away from the goal's bearing beyond goal_heading_free
+    goal_heading_free: float = 1.5708  # rad, headings within this of the goal's bearing cost nothing
     w_forward: float = 0.5
     w_smooth: float = 0.05
     grid: GridSpec = DEFAULT_GRID  # geometry of o_t (and of the forecast unless one is given)
@@ -528,6 +531,12 @@ def cost_terms(reached: np.ndarray, states: np.ndarray, w_prev: float, maps: Cos
         goal = np.clip(d_min - p.goal_tolerance, 0.0, None).mean(axis=1) / max(p.reach, 1e-6)
     else:
         goal = np.zeros(S)
+    if maps.goal_far is not None and maps.goal is None and p.w_goal_heading > 0:
+        bearing = float(np.arctan2(maps.goal_far[1], maps.goal_far[0]))
+        off = np.abs(wrap_angle(states[:, 1:, 2] - bearing)) - p.goal_heading_free
+        goal_heading = np.clip(off / max(np.pi - p.goal_heading_free, 1e-6), 0.0, None).mean(axis=1)
+    else:
+        goal_heading = np.zeros(S)
     v = reached[..., 0]
     forward = np.clip(-v, 0.0, None).mean(axis=1) / max(-p.v_min, 1e-6) if p.v_min < 0 else np.zeros(S)
     w = np.concatenate([np.full((S, 1), float(w_prev)), reached[..., 1]], axis=1)
@@ -541,14 +550,15 @@ def cost_terms(reached: np.ndarray, states: np.ndarray, w_prev: float, maps: Cos
     else:
         goal_progress = np.zeros(S)
     terms = {"forecast": forecast, "static": static, "path": d.mean(axis=1), "path_angle": heading.mean(axis=1),
-             "progress": progress, "goal_progress": goal_progress, "goal": goal, "forward": forward, "smooth": smooth}
+             "progress": progress, "goal_progress": goal_progress, "goal": goal, "goal_heading": goal_heading, "forward": forward, "smooth": smooth}
     return terms, f_hit, s_hit
 
 
 def weighted_cost(terms: dict[str, np.ndarray], p: MPPIParams) -> np.ndarray:
     """The total cost (S,): forecast and static are already weighted inside; the rest by ``w_<name>``."""
     return (terms["forecast"] + terms["static"] + p.w_path * terms["path"] + p.w_path_angle * terms["path_angle"]
-            + p.w_progress * terms["progress"] + p.w_goal_progress * terms["goal_progress"] + p.w_goal * terms["goal"] + p.w_forward * terms["forward"]
+            + p.w_progress * terms["progress"] + p.w_goal_progress * terms["goal_progress"] + p.w_goal * terms["goal"]
+            + p.w_goal_heading * terms["goal_heading"] + p.w_forward * terms["forward"]
             + p.w_smooth * terms["smooth"])
 
 
