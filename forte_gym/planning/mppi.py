@@ -655,7 +655,8 @@ class MPPIPlanner:
             path = np.stack([np.zeros(2), np.asarray(goal[:2], dtype=np.float64)])
         maps, beyond = self.cost_maps(o_t, forecast, path, goal, local_map, forecast_grid)
 
-        nominal = self.initial_nominal(path, v_t, omega_t) if self.nominal is None else shift_controls(self.nominal)
+        shift = max(int(round(p.dt / p.model_dt)), 1)  # model steps one control period executed
+        nominal = self.initial_nominal(path, v_t, omega_t) if self.nominal is None else shift_controls(self.nominal, shift)
         fixed = None
         if p.structured:
             fixed = structured_controls(speed_profiles(p), path, v_t, omega_t, p)
