@@ -117,7 +117,7 @@ class ForteConfig:
         cv-flow, cv-track, the SCOPE family, ...)
     guidance: a registered guidance planner: "tsr" (the TSR planner), "astar" (A* to the goal
         on the flattened forecast, the w/o-TSR ablation) or "straight" (the straight line)
-    local_planner: a registered local planner ("dwa", "teb", ...)
+    local_planner: a registered local planner ("dwa", "teb", "mppi", ...)
     n_samples: N_s, stochastic forecast samples per cycle
     sample_aggregate: how a sampling predictor's N_s samples become the planners' forecast
         (it reaches the predictors whose entry consumes "aggregate"): "max" (default, see
@@ -277,6 +277,8 @@ class _IndexState:
         self.generator.manual_seed(seed)
         self.guidance.reset()
         self.local.reset()
+        if hasattr(self.local, "seed"):  # a sampling local planner (MPPI) draws from the episode's seed
+            self.local.seed(seed)
         self.prev_path_world = None
         self.prev_pose = None
         self.last = None

@@ -8,7 +8,7 @@ overrides: ``overrides`` hold only planner-specific knobs (a limit there is a ``
 
 Registered guidance planners: ``tsr`` (the TSR planner, paper Sec. V), ``astar`` (A* on the
 flattened forecast, the w/o-TSR ablation and the SCOPE pipeline's global planner) and
-``straight`` (the straight line robot -> goal). Local planners: ``dwa`` and ``teb``.
+``straight`` (the straight line robot -> goal). Local planners: ``dwa``, ``teb`` and ``mppi``.
 Add one with :func:`register_guidance` / :func:`register_local`: its parameter dataclass is
 its own namespace, ``ForteConfig.planners[name]`` (``make_policy("forte-dwa",
 local_planner="mine", planners={"mine": {...}})``), validated key by key.
@@ -24,6 +24,7 @@ import numpy as np
 from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.planning.astar import AStarParams, AStarReferencePlanner
 from forte_gym.planning.dwa import DWAParams, DWAPlanner
+from forte_gym.planning.mppi import MPPIParams, MPPIPlanner
 from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
 from forte_gym.planning.teb import TEBParams, TEBPlanner, band_forecast_check
 from forte_gym.planning.tsr import TSRParams, TSRPlanner
@@ -205,6 +206,28 @@ class TEBWithFallback:
         return LocalCommand(dwa.v, dwa.omega, band)
 
 
+class MPPILocal:
+    """MPPI on the guidance path (``forte_gym.planning.mppi``), costed against the local planner's
+    forecast layer by layer; ``seed(s)`` restarts its sampler (the FORTE policy seeds it per
+    episode). ``risk_speed_span`` is accepted and not used: MPPI times its speed on the forecast."""
+
+    def __init__(self, params: MPPIParams, risk_speed_span: float | None = None) -> None:
+        self.planner = MPPIPlanner(params)
+        self.local_grid = params.local_grid
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def seed(self, seed: int) -> None:
+        self.planner.seed(seed)
+
+    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
+        forecast, forecast_grid = ctx.local_planner_forecast()
+        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
+                                forecast_grid=forecast_grid, goal=ctx.goal)
+        return LocalCommand(res.v, res.omega, res)
+
+
 # -- registries --------------------------------------------------------------------------------
 
 class PlannerEntry(NamedTuple):
@@ -224,6 +247,7 @@ GUIDANCE_PLANNERS: dict[str, PlannerEntry] = {
 LOCAL_PLANNERS: dict[str, PlannerEntry] = {
     "dwa": PlannerEntry(DWAParams, DWALocal, "DWA"),
     "teb": PlannerEntry(TEBParams, TEBLocal, "TEB-like"),
+    "mppi": PlannerEntry(MPPIParams, MPPILocal, "MPPI"),
 }
 
 
@@ -250,7 +274,7 @@ def _register(registry: dict[str, PlannerEntry], other: dict[str, PlannerEntry],
 # reverse limit (RobotSpec); the planners' floors are the lowest commanded speed (DWA, TEB) and
 # the floor of TSR's arrival-time speed v_bar
 RENAMED_KNOBS: dict[tuple[str, str], str] = {("tsr", "v_min"): "v_bar_min", ("dwa", "v_min"): "v_cmd_min",
-                                             ("teb", "v_min"): "v_cmd_min"}
+                                             ("teb", "v_min"): "v_cmd_min", ("mppi", "v_min"): "v_cmd_min"}
 
 
 def planner_names() -> set[str]:
