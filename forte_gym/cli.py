@@ -29,6 +29,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-ldm": ("forte_gym.commands.train_ldm", "train the LDM predictor (autoencoder, then denoiser)"),
     "train-scope": ("forte_gym.commands.train_scope",
                     "train a SCOPE-family predictor (scope, scope++ or so-scope, distilled from a SCOPE teacher)"),
+    "import-scope": ("forte_gym.commands.import_scope",
+                     "convert a TempleRAIL reference checkpoint (.pth) of scope, scope++ or so-scope to our weights"),
     "bench-planning": ("forte_gym.commands.bench_planning", "speed of TSR, DWA and TEB-like planners"),
     "bench-step": ("forte_gym.commands.bench_step",
                    "FORTE control-step median from a plain Python script vs the CLI, side by side"),

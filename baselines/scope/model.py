@@ -110,7 +110,13 @@ def run_convlstm(
 
 
 class Residual(nn.Module):
-    """ReLU, conv 3x3 C -> R, BN, ReLU, conv 1x1 R -> C, BN, plus the input."""
+    """relu(x) + [ReLU, conv 3x3 C -> R, BN, ReLU, conv 1x1 R -> C, BN](x).
+
+    The skip adds relu(x), not x: the published block (TempleRAIL ``model.py`` ``Residual``)
+    starts with an in-place ``nn.ReLU(True)``, which rewrites its input tensor before
+    ``x + self._block(x)`` reads it, so the reference computes relu(x) + block(x). Written
+    out here without in-place ops (same values and gradients).
+    """
 
     def __init__(self, channels: int, inner: int) -> None:
         super().__init__()
@@ -120,7 +126,7 @@ class Residual(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x + self.block(x)
+        return torch.relu(x) + self.block(x)
 
 
 def residual_stack(cfg: ScopeConfig) -> nn.Sequential:
