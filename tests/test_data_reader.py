@@ -263,8 +263,8 @@ def test_scope_mode_adds_per_step_frames(ours):
     gt = points_to_ogm(transform_points(rel, scan_to_points(sc[10 + k][None])))[0]
     np.testing.assert_array_equal(it["future_ogm_scope"][k].numpy(), gt)
     np.testing.assert_array_equal(it["past_ogm_scope"][k].numpy(), align_scans(sc[:10], po[:10], fr[k]))
-    # step 1 of the SCOPE view is the FORTE view
-    np.testing.assert_array_equal(it["future_ogm_scope"][0].numpy(), it["future_ogm"][0].numpy())
+    # step 1 of the SCOPE view is the FORTE view up to the straight line vs the arc (mm at 0.1 s)
+    assert (it["future_ogm_scope"][0] != it["future_ogm"][0]).float().mean() < 0.01
     with pytest.raises(ValueError):
         OGMWindowDataset(ours, "val", mode="sogmp")
 

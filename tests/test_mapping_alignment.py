@@ -53,17 +53,30 @@ def test_forte_frame_is_constant_velocity_step():
     np.testing.assert_allclose(f0, [1.0 + 0.05 * np.cos(0.3), 2.0 + 0.05 * np.sin(0.3), 0.3], atol=1e-12)
 
 
-@pytest.mark.parametrize("omega", [0.0, 0.7, -1.2])
-def test_scope_frames_match_repeated_constant_velocity(omega):
-    poses = np.array([[0.5, -0.2, 1.0]])
-    vels = np.array([[0.45, omega]])
+def test_scope_frame_k10_of_a_turning_robot_is_the_reference_straight_line():
+    """TempleRAIL's origin_pose_prediction: x + v*0.1*T*cos(theta), y + v*0.1*T*sin(theta),
+    theta + omega*0.1*T. Pose (0.5, -0.2, 1.0), v 0.45 m/s, omega 0.7 rad/s, T = 10:
+    (0.5 + 0.45 cos 1, -0.2 + 0.45 sin 1, 1.7) = (0.743136, 0.178662, 1.7); the exact arc would
+    end at x = 0.5 + (0.45 / 0.7)(sin 1.7 - sin 1) = 0.596553, 0.15 m away."""
+    poses = np.array([[0.0, 0.0, 0.0], [0.5, -0.2, 1.0]])
+    vels = np.array([[0.1, 0.0], [0.45, 0.7]])
     fr = scope_prediction_frames(poses, vels, tau=10, dt=0.1)
     assert fr.shape == (10, 3)
-    np.testing.assert_allclose(fr[0], forte_prediction_frame(poses, vels), atol=1e-12)
-    p = poses[0]
-    for k in range(10):
-        p = constant_velocity_pose(p, 0.45, omega, 0.1)
-        np.testing.assert_allclose(fr[k], p, atol=1e-9)
+    np.testing.assert_allclose(fr[9], [0.743136, 0.178662, 1.7], atol=1e-6)
+    np.testing.assert_allclose(fr[:, 2], 1.0 + 0.07 * np.arange(1, 11), atol=1e-12)
+    assert abs(constant_velocity_pose(poses[-1], 0.45, 0.7, 1.0)[0] - 0.596553) < 1e-6  # FORTE's arc
+    np.testing.assert_allclose(forte_prediction_frame(poses, vels)[:2], constant_velocity_pose(poses[-1], 0.45, 0.7, 0.1)[:2])
+
+
+@pytest.mark.parametrize("omega", [0.0, -1.2])
+def test_scope_frames_lie_on_the_current_heading(omega):
+    poses = np.array([[0.5, -0.2, 1.0]])
+    fr = scope_prediction_frames(poses, np.array([[0.45, omega]]), tau=10, dt=0.1)
+    d = fr[:, :2] - poses[0, :2]
+    np.testing.assert_allclose(d[:, 1] * np.cos(1.0) - d[:, 0] * np.sin(1.0), 0.0, atol=1e-12)  # no lateral offset
+    np.testing.assert_allclose(np.hypot(d[:, 0], d[:, 1]), 0.045 * np.arange(1, 11), atol=1e-12)
+    if omega == 0.0:
+        np.testing.assert_allclose(fr[0], forte_prediction_frame(poses, np.array([[0.45, 0.0]])), atol=1e-12)
 
 
 def test_scope_alignment_matches_per_frame_alignment():

@@ -2,12 +2,13 @@
 resumable safetensors state, CSV logs, progress bar, LR schedule, EMA).
 
 As in TempleRAIL's ``train.py``, every network learns one step: the 10 past scans aligned to
-the constant-velocity frame F^_{t+1} (the dataset's ``past_ogm``) -> the scan at t+1 placed
-with its true pose in F^_{t+1} (``future_ogm[:, 0]``).
+SCOPE's constant-velocity frame F^_{t+1} (the straight-line frame of ``scope_prediction_frames``,
+computed here from the window's raw scans, poses and velocities) -> the scan at t+1 placed
+with its true pose in F^_{t+1}.
 
 * SCOPE / SCOPE++: BCE summed over the cells and averaged over the batch, plus
   ``kl_weight`` (0.01) x the Monte-Carlo KL; SCOPE++ also reads the binary static map in F^_{t+1}
-  (``inputs.SCOPE_STATIC_MAP``, computed from the window's scans).
+  (``inputs.scope_static_map``, the published Bresenham procedure on the window's scans).
 * SO-SCOPE: BCE (summed, per batch) against a frozen SCOPE teacher's one-step output, no KL.
 
 Validation every ``val_every_s``: the one-step BCE on validation windows, and the IoU at
@@ -28,10 +29,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from forte_gym.mapping.alignment import align_scans, scope_prediction_frames
+from forte_gym.mapping.grid import DEFAULT_GRID
 from forte_gym.prediction.ldm.checkpoint import write_json
 from forte_gym.prediction.ldm.logs import CSVLog
 from forte_gym.prediction.ldm.loop import BudgetedLoop, LoopSettings
-from forte_gym.spec import DEFAULT_SENSOR, SensorSpec
+from forte_gym.spec import CONTROL_DT, DEFAULT_SENSOR, SensorSpec
 
 from .checkpoint import DEFAULT_WEIGHTS, load_network, save_network
 from .inputs import SCOPE_STATIC_MAP, scope_static_maps
@@ -56,6 +59,7 @@ class ScopeTrainConfig:
     ema_decay: float = 0.995
     bf16: bool = True  # bfloat16 autocast (CPUs with AMX: about 4x faster a step here)
     teacher: str = ""  # SO-SCOPE: the frozen SCOPE teacher's weights
+    init: str = ""  # start from these weights (.safetensors + .json of the same method): a fine-tune
     val_windows: int = 16
     val_every_s: float = 300.0
     ckpt_every_s: float = 120.0
@@ -69,24 +73,31 @@ class ScopeTrainConfig:
 
 
 def one_step_batch(ds: Any, idx: np.ndarray, with_static: bool, sensor: SensorSpec) -> dict[str, torch.Tensor]:
-    """Windows ``idx`` -> ``past`` (B, 10, H, W) in F^_{t+1}, ``target`` (B, H, W) the scan at t+1
-    in F^_{t+1}, and (``with_static``) ``static`` (B, H, W), SCOPE++'s binary static map in F^_{t+1}."""
+    """Windows ``idx`` -> ``past`` (B, 10, H, W) in SCOPE's F^_{t+1} (the straight-line frame,
+    ``scope_prediction_frames``), ``target`` (B, H, W) the scan at t+1 placed with its true pose
+    in that frame, and (``with_static``) ``static`` (B, H, W), SCOPE++'s binary static map there.
+    A batch without raw scans (in-memory windows) uses its ``past_ogm`` / ``future_ogm[:, 0]`` /
+    ``static_map`` >= 0.8 as they are."""
     b = ds.get_batch(idx)
-    out = {"past": b["past_ogm"].float(), "target": b["future_ogm"][:, 0].float()}
-    if with_static:
-        out["static"] = static_batch(b, out["past"], sensor)
-    return out
-
-
-def static_batch(b: dict[str, torch.Tensor], past: torch.Tensor, sensor: SensorSpec) -> torch.Tensor:
-    """SCOPE++ static maps in F^_{t+1} of a dataset batch (raw ``scans``, ``poses``, ``frame``);
-    a batch without raw scans (in-memory windows) uses its ``static_map`` >= 0.8."""
     if "scans" not in b:
-        return (b["static_map"] >= SCOPE_STATIC_MAP.threshold).float()
-    tau = past.shape[1]
-    maps = [scope_static_maps(b["scans"][i, :tau].numpy(), b["poses"][i, :tau].numpy(), b["frame"][i : i + 1].numpy(),
-                              past[i : i + 1].numpy(), sensor.angles, sensor.max_range)[0] for i in range(len(past))]
-    return torch.from_numpy(np.stack(maps))
+        out = {"past": b["past_ogm"].float(), "target": b["future_ogm"][:, 0].float()}
+        if with_static:
+            out["static"] = (b["static_map"] >= SCOPE_STATIC_MAP.threshold).float()
+        return out
+    tau, dt = b["past_ogm"].shape[1], float(getattr(ds, "dt", CONTROL_DT))
+    scans, poses, vels = (b[k].numpy().astype(np.float64) for k in ("scans", "poses", "velocities"))
+    past, target, static = [], [], []
+    for sc, po, ve in zip(scans, poses, vels):
+        frame = scope_prediction_frames(po[:tau], ve[:tau], 1, dt)[0]
+        past.append(align_scans(sc[:tau], po[:tau], frame, DEFAULT_GRID, sensor.angles, sensor.max_range))
+        target.append(align_scans(sc[tau : tau + 1], po[tau : tau + 1], frame, DEFAULT_GRID, sensor.angles,
+                                  sensor.max_range)[0])
+        if with_static:
+            static.append(scope_static_maps(sc[:tau], po[:tau], frame[None], sensor.angles, sensor.max_range)[0])
+    out = {"past": torch.from_numpy(np.stack(past)), "target": torch.from_numpy(np.stack(target))}
+    if with_static:
+        out["static"] = torch.from_numpy(np.stack(static))
+    return out
 
 
 def rollout_batch(ds: Any, idx: np.ndarray, with_static: bool, sensor: SensorSpec, tau: int) -> dict[str, torch.Tensor]:
@@ -99,8 +110,9 @@ def rollout_batch(ds: Any, idx: np.ndarray, with_static: bool, sensor: SensorSpe
     if with_static:
         t_past = aligned.shape[2]
         out["static"] = torch.from_numpy(np.stack([
-            scope_static_maps(b["scans"][i, :t_past].numpy(), b["poses"][i, :t_past].numpy(), b["frames"][i, :tau].numpy(),
-                              aligned[i].numpy(), sensor.angles, sensor.max_range) for i in range(len(aligned))]))
+            scope_static_maps(b["scans"][i, :t_past].numpy(), b["poses"][i, :t_past].numpy().astype(np.float64),
+                              b["frames"][i, :tau].numpy().astype(np.float64), sensor.angles, sensor.max_range)
+            for i in range(len(aligned))]))
     return out
 
 
@@ -186,6 +198,11 @@ def train_scope(cfg: ScopeTrainConfig, train_ds: Any, val_ds: Any, val_roll_ds: 
     torch.manual_seed(cfg.seed)
     model_cfg = model_cfg or ScopeConfig(method=cfg.method)
     net = build_network(model_cfg)
+    if cfg.init:
+        init_net, _ = load_network(cfg.init, cfg.method)
+        if init_net.cfg != model_cfg:
+            raise ValueError(f"--init {cfg.init} is a {init_net.cfg} network, not {model_cfg}")
+        net.load_state_dict(init_net.state_dict(), strict=True)
     with_static = model_cfg.static_map
     teacher = None
     if cfg.method == "so-scope":

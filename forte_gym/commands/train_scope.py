@@ -29,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", required=True, help="dataset root (OGM-Turtlebot2 layout)")
     p.add_argument("--out", default=d.out, help="run folder; resumes if it holds a training state")
     p.add_argument("--teacher", default="", help="SO-SCOPE: the SCOPE teacher's .safetensors")
+    p.add_argument("--init", default="", help="start from these weights of the same method (fine-tune), "
+                   "e.g. baselines/assets/scope.safetensors")
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-clock budget")
     p.add_argument("--max-steps", type=int, default=0, help="step cap (0 = budget only)")
     p.add_argument("--session-minutes", type=float, default=0.0, help="pause this invocation after so many minutes")
@@ -52,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     set_torch_threads(args.threads)
     cfg = ScopeTrainConfig(
         method=args.method, out=args.out, seed=args.seed, minutes=args.minutes, max_steps=args.max_steps,
-        batch=args.batch, lr=args.lr, bf16=not args.no_bf16, teacher=args.teacher, val_windows=args.val_windows,
+        batch=args.batch, lr=args.lr, bf16=not args.no_bf16, teacher=args.teacher, init=args.init, val_windows=args.val_windows,
         val_every_s=args.val_every, ckpt_every_s=args.ckpt_every, session_minutes=args.session_minutes,
         progress=not args.no_progress,
     )

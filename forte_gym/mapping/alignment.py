@@ -3,7 +3,10 @@
 FORTE estimates only the one-step-ahead frame F^_{t+1} from the last pose and velocity with
 a constant-velocity (unicycle, exact arc) model and expresses every past scan in it.
 SCOPE-style methods estimate every future frame F^_{t+k}, k = 1..tau, and align the past
-scans to each of them. Poses are world/odometry (x, y, yaw); scans are ranges in m.
+scans to each of them; for them the frames follow TempleRAIL's published code
+(``LocalMap.origin_pose_prediction``): a straight line along the current heading,
+x + v k dt cos(theta), y + v k dt sin(theta), theta + omega k dt (:func:`straight_line_poses`),
+not the arc. Poses are world/odometry (x, y, yaw); scans are ranges in m.
 """
 from __future__ import annotations
 
@@ -31,6 +34,15 @@ def constant_velocity_poses(pose: np.ndarray, v: float, omega: float, times: np.
     )
 
 
+def straight_line_poses(pose: np.ndarray, v: float, omega: float, times: np.ndarray) -> np.ndarray:
+    """SCOPE's constant-velocity frames (TempleRAIL ``origin_pose_prediction``): poses (K, 3) after
+    each time in ``times`` (s), moved v t along the current heading and turned omega t:
+    (x + v t cos(yaw), y + v t sin(yaw), yaw + omega t) (yaw wrapped to [-pi, pi))."""
+    x, y, yaw = (float(p) for p in np.asarray(pose, dtype=np.float64))
+    t = np.asarray(times, dtype=np.float64)
+    return np.stack([x + v * t * np.cos(yaw), y + v * t * np.sin(yaw), wrap_angle(yaw + omega * t)], -1)
+
+
 def forte_prediction_frame(poses: np.ndarray, velocities: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
     """World pose (3,) of F^_{t+1}: the last pose advanced dt s at the last measured (v, omega)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
@@ -41,10 +53,11 @@ def forte_prediction_frame(poses: np.ndarray, velocities: np.ndarray, dt: float 
 def scope_prediction_frames(
     poses: np.ndarray, velocities: np.ndarray, tau: int = 10, dt: float = CONTROL_DT
 ) -> np.ndarray:
-    """World poses (tau, 3) of F^_{t+k}, k = 1..tau, from the last pose/velocity (constant velocity)."""
+    """World poses (tau, 3) of F^_{t+k}, k = 1..tau, from the last pose/velocity, as SCOPE's
+    published code predicts them: a straight line along the last heading (:func:`straight_line_poses`)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     vel = np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
-    return constant_velocity_poses(poses[-1], vel[-1, 0], vel[-1, 1], dt * np.arange(1, tau + 1))
+    return straight_line_poses(poses[-1], vel[-1, 0], vel[-1, 1], dt * np.arange(1, tau + 1))
 
 
 def align_points(points: np.ndarray, poses: np.ndarray, frame_pose: np.ndarray) -> np.ndarray:
