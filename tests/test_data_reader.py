@@ -18,8 +18,11 @@ from forte_gym.mapping import (
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 
 
-def _write_published_layout(root, n=30, list_in_split=True):
-    """A fixture like the published dataset: no episode file, dirty values."""
+def _write_published_layout(root, n=30, layout="published"):
+    """A fixture like the published dataset: no episode file, dirty values (NaN, inf, the raw
+    no-return value 30), one list per modality folder (``layout="published"``, as TempleRAIL's
+    reader opens it) or this project's former single list (``"legacy-split"``: <split>/<split>.txt,
+    ``"legacy-root"``: <root>/<split>.txt)."""
     rng = np.random.default_rng(0)
     scans, poses, vels = synthetic_episode(rng, n)
     d = root / "train"
@@ -27,27 +30,70 @@ def _write_published_layout(root, n=30, list_in_split=True):
         (d / sub).mkdir(parents=True)
     scans = scans.astype(np.float64)
     scans[0, 10], scans[1, 20], scans[2, 30], scans[3, 40] = np.nan, np.inf, 30.0, -np.inf
+    scans[8, :5] = 30.0
     poses[4, 1], vels[5, 0], vels[6, 1] = np.nan, np.inf, -np.inf
     names = [f"{k:07d}.npy" for k in range(n)]
     for k, nm in enumerate(names):
         np.save(d / "scans" / nm, scans[k])
         np.save(d / "positions" / nm, poses[k])
         np.save(d / "velocities" / nm, vels[k])
-    lst = (d / "train.txt") if list_in_split else (root / "train.txt")
-    lst.write_text("\n".join(names) + "\n")
+    text = "\n".join(names) + "\n"
+    if layout == "published":
+        for sub in ("scans", "positions", "velocities"):
+            (d / sub / "train.txt").write_text(text)
+    else:
+        ((d / "train.txt") if layout == "legacy-split" else (root / "train.txt")).write_text(text)
     return scans, poses, vels
 
 
-@pytest.mark.parametrize("list_in_split", [True, False])
-def test_reader_cleans_like_the_published_dataset(tmp_path, list_in_split):
-    scans, poses, vels = _write_published_layout(tmp_path, list_in_split=list_in_split)
+def _published_cleaning(scans, poses, vels):
+    """TempleRAIL's VaeTestDataset.__getitem__ cleaning, then its float32 tensors."""
+    scans, poses, vels = (np.array(a, dtype=np.float64) for a in (scans, poses, vels))
+    scans[np.isnan(scans)] = 20.0
+    scans[np.isinf(scans)] = 20.0
+    scans[scans == 30] = 20.0
+    poses[np.isnan(poses)] = 0.0
+    poses[np.isinf(poses)] = 0.0
+    vels[np.isnan(vels)] = 0.0
+    vels[np.isinf(vels)] = 0.0
+    return scans.astype(np.float32), poses.astype(np.float32), vels.astype(np.float32)
+
+
+@pytest.mark.parametrize("layout", ["published", "legacy-split", "legacy-root"])
+def test_reader_cleans_like_the_published_dataset(tmp_path, layout):
+    scans, poses, vels = _write_published_layout(tmp_path, layout=layout)
     sp = read_split(tmp_path, "train")
     assert sp.scans.dtype == np.float32 and sp.scans.shape == (30, 1080)
     assert sp.scans[0, 10] == 20.0 and sp.scans[1, 20] == 20.0 and sp.scans[2, 30] == 20.0 and sp.scans[3, 40] == 20.0
     assert sp.positions[4, 1] == 0.0 and sp.velocities[5, 0] == 0.0 and sp.velocities[6, 1] == 0.0
-    assert np.isfinite(sp.scans).all()
-    np.testing.assert_allclose(sp.positions[7], poses[7])
+    ref_scans, ref_poses, ref_vels = _published_cleaning(scans, poses, vels)
+    np.testing.assert_array_equal(sp.scans, ref_scans)
+    np.testing.assert_array_equal(sp.positions.astype(np.float32), ref_poses)
+    np.testing.assert_array_equal(sp.velocities.astype(np.float32), ref_vels)
     assert not sp.has_boundaries and sp.episodes.tolist() == [[0, 30]]
+
+
+def test_published_layout_lists_per_modality(tmp_path):
+    """Each modality's list names the files of its own folder, frame k on line k of each."""
+    scans, poses, _ = _write_published_layout(tmp_path)
+    d = tmp_path / "train"
+    (d / "positions" / "0000003.npy").rename(d / "positions" / "pose_three.npy")
+    text = (d / "positions" / "train.txt").read_text().replace("0000003.npy", "pose_three.npy")
+    (d / "positions" / "train.txt").write_text("header line\n" + text)
+    sp = read_split(tmp_path, "train")
+    np.testing.assert_allclose(sp.positions[3], poses[3])
+    assert sp.lists["positions"][3] == "pose_three.npy" and sp.names[3] == "0000003.npy"
+
+
+def test_published_layout_with_a_missing_or_short_list_is_named(tmp_path):
+    _write_published_layout(tmp_path)
+    lst = tmp_path / "train" / "velocities" / "train.txt"
+    lst.write_text("\n".join(lst.read_text().splitlines()[:-1]) + "\n")
+    with pytest.raises(DatasetFormatError, match=r"differ in length: .*velocities/train\.txt 29"):
+        read_split(tmp_path, "train")
+    lst.unlink()
+    with pytest.raises(DatasetFormatError, match=r"not .*velocities/train\.txt: the published layout"):
+        read_split(tmp_path, "train")
 
 
 def test_missing_file_error_names_the_file(tmp_path):
@@ -59,15 +105,16 @@ def test_missing_file_error_names_the_file(tmp_path):
 
 def test_list_naming_an_absent_file_names_it(tmp_path):
     _write_published_layout(tmp_path)
-    with open(tmp_path / "train" / "train.txt", "a") as f:
-        f.write("0009999.npy\n")
+    for sub in ("scans", "positions", "velocities"):
+        with open(tmp_path / "train" / sub / "train.txt", "a") as f:
+            f.write("0009999.npy\n")
     with pytest.raises(FileNotFoundError, match=r"scans/0009999\.npy"):
         read_split(tmp_path, "train")
 
 
 def test_missing_list_file_names_it(tmp_path):
     (tmp_path / "val").mkdir()
-    with pytest.raises(DatasetFormatError, match=r"val\.txt"):
+    with pytest.raises(DatasetFormatError, match=r"published layout .*val/\{scans,positions,velocities\}/val\.txt"):
         read_split(tmp_path, "val")
 
 
@@ -159,8 +206,9 @@ def test_file_names_with_spaces(tmp_path):
     d = tmp_path / "train"
     for sub in ("scans", "positions", "velocities"):
         (d / sub / "0000002.npy").rename(d / sub / "frame 2.npy")
-    names = (d / "train.txt").read_text().replace("0000002.npy", "frame 2.npy")
-    (d / "train.txt").write_text(names)
+    for sub in ("scans", "positions", "velocities"):
+        names = (d / sub / "train.txt").read_text().replace("0000002.npy", "frame 2.npy")
+        (d / sub / "train.txt").write_text(names)
     sp = read_split(tmp_path, "train")
     assert sp.names[2] == "frame 2.npy" and len(sp.names) == 30
     assert sp.scans[2, 30] == 20.0 and sp.scans[2, 31] == np.float32(scans[2, 31])
@@ -199,6 +247,9 @@ def ours(tmp_path_factory):
 
 
 def test_writer_round_trip_with_boundaries(ours):
+    for sub in ("scans", "positions", "velocities"):  # the published layout
+        assert (ours / "train" / sub / "train.txt").read_text().splitlines()[:2] == ["0000000.npy", "0000001.npy"]
+    assert not (ours / "train" / "train.txt").exists()
     sp = read_split(ours, "train")
     assert len(sp.scans) == 73 and sp.has_boundaries
     assert sp.episodes.tolist() == [[0, 40], [40, 33]]

@@ -2,7 +2,9 @@
 
 ``OGMWindowDataset(root, split, mode="forte")`` serves, for every window start s (frames
 s .. s+19, never straddling an episode boundary where boundaries are known; t = s + 9 is
-the "current" frame), a dict of float32 tensors:
+the "current" frame), a dict of float32 tensors. (TempleRAIL's reader instead serves one
+window per listed frame idx, starting at idx, or at idx - 20 for the last 20 frames, whatever
+the episodes: ``docs/baselines_scope.md``.)
 
 =================  ==================  ===================================================
 key                shape               meaning
@@ -66,7 +68,7 @@ from forte_gym.mapping.pipeline import prepare_forte_inputs, prepare_scope_input
 from forte_gym.mapping.static_map import DEFAULT_STATIC_MAP, StaticMapParams
 from forte_gym.spec import CONTROL_DT, DEFAULT_SENSOR, SensorSpec
 
-from .layout import declared_sensor, list_file, read_names, read_split
+from .layout import MODALITIES, declared_sensor, list_files, read_lists, read_split
 
 CACHE_VERSION = 1
 MODES = ("forte", "scope")
@@ -155,12 +157,12 @@ def _build_chunk(args: tuple) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, 
 def input_files_signature(root: str | os.PathLike, split: str) -> bytes:
     """(size in bytes, modification time in ns) of every listed scan/position/velocity file of a
     split, packed as int64 (-1, -1 for a missing file, which the reader then reports)."""
-    dirs = [os.path.join(root, split, sub) for sub in ("scans", "positions", "velocities")]
+    lists = read_lists(root, split)
     sig = []
-    for name in read_names(root, split):
-        for d in dirs:
+    for names in zip(*(lists[m] for m in MODALITIES)):
+        for m, name in zip(MODALITIES, names):
             try:
-                st = os.stat(os.path.join(d, name))
+                st = os.stat(os.path.join(root, split, m, name))
                 sig.append((st.st_size, st.st_mtime_ns))
             except FileNotFoundError:
                 sig.append((-1, -1))
@@ -268,7 +270,8 @@ class OGMWindowDataset(Dataset):
         """Hash of everything the cache depends on: the list, episode and meta files, the size and
         modification time (ns) of every listed .npy, and every parameter."""
         h = hashlib.sha1()
-        for f in (list_file(self.root, self.split), self.root / self.split / "episodes.csv", self.root / "meta.json"):
+        lists = list(dict.fromkeys(list_files(self.root, self.split).values()))  # 3 files, or 1 legacy list
+        for f in (*lists, self.root / self.split / "episodes.csv", self.root / "meta.json"):
             h.update(f.read_bytes() if f.is_file() else b"absent:" + f.name.encode())
         h.update(input_files_signature(self.root, self.split))
         cfg = dict(v=CACHE_VERSION, tau=self.tau, stride=self.stride, dt=self.dt, grid=asdict(self.grid),

@@ -1,27 +1,33 @@
 """The OGM-Turtlebot2 dataset layout (Xie et al., SOGMP), written and read by the same code.
 
-::
+The published layout, as TempleRAIL's reader (``VaeTestDataset`` in SOGMP / SCOPE
+``scripts/model.py``) opens it: one list file per modality, inside that modality's folder::
 
     ROOT/
-      meta.json                       (ours only: collection config, counts, the sensor)
-      train/ train.txt                list of file names, one per line, in time order
-             scans/NNNNNNN.npy        (n_beams,) float ranges in m (1080 by default)
-             positions/NNNNNNN.npy    (3,) odometry pose (x, y, yaw)
-             velocities/NNNNNNN.npy   (2,) measured (v, omega)
-             episodes.csv             (ours only) episode boundaries, see below
+      meta.json                          (ours only: collection config, counts, the sensor)
+      train/ scans/train.txt             file names, one per line, in time order
+             scans/NNNNNNN.npy           (n_beams,) float ranges in m (1080 by default)
+             positions/train.txt
+             positions/NNNNNNN.npy       (3,) odometry pose (x, y, yaw)
+             velocities/train.txt
+             velocities/NNNNNNN.npy      (2,) measured (v, omega)
+             episodes.csv                (ours only) episode boundaries, see below
       val/ ...   test/ ...
 
-Frames are 10 Hz. The list file is looked up at ``ROOT/<split>/<split>.txt`` (where the
-published dataset keeps it) and then at ``ROOT/<split>.txt``. The published dataset has no
-episode file; ours has ``episodes.csv`` with columns
-``episode,start,length,scenario,seed,variant``, where ``start`` indexes the list file order
-and episodes may not overlap. Every scan must hold the sensor's beam count: the sensor
-``meta.json`` declares under ``"sensor"`` (the :class:`~forte_gym.spec.SensorSpec` fields,
-written by :class:`DatasetWriter`), else the default ``SensorSpec`` (1080 beams over 270 deg,
-as the published dataset). Cleaning (the published dataset's rule, applied on read): NaN,
-inf and exactly-30 scan values become the sensor's no-return range (20.0); NaN/inf in
-positions and velocities become 0. Every format error is a :class:`DatasetFormatError`
-naming the file.
+Frame k of a split is line k of each of its three list files (names relative to that
+modality's folder; lines without ``.npy`` are skipped, surrounding whitespace dropped); the
+three lists must be equally long. Frames are 10 Hz. A dataset written by this project before
+it followed that layout (one list ``ROOT/<split>/<split>.txt`` or ``ROOT/<split>.txt`` naming
+the files of all three folders) is still read. The published dataset has no episode file;
+ours has ``episodes.csv`` with columns ``episode,start,length,scenario,seed,variant``, where
+``start`` indexes the list order and episodes may not overlap. Every scan must hold the
+sensor's beam count: the sensor ``meta.json`` declares under ``"sensor"`` (the
+:class:`~forte_gym.spec.SensorSpec` fields, written by :class:`DatasetWriter`), else the
+default ``SensorSpec`` (1080 beams over 270 deg, as the published dataset). Cleaning (the
+published reader's rule, applied on read, in float64 before the cast to float32): NaN, inf
+and exactly-30 scan values (the raw no-return value) become the sensor's no-return range
+(20.0); NaN/inf in positions and velocities become 0. Every format error is a
+:class:`DatasetFormatError` naming the file.
 """
 from __future__ import annotations
 
@@ -46,11 +52,16 @@ class DatasetFormatError(FileNotFoundError):
     """A dataset file is missing or malformed; the message names the file."""
 
 
-def clean_scans(scans: np.ndarray, no_return: float = 20.0) -> np.ndarray:
-    """The published cleaning rule: NaN, inf and exactly 30.0 become ``no_return`` (float32)."""
-    s = np.array(scans, dtype=np.float32, copy=True)
-    s[~np.isfinite(s) | (s == 30.0)] = no_return
-    return s
+RAW_NO_RETURN = 30.0  # the published dataset's raw no-return range value (m)
+
+
+def clean_scans(scans: np.ndarray, no_return: float = 20.0, compute_dtype: type = np.float32) -> np.ndarray:
+    """The published cleaning rule: NaN, inf and exactly 30.0 become ``no_return``; compared in
+    ``compute_dtype`` (float64: as the published reader, which cleans before its float32 cast),
+    returned as float32."""
+    s = np.array(scans, dtype=compute_dtype, copy=True)
+    s[~np.isfinite(s) | (s == RAW_NO_RETURN)] = no_return
+    return s.astype(np.float32)
 
 
 def clean_states(x: np.ndarray) -> np.ndarray:
@@ -65,7 +76,7 @@ class SplitData:
     """One split in memory, in list-file (time) order.
 
     scans (N, n_beams) float32 cleaned ranges in m; positions (N, 3) float64;
-    velocities (N, 2) float64; names (N,) file names; episodes (E, 2) int64 (start, length),
+    velocities (N, 2) float64; names (N,) scan file names; episodes (E, 2) int64 (start, length),
     one episode covering everything when the dataset has no boundary file;
     episode_info: the boundary-file rows (empty without one); sensor: the LiDAR the scans
     were checked against (declared in ``meta.json``, else the default).
@@ -78,29 +89,63 @@ class SplitData:
     episodes: np.ndarray
     episode_info: list[dict[str, str]] = field(default_factory=list)
     sensor: SensorSpec = DEFAULT_SENSOR
+    lists: dict[str, list[str]] = field(default_factory=dict)  # file names per modality (names = lists["scans"])
 
     @property
     def has_boundaries(self) -> bool:
         return bool(self.episode_info)
 
 
-def list_file(root: str | os.PathLike, split: str) -> Path:
-    """Path of the split's list file (``ROOT/split/split.txt``, else ``ROOT/split.txt``)."""
+MODALITIES = ("scans", "positions", "velocities")
+
+
+def list_files(root: str | os.PathLike, split: str) -> dict[str, Path]:
+    """The split's list file per modality: ``ROOT/split/<modality>/split.txt`` (the published
+    layout), else one legacy list (``ROOT/split/split.txt``, then ``ROOT/split.txt``) for all three;
+    neither is a :class:`DatasetFormatError` naming the expected layout."""
     root = Path(root)
+    published = {m: root / split / m / f"{split}.txt" for m in MODALITIES}
+    present = [m for m, p in published.items() if p.is_file()]
+    if len(present) == len(MODALITIES):
+        return published
+    if present:
+        missing = [str(published[m]) for m in MODALITIES if m not in present]
+        raise DatasetFormatError(f"split {split!r} has {', '.join(str(published[m]) for m in present)} but not "
+                                 f"{', '.join(missing)}: the published layout keeps one list file per modality")
     for p in (root / split / f"{split}.txt", root / f"{split}.txt"):
         if p.is_file():
-            return p
+            return {m: p for m in MODALITIES}
     raise DatasetFormatError(
-        f"no list file for split {split!r}: neither {root / split / (split + '.txt')} "
-        f"nor {root / (split + '.txt')} exists"
+        f"no list file for split {split!r}: expected the published layout {root / split}/{{scans,positions,velocities}}/"
+        f"{split}.txt (one list per modality, as TempleRAIL's reader opens it)"
     )
 
 
+def list_file(root: str | os.PathLike, split: str) -> Path:
+    """The split's scan list file (``ROOT/split/scans/split.txt``, or the legacy single list)."""
+    return list_files(root, split)["scans"]
+
+
+def _names_in(path: Path) -> list[str]:
+    return [ln.strip() for ln in path.read_text().splitlines() if ln.strip().endswith(".npy")]
+
+
+def read_lists(root: str | os.PathLike, split: str) -> dict[str, list[str]]:
+    """File names listed per modality (relative to ``ROOT/split/<modality>/``), in order; the
+    three lists must be equally long (a :class:`DatasetFormatError` naming them otherwise)."""
+    files = list_files(root, split)
+    lists = {m: _names_in(p) for m, p in files.items()}
+    lengths = {m: len(v) for m, v in lists.items()}
+    if len(set(lengths.values())) > 1:
+        raise DatasetFormatError("the list files of split " + repr(split) + " differ in length: "
+                                 + ", ".join(f"{files[m]} {n}" for m, n in lengths.items()))
+    return lists
+
+
 def read_names(root: str | os.PathLike, split: str) -> list[str]:
-    """File names listed for a split: the lines ending in '.npy', in order, one name per line
-    (a name may hold spaces; surrounding whitespace is dropped)."""
-    lines = list_file(root, split).read_text().splitlines()
-    return [ln.strip() for ln in lines if ln.strip().endswith(".npy")]
+    """File names the scan list of a split names: the lines ending in '.npy', in order, one name
+    per line (a name may hold spaces; surrounding whitespace is dropped)."""
+    return read_lists(root, split)["scans"]
 
 
 def declared_sensor(root: str | os.PathLike) -> SensorSpec:
@@ -180,7 +225,8 @@ def read_split(root: str | os.PathLike, split: str, progress: bool = False,
     ``sensor.n_beams`` values (default: :func:`declared_sensor`); errors name the file."""
     root = Path(root)
     sensor = declared_sensor(root) if sensor is None else sensor
-    names = read_names(root, split)
+    lists = read_lists(root, split)
+    names = lists["scans"]
     if not names:
         raise DatasetFormatError(f"{list_file(root, split)} lists no .npy files")
     n = len(names)
@@ -195,16 +241,17 @@ def read_split(root: str | os.PathLike, split: str, progress: bool = False,
 
         it = tqdm(it, desc=f"read {split}", unit="frame", leave=False)
     for i in it:
-        scans[i] = load_values(d / "scans" / names[i], sensor.n_beams, beams)
-        pos[i] = load_values(d / "positions" / names[i], 3, "a pose x, y, yaw")
-        vel[i] = load_values(d / "velocities" / names[i], 2, "a velocity v, omega")
+        scans[i] = clean_scans(load_values(d / "scans" / names[i], sensor.n_beams, beams), sensor.max_range,
+                               np.float64)
+        pos[i] = load_values(d / "positions" / lists["positions"][i], 3, "a pose x, y, yaw")
+        vel[i] = load_values(d / "velocities" / lists["velocities"][i], 2, "a velocity v, omega")
     episodes, info = read_episodes(root, split, n)
-    return SplitData(clean_scans(scans, sensor.max_range), clean_states(pos), clean_states(vel), names, episodes,
-                     info, sensor)
+    return SplitData(scans, clean_states(pos), clean_states(vel), names, episodes, info, sensor, lists)
 
 
 class DatasetWriter:
-    """Writes episodes into the OGM-Turtlebot2 layout (plus ``episodes.csv`` and ``meta.json``).
+    """Writes episodes into the published OGM-Turtlebot2 layout (``<split>/<modality>/<split>.txt``
+    lists beside the ``.npy`` files; plus ``episodes.csv`` and ``meta.json``).
 
     ``sensor`` is the LiDAR that took the scans: every scan must hold ``sensor.n_beams``
     values, and ``meta.json`` declares it (``"sensor"``) for the reader to check against.
@@ -221,7 +268,7 @@ class DatasetWriter:
         self._names: dict[str, list[str]] = {s: [] for s in SPLITS}
         self._episodes: dict[str, list[dict[str, Any]]] = {s: [] for s in SPLITS}
         for s in SPLITS:
-            for sub in ("scans", "positions", "velocities"):
+            for sub in MODALITIES:
                 (self.root / s / sub).mkdir(parents=True, exist_ok=True)
 
     def add_episode(
@@ -262,7 +309,9 @@ class DatasetWriter:
 
     def close(self, meta: dict[str, Any] | None = None) -> None:
         for s in SPLITS:
-            (self.root / s / f"{s}.txt").write_text("".join(n + "\n" for n in self._names[s]))
+            listing = "".join(n + "\n" for n in self._names[s])
+            for m in MODALITIES:  # the published layout: one list per modality folder
+                (self.root / s / m / f"{s}.txt").write_text(listing)
             with open(self.root / s / "episodes.csv", "w", newline="") as f:
                 w = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
                 w.writeheader()
