@@ -159,3 +159,45 @@ def test_hand_made_scan_through_the_torch_reference():
 def test_static_map_matches_the_reference_procedure_on_40_windows():
     iou = occupied_iou_vs_reference(_windows(40))
     assert min(iou.values()) >= 0.99, iou
+
+
+# ------------------------------------------------------------------------------------------
+# the baselines' inputs use SCOPE's straight-line frames and this static map
+
+
+def test_predictor_inputs_use_the_straight_line_frames_and_the_static_map():
+    from baselines.scope.inputs import prepare_inputs
+    from forte_gym.mapping.alignment import align_scans
+    from forte_gym.mapping.history import History
+
+    scans, poses, vels = _windows(1, seed=3)[0]
+    vels = vels.copy()
+    vels[-1] = [0.5, 0.9]  # turning
+    inp = prepare_inputs(History(scans, poses, vels), 10, with_static=True)
+    x, y, th = poses[-1]
+    np.testing.assert_allclose(inp.frames[9], [x + 0.5 * np.cos(th), y + 0.5 * np.sin(th),
+                                               np.arctan2(np.sin(th + 0.9), np.cos(th + 0.9))], atol=1e-9)
+    np.testing.assert_array_equal(inp.aligned[9], align_scans(scans, poses, inp.frames[9]))
+    rel = se2_relative(inp.frames[9], poses)
+    np.testing.assert_array_equal(inp.static[9], scope_static_map(scans, rel, DEFAULT_SENSOR.angles, 20.0))
+
+
+def test_training_batch_is_in_the_straight_line_frame(tmp_path):
+    from baselines.scope.train import one_step_batch
+    from forte_gym.data import DatasetWriter
+    from forte_gym.data.dataset import OGMWindowDataset
+    from forte_gym.mapping.alignment import align_scans
+
+    w = DatasetWriter(tmp_path)
+    rng = np.random.default_rng(4)
+    w.add_episode("train", *synthetic_episode(rng, 30))
+    w.close()
+    ds = OGMWindowDataset(tmp_path, "train", progress=False)
+    b = one_step_batch(ds, np.array([0, 5]), True, DEFAULT_SENSOR)
+    raw = ds.get_batch(np.array([5]))
+    sc, po, ve = (raw[k][0].numpy().astype(np.float64) for k in ("scans", "poses", "velocities"))
+    frame = scope_prediction_frames(po[:10], ve[:10], 1)[0]
+    np.testing.assert_array_equal(b["past"][1].numpy(), align_scans(sc[:10], po[:10], frame))
+    np.testing.assert_array_equal(b["target"][1].numpy(), align_scans(sc[10:11], po[10:11], frame)[0])
+    np.testing.assert_array_equal(b["static"][1].numpy(),
+                                  scope_static_maps(sc[:10], po[:10], frame[None], DEFAULT_SENSOR.angles, 20.0)[0])
