@@ -14,9 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # this checkout's packages, not an installed copy
 
 
 def main() -> None:
