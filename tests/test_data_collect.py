@@ -36,6 +36,9 @@ def test_collection_is_deterministic_for_a_seed(tmp_path):
     a = collect(tmp_path / "a", _cfg(4), progress=False)
     b = collect(tmp_path / "b", _cfg(4), progress=False)
     assert a == b == FRAMES
+    for s in FRAMES:  # the published layout: one list per modality folder, as TempleRAIL's reader opens it
+        lists = [(tmp_path / "a" / s / m / f"{s}.txt").read_text() for m in ("scans", "positions", "velocities")]
+        assert lists[0] == lists[1] == lists[2] and len(lists[0].splitlines()) == FRAMES[s]
     da, db = _dump(tmp_path / "a"), _dump(tmp_path / "b")
     for s in da:
         for x, y in zip(da[s][:4], db[s][:4]):
