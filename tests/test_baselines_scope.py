@@ -190,14 +190,14 @@ def _tiny_windows() -> TensorWindows:
     return synthetic_windows(24, size=16, seed=3)
 
 
-def _train(tmp_path, method: str, steps: int, teacher: str = "") -> tuple:
+def _train(tmp_path, method: str, steps: int, teacher: str = "", init: str = "", out: str = "") -> tuple:
     """Train the small ``method`` network on tiny synthetic windows; (weights, per-step losses)."""
-    cfg = ScopeTrainConfig(method=method, out=str(tmp_path / method), minutes=5.0, max_steps=steps, batch=8,
-                           lr=3e-3, warmup_steps=1, bf16=False, teacher=teacher, val_windows=4, val_every_s=1e9,
-                           log_every=1, progress=False)
+    cfg = ScopeTrainConfig(method=method, out=str(tmp_path / (out or method)), minutes=5.0, max_steps=steps, batch=8,
+                           lr=3e-3, warmup_steps=1, bf16=False, teacher=teacher, init=init, val_windows=4,
+                           val_every_s=1e9, log_every=1, progress=False)
     ds = _tiny_windows()
     path = train_scope(cfg, ds, ds, None, model_cfg=ScopeConfig(method=method, **SMALL))
-    rows = list(csv.DictReader(open(tmp_path / method / f"{method}_log.csv")))
+    rows = list(csv.DictReader(open(tmp_path / (out or method) / f"{method}_log.csv")))
     return path, [float(r["loss"]) for r in rows]
 
 
@@ -216,6 +216,16 @@ def test_tiny_training_lowers_the_loss_and_weights_round_trip(tmp_path):
     so_path, so_losses = _train(tmp_path, "so-scope", 6, teacher=str(path))
     assert so_losses[-1] < so_losses[0]
     assert load_network(so_path, "so-scope")[0].cfg.lstm_channels == SMALL["lstm_channels"]
+
+
+def test_fine_tune_starts_from_init_and_records_it(tmp_path):
+    path, losses = _train(tmp_path, "scope", 12)
+    _, ft_losses = _train(tmp_path, "scope", 1, init=str(path), out="ft")
+    assert ft_losses[0] < losses[0]  # starts where the first run ended, not from scratch
+    _, meta = load_network(tmp_path / "ft" / "scope.safetensors", "scope")
+    assert meta["init"]["weights"] == str(path) and meta["init"]["steps"] == 12
+    with pytest.raises(ScopeWeightsError):
+        _train(tmp_path, "scope++", 1, init=str(path), out="bad")  # another method's weights
 
 
 def test_registry_strict_kwargs_and_weight_errors_name_the_file(tmp_path):

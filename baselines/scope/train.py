@@ -198,8 +198,9 @@ def train_scope(cfg: ScopeTrainConfig, train_ds: Any, val_ds: Any, val_roll_ds: 
     torch.manual_seed(cfg.seed)
     model_cfg = model_cfg or ScopeConfig(method=cfg.method)
     net = build_network(model_cfg)
+    init_meta: dict[str, Any] = {}
     if cfg.init:
-        init_net, _ = load_network(cfg.init, cfg.method)
+        init_net, init_meta = load_network(cfg.init, cfg.method)
         if init_net.cfg != model_cfg:
             raise ValueError(f"--init {cfg.init} is a {init_net.cfg} network, not {model_cfg}")
         net.load_state_dict(init_net.state_dict(), strict=True)
@@ -258,6 +259,9 @@ def train_scope(cfg: ScopeTrainConfig, train_ds: Any, val_ds: Any, val_roll_ds: 
             "session_wall_s": time.perf_counter() - t0, "torch_threads": torch.get_num_threads(),
             "params": final.num_parameters(), "teacher": cfg.teacher or None, "train_config": asdict(cfg),
             "val": scores}
+    if cfg.init:  # where the fine-tune started: that run's own record
+        meta["init"] = {"weights": cfg.init, **{k: init_meta[k] for k in ("command", "steps", "wall_s", "val", "init")
+                                                 if k in init_meta}}
     if cfg.method == "so-scope" and val_roll is not None:
         fc = rollout_forecast(final, val_roll, cfg.bf16, torch.Generator().manual_seed(cfg.seed))
         meta["entropy_table"] = fit_entropy_table(fc.numpy(), val_roll["truth"].numpy()).round(5).tolist()
