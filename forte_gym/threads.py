@@ -65,3 +65,22 @@ def torch_threads(n: int | None) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+def cpu_bf16_supported() -> bool:
+    """Whether this CPU runs bfloat16 convolutions natively (oneDNN's AVX512-BF16 / AMX check).
+    Without it torch emulates bf16, tens of times slower than float32 (seen on a 2-core AMD
+    EPYC: a SCOPE forecast in minutes instead of seconds)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # a torch without the oneDNN check
+        return False
+
+
+def warn_if_bf16_emulated(what: str) -> None:
+    """Warn that ``what`` runs in bfloat16 on a CPU that emulates it (see cpu_bf16_supported)."""
+    if not cpu_bf16_supported():
+        import warnings
+
+        warnings.warn(f"{what} runs in bfloat16, which this CPU emulates (no AVX512-BF16 / AMX): expect it "
+                      f"tens of times slower than float32; use float32 here", stacklevel=3)

@@ -95,3 +95,17 @@ def test_bench_step_command_runs_both_kinds(capfd):
     assert main(["bench-step", "--predictor", "copy-last", "--steps", "3", "--warmup", "1", "--repeats", "1"]) == 0
     out = capfd.readouterr().out
     assert out.startswith("script  prediction") and "\ncli     prediction" in out and "ratio" in out
+
+
+def test_bf16_on_a_cpu_that_emulates_it_warns(monkeypatch):
+    import warnings
+
+    import forte_gym.threads as threads
+
+    monkeypatch.setattr(threads, "cpu_bf16_supported", lambda: False)
+    with pytest.warns(UserWarning, match="emulates"):
+        threads.warn_if_bf16_emulated("x")
+    monkeypatch.setattr(threads, "cpu_bf16_supported", lambda: True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        threads.warn_if_bf16_emulated("x")

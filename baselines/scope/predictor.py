@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from forte_gym.prediction.base import Forecast, History
-from forte_gym.threads import predictor_threads, torch_threads
+from forte_gym.threads import predictor_threads, torch_threads, warn_if_bf16_emulated
 
 from .checkpoint import DEFAULT_WEIGHTS, load_network, to_device
 from .inputs import prepare_inputs
@@ -59,6 +59,8 @@ class ScopePredictor:
             raise ValueError(f"tau must be in 1..{net.cfg.seq_len}, got {tau!r}")
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"threads must be a positive int or None, got {threads!r}")
+        if dtype == "bfloat16" and str(device) == "cpu":
+            warn_if_bf16_emulated(f"the {method} predictor")
         self.net = to_device(net, device, dtype)
         self.device, self.dtype = torch.device(device), getattr(torch, dtype)
         self.tau, self.keep_samples, self.threads = int(tau), keep_samples, threads

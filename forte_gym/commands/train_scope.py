@@ -49,9 +49,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from baselines.scope.train import ScopeTrainConfig, train_scope
     from forte_gym.data.dataset import OGMWindowDataset
-    from forte_gym.threads import set_torch_threads
+    from forte_gym.threads import set_torch_threads, warn_if_bf16_emulated
 
     set_torch_threads(args.threads)
+    if not args.no_bf16:
+        warn_if_bf16_emulated("train-scope (pass --no-bf16 for float32)")
     cfg = ScopeTrainConfig(
         method=args.method, out=args.out, seed=args.seed, minutes=args.minutes, max_steps=args.max_steps,
         batch=args.batch, lr=args.lr, bf16=not args.no_bf16, teacher=args.teacher, init=args.init, val_windows=args.val_windows,
