@@ -305,24 +305,3 @@ def test_arrival_ends_the_costs_and_heading_critic():
         st = states.copy()
         st[0, 1:, 2] = yaw
         assert np.isclose(cost_terms(u, st, 0.0, maps, p)[0]["goal_heading"][0], expect, atol=1e-3)
-
-
-def test_a_slow_robot_is_never_commanded_faster():
-    """The limits come from the env's robot: a 0.3 m/s robot gets at most 0.3 m/s (and drives)."""
-    import gymnasium as gym
-
-    import forte_gym  # noqa: F401
-    from policies import make_policy
-
-    env = gym.make("ForteCorridor-v0", robot={"v_max": 0.3})
-    policy = make_policy("forte-mppi", predictor="oracle", mppi={"batch_size": 64}).attach_env(env)
-    assert policy._states[0].local.planner.params.v_max == 0.3
-    obs, _ = env.reset(seed=0)
-    vs = []
-    for k in range(25):
-        a, _ = policy.predict(obs, episode_start=np.array([k == 0]))
-        vs.append(float(a[0]))
-        obs, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            break
-    assert max(vs) <= 0.3 + 1e-6 and max(vs) > 0.2

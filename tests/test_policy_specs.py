@@ -78,7 +78,7 @@ def test_no_return_beams_of_a_short_range_lidar_mark_nothing():
     assert np.array_equal(_policy_o_t(env10), _wall_cells())
 
 
-@pytest.mark.parametrize("name", ["dwa-plain", "forte-dwa", "forte-teb"])
+@pytest.mark.parametrize("name", ["dwa-plain", "forte-dwa", "forte-teb", "forte-mppi"])
 def test_a_slow_robot_is_never_commanded_faster(name):
     env = gym.make("ForteCorridor-v0", robot={"v_max": 0.3})
     policy = make_policy(name, predictor="oracle") if name != "dwa-plain" else make_policy(name)
