@@ -107,10 +107,7 @@ def rollout(env: Any, policy: Any, seed: int | None = None, *, max_steps: int | 
                 info["outcome"] = "timeout" if truncated else "unknown"
             ended = True
             break
-    else:
-        info = dict(info)
-        info.setdefault("outcome", None)
-        if not info["outcome"]:
-            info["outcome"] = "timeout"
+    else:  # max_steps stopped it first
+        info = {**info, "outcome": info.get("outcome") or "timeout"}
     return Rollout(np.asarray(xy, dtype=np.float64).reshape(-1, 2), np.asarray(humans, dtype=np.float64), info,
                    steps, min_dist, total, ended)

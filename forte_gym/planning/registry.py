@@ -28,31 +28,40 @@ from forte_gym.planning.mppi import MPPIParams, MPPIPlanner
 from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
 from forte_gym.planning.teb import TEBParams, TEBPlanner, band_forecast_check
 from forte_gym.planning.tsr import TSRParams, TSRPlanner
-from forte_gym.spec import DEFAULT_ROBOT, RobotSpec
+from forte_gym.spec import RobotSpec
 
-__all__ = ["make_guidance", "make_local", "check_planner_overrides", "check_planner_keys", "check_planner_name",
+__all__ = ["make_guidance", "make_local", "check_planner_keys", "check_planner_name", "LIMIT_FIELDS",
            "derived_limits", "register_guidance", "register_local", "planner_names", "local_planner_label",
            "PlannerEntry", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "TEBWithFallback",
            "risk_speed_weight"]
 
 
+# ParamsDataclass fields that are the robot's limits, the control period or the forecast horizon:
+# filled from the RobotSpec, dt and tau, never given as planner overrides
+LIMIT_FIELDS = ("robot_radius", "v_max", "omega_max", "acc_v", "acc_omega", "dt", "tau")
+
+
 def derived_limits(params_cls: type, robot: RobotSpec, dt: float, tau: int) -> dict[str, Any]:
     """The fields of ``params_cls`` that are the robot's limits, the control period or the
-    forecast horizon, with their values from ``robot``, ``dt`` and ``tau``."""
+    forecast horizon (``LIMIT_FIELDS``), with their values from ``robot``, ``dt`` and ``tau``."""
     values = {"robot_radius": robot.radius, "v_max": robot.v_max, "omega_max": robot.omega_max,
               "acc_v": robot.acc_v, "acc_omega": robot.acc_omega, "dt": dt, "tau": tau}
     names = {f.name for f in fields(params_cls)}
-    return {k: v for k, v in values.items() if k in names}
+    return {k: values[k] for k in LIMIT_FIELDS if k in names}
 
 
-def _params(params_cls: type, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int, owner: str):
-    limits = derived_limits(params_cls, robot, dt, tau)
-    given = sorted(set(overrides) & set(limits))
+def _check_no_limits(owner: str, overrides: dict[str, Any], params_cls: type) -> None:
+    names = {f.name for f in fields(params_cls)}
+    given = sorted(set(overrides) & set(LIMIT_FIELDS) & names)
     if given:
         raise ConfigError(f"{owner}: {given} come from the robot's RobotSpec, the control period and the forecast "
                           f"horizon (the env's, or FortePolicy(robot=..., dt=...) / ForteConfig.tau), not from "
                           f"planner overrides")
-    params = from_kwargs(params_cls, **overrides, **limits)
+
+
+def _params(params_cls: type, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int, owner: str):
+    _check_no_limits(owner, overrides, params_cls)
+    params = from_kwargs(params_cls, **overrides, **derived_limits(params_cls, robot, dt, tau))
     v_cmd_min = getattr(params, "v_cmd_min", None)
     if v_cmd_min is not None and v_cmd_min < robot.v_min:
         raise ConfigError(f"{owner}: v_cmd_min={v_cmd_min} m/s is below the robot's v_min={robot.v_min} m/s")
@@ -312,19 +321,7 @@ def check_planner_keys(name: str, overrides: dict[str, Any]) -> None:
     unknown = sorted(set(overrides) - known)
     if unknown:
         raise ConfigError(f"planners[{name!r}]: unknown key(s) {unknown}; valid: {sorted(known)}")
-    limits = sorted(set(overrides) & set(derived_limits(entry.params_cls, DEFAULT_ROBOT, 0.1, 1)))
-    if limits:
-        raise ConfigError(f"planners[{name!r}]: {limits} come from the robot's RobotSpec, the control period and "
-                          f"the forecast horizon (the env's, or FortePolicy(robot=..., dt=...) / ForteConfig.tau), "
-                          f"not from planner overrides")
-
-
-def check_planner_overrides(kind: str, name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float,
-                            tau: int) -> None:
-    """Raise ``ConfigError`` now for an unknown planner, an unknown knob, a robot limit in
-    ``overrides`` or a value the planner refuses with ``robot``'s limits."""
-    registry = GUIDANCE_PLANNERS if kind == "guidance" else LOCAL_PLANNERS
-    _params(_lookup(registry, kind, name).params_cls, overrides, robot, dt, tau, f"{kind} planner {name!r}")
+    _check_no_limits(f"planners[{name!r}]", overrides, entry.params_cls)
 
 
 def make_guidance(name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int):
