@@ -7,19 +7,21 @@ import csv
 import numpy as np
 import pytest
 import torch
+from safetensors.torch import load_file
 
 from baselines.scope.checkpoint import ScopeWeightsError, load_network, save_network
 from baselines.scope.inputs import prepare_inputs
 from baselines.scope.model import ConvLSTMCell, ScopeConfig, ScopeNet, SOScopeNet, run_convlstm
 from baselines.scope.predictor import ScopePredictor
 from baselines.scope.rollout import triangular_rollout
-from baselines.scope.train import ScopeTrainConfig, train_scope
+from baselines.scope.train import SCOPE_RECIPES, ScopeTrainConfig, train_scope
 from baselines.scope.uncertainty import EntropyTable, fit_entropy_table
 from forte_gym.data.windows import TensorWindows
 from forte_gym.geometry import transform_points
 from forte_gym.mapping.history import History
 from forte_gym.prediction.base import Forecast, make_predictor
 from forte_gym.prediction.ldm.data import synthetic_windows
+from forte_gym.prediction.ldm.optim import lr_at
 from forte_gym.spec import DEFAULT_SENSOR
 
 SMALL = dict(lstm_channels=4, hidden_channels=16, residual_channels=8)  # same structure, fast tests
@@ -199,6 +201,44 @@ def _train(tmp_path, method: str, steps: int, teacher: str = "", init: str = "",
     path = train_scope(cfg, ds, ds, None, model_cfg=ScopeConfig(method=method, **SMALL))
     rows = list(csv.DictReader(open(tmp_path / (out or method) / f"{method}_log.csv")))
     return path, [float(r["loss"]) for r in rows]
+
+
+def test_the_published_recipe_is_the_default_of_train_scope():
+    # TempleRAIL's train.py: Adam, weight decay 1e-3, lr 1e-4 held, batch 128, 50 epochs, float32
+    d = ScopeTrainConfig()
+    assert (d.recipe, d.lr, d.lr_schedule, d.warmup_steps, d.batch, d.epochs, d.weight_decay, d.ema_decay, d.bf16) == (
+        "reference", 1e-4, "constant", 0, 128, 50, 1e-3, 0.0, False)
+    assert ScopeTrainConfig.from_recipe("reference") == d
+    ours = ScopeTrainConfig.from_recipe("project", lr=None, batch=32)  # None keeps the recipe's value
+    assert (ours.lr, ours.lr_schedule, ours.batch, ours.ema_decay, ours.bf16) == (1e-3, "cosine", 32, 0.995, True)
+    assert set(SCOPE_RECIPES) == {"reference", "project"}
+    with pytest.raises(ValueError, match="recipe"):
+        ScopeTrainConfig.from_recipe("adamw")
+    # 50 epochs over 1,000 windows at batch 128: 8 steps an epoch; an explicit step cap wins
+    assert d.step_cap(1000) == 400 and ScopeTrainConfig(max_steps=7).step_cap(1000) == 7
+    assert ScopeTrainConfig.from_recipe("project").step_cap(1000) == 0  # budget only
+
+
+def test_held_and_cosine_learning_rates():
+    assert [lr_at(s, s / 100, 1e-4, 0, schedule="constant") for s in (0, 50, 99)] == [1e-4] * 3
+    assert lr_at(0, 0.0, 1e-3, 20) == pytest.approx(1e-3 / 20)  # warm-up
+    assert lr_at(50, 1.0, 1e-3, 20) == pytest.approx(1e-4)  # cosine down to lr / 10
+    with pytest.raises(ValueError, match="schedule"):
+        lr_at(0, 0.0, 1e-3, 0, schedule="step")
+
+
+def test_reference_recipe_trains_epochs_at_a_held_rate_and_exports_the_trained_weights(tmp_path):
+    cfg = ScopeTrainConfig.from_recipe("reference", method="scope", out=str(tmp_path / "ref"), minutes=5.0, batch=8,
+                                       epochs=2, val_windows=4, val_every_s=1e9, log_every=1, progress=False)
+    path = train_scope(cfg, _tiny_windows(), _tiny_windows(), None, model_cfg=ScopeConfig(method="scope", **SMALL))
+    rows = list(csv.DictReader(open(tmp_path / "ref" / "scope_log.csv")))
+    assert [int(r["step"]) for r in rows] == list(range(1, 7))  # 2 epochs x ceil(24 / 8) steps
+    assert {float(r["lr"]) for r in rows} == {1e-4}
+    net, meta = load_network(path, "scope")
+    assert meta["steps"] == 6 and meta["train_config"]["recipe"] == "reference"
+    trained = {k[6:]: v for k, v in load_file(tmp_path / "ref" / "scope_train.safetensors").items() if k.startswith("model.")}
+    for k, v in net.state_dict().items():  # no EMA: the exported weights are the last step's
+        torch.testing.assert_close(v, trained[k], rtol=0, atol=0)
 
 
 def test_tiny_training_lowers_the_loss_and_weights_round_trip(tmp_path):

@@ -1,5 +1,7 @@
 """Training of the SCOPE family on the project's budgeted loop (``forte_gym.prediction.ldm.loop``:
-resumable safetensors state, CSV logs, progress bar, LR schedule, EMA).
+resumable safetensors state, CSV logs, progress bar, LR schedule, EMA), with the published
+optimisation recipe as the default (``SCOPE_RECIPES``: "reference"; the project's earlier one is
+"project").
 
 As in TempleRAIL's ``train.py``, every network learns one step: the 10 past scans aligned to
 SCOPE's constant-velocity frame F^_{t+1} (the straight-line frame of ``scope_prediction_frames``,
@@ -14,7 +16,8 @@ with its true pose in F^_{t+1}.
 Validation every ``val_every_s``: the one-step BCE on validation windows, and the IoU at
 k = 1 and k = tau of the re-aligned 10-step rollout (``rollout.triangular_rollout``, one
 sample) beside copy-last's (the last past scan aligned to F^_{t+k}) on the same windows.
-The exported predictor weights are ``<out>/<method file>.safetensors`` + ``.json`` (EMA, float32).
+The exported predictor weights are ``<out>/<method file>.safetensors`` + ``.json`` (float32; the
+trained weights, or their EMA where the recipe keeps one).
 """
 from __future__ import annotations
 
@@ -42,22 +45,41 @@ from .model import ScopeConfig, ScopeNet, SOScopeNet, build_network
 from .rollout import triangular_rollout
 from .uncertainty import fit_entropy_table
 
+# The optimisation recipes of ``train-scope`` (ScopeTrainConfig.from_recipe). "reference" is
+# TempleRAIL's published one (SOGMP/SCOPE ``train.py``): Adam with L2 weight decay 1e-3, the
+# learning rate 1e-4 held, batch 128, 50 epochs, float32, the trained weights exported as they
+# are; the default. "project" is what trained the weights shipped before it: lr 1e-3 with a
+# 20-step warm-up and cosine decay to lr / 10 over the budget, batch 64, an EMA of the weights
+# (0.995) exported, bfloat16 autocast (fast on CPUs with AMX, emulated and slow elsewhere).
+# Both: windows drawn uniformly with replacement, step by step (the reference shuffles whole
+# epochs; the same number of windows per epoch in expectation), no gradient clipping.
+SCOPE_RECIPES: dict[str, dict[str, Any]] = {
+    "reference": {"lr": 1e-4, "lr_schedule": "constant", "warmup_steps": 0, "batch": 128, "epochs": 50,
+                  "ema_decay": 0.0, "weight_decay": 1e-3, "bf16": False},
+    "project": {"lr": 1e-3, "lr_schedule": "cosine", "warmup_steps": 20, "batch": 64, "epochs": 0,
+                "ema_decay": 0.995, "weight_decay": 1e-3, "bf16": True},
+}
+
 
 @dataclass(frozen=True)
 class ScopeTrainConfig:
-    """Budget, batch and optimizer of ``train-scope`` (minutes of wall clock)."""
+    """Budget, batch and optimizer of ``train-scope`` (minutes of wall clock). The defaults are
+    the "reference" recipe of ``SCOPE_RECIPES``; ``from_recipe`` builds either."""
 
     method: str = "scope"
     out: str = "runs/scope"
     seed: int = 0
-    minutes: float = 25.0  # wall-clock budget
-    max_steps: int = 0  # 0 = budget only
-    batch: int = 64  # windows per step (the paper: 128)
-    lr: float = 1e-3  # Adam, warm-up then cosine to lr / 10
+    recipe: str = "reference"  # the name of the recipe the optimiser fields below came from
+    minutes: float = 25.0  # wall-clock budget (binds first on a CPU: 50 epochs are GPU hours)
+    max_steps: int = 0  # 0 = budget (and epochs) only
+    epochs: int = 50  # passes over the training windows (0 = none: budget only); caps the steps
+    batch: int = 128  # windows per step
+    lr: float = 1e-4  # Adam
+    lr_schedule: str = "constant"  # "constant" (held) or "cosine" (warm-up, then to lr / 10)
     weight_decay: float = 1e-3  # Adam L2, as published
-    warmup_steps: int = 20
-    ema_decay: float = 0.995
-    bf16: bool = True  # bfloat16 autocast (CPUs with AMX: about 4x faster a step here)
+    warmup_steps: int = 0
+    ema_decay: float = 0.0  # 0: export the trained weights; > 0: their EMA
+    bf16: bool = False  # bfloat16 autocast (CPUs with AMX: about 4x faster a step; emulated elsewhere)
     teacher: str = ""  # SO-SCOPE: the frozen SCOPE teacher's weights
     init: str = ""  # start from these weights (.safetensors + .json of the same method): a fine-tune
     val_windows: int = 16
@@ -66,6 +88,25 @@ class ScopeTrainConfig:
     log_every: int = 5
     session_minutes: float = 0.0
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.recipe not in SCOPE_RECIPES:
+            raise ValueError(f"recipe must be one of {sorted(SCOPE_RECIPES)}, got {self.recipe!r}")
+
+    @classmethod
+    def from_recipe(cls, recipe: str = "reference", **fields: Any) -> ScopeTrainConfig:
+        """The recipe's optimiser settings, then ``fields`` on top (a field set to None keeps the recipe's)."""
+        if recipe not in SCOPE_RECIPES:
+            raise ValueError(f"recipe must be one of {sorted(SCOPE_RECIPES)}, got {recipe!r}")
+        given = {k: v for k, v in fields.items() if v is not None}
+        return cls(recipe=recipe, **{**SCOPE_RECIPES[recipe], **given})
+
+    def step_cap(self, n_windows: int) -> int:
+        """The step limit: ``max_steps`` if set, else ``epochs`` passes over ``n_windows`` at
+        ``batch`` windows a step (0: none)."""
+        if self.max_steps > 0:
+            return self.max_steps
+        return self.epochs * -(-int(n_windows) // self.batch) if self.epochs > 0 else 0
 
 
 # ------------------------------------------------------------------------------------------
@@ -240,13 +281,13 @@ def train_scope(cfg: ScopeTrainConfig, train_ds: Any, val_ds: Any, val_roll_ds: 
             return scope_loss(net, batch, gen)
 
     settings = LoopSettings(seed=cfg.seed, warmup_steps=cfg.warmup_steps, weight_decay=cfg.weight_decay,
-                            ema_decay=cfg.ema_decay, grad_clip=0.0, log_every=cfg.log_every,
+                            ema_decay=cfg.ema_decay, lr_schedule=cfg.lr_schedule, grad_clip=0.0, log_every=cfg.log_every,
                             val_every_s=cfg.val_every_s, ckpt_every_s=cfg.ckpt_every_s, progress=cfg.progress,
                             session_minutes=cfg.session_minutes)
     fields = ["loss", "grad_norm", "bce"] + ([] if teacher is not None else ["kl"])
     t0 = time.perf_counter()
     res = BudgetedLoop(out, settings).run(cfg.method, list(net.parameters()), net, loss_fn, cfg.minutes * 60,
-                                          cfg.max_steps, cfg.lr, fields, model_cfg, on_val=on_val,
+                                          cfg.step_cap(len(train_ds)), cfg.lr, fields, model_cfg, on_val=on_val,
                                           optimizer=torch.optim.Adam)
     if res.paused:
         val_log.close()

@@ -8,11 +8,17 @@ copy-last), checkpoints its full state as safetensors + JSON every ``--ckpt-ever
 resumes when started again with the same ``--out``. SO-SCOPE is distilled from a frozen SCOPE
 teacher (``--teacher``). The result is ``<out>/{scope,scope_plus_plus,so_scope}.safetensors`` + ``.json``.
 
-Example (the shipped weights)::
+The optimisation follows ``--recipe`` (``baselines.scope.train.SCOPE_RECIPES``): "reference",
+the default, is the published one (Adam, weight decay 1e-3, lr 1e-4 held, batch 128, 50 epochs,
+float32, no EMA); "project" is the one the project used before (lr 1e-3, warm-up + cosine,
+batch 64, EMA 0.995, bf16). ``--lr``, ``--batch``, ``--epochs`` and ``--bf16/--no-bf16`` override
+the recipe's value. On a CPU the ``--minutes`` budget ends a run long before 50 epochs.
+
+Example::
 
     forte-gym train-scope --method scope --data data/ogm --out runs/scope --minutes 25
     forte-gym train-scope --method so-scope --teacher runs/scope/scope.safetensors --data data/ogm --out runs/so-scope --minutes 10
-    forte-gym train-scope --method scope++ --data data/ogm --out runs/scope++ --minutes 20
+    forte-gym train-scope --method scope++ --data data/ogm --out runs/scope++ --minutes 20 --recipe project
 """
 from __future__ import annotations
 
@@ -22,7 +28,7 @@ import sys
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from baselines.scope.model import METHODS
-    from baselines.scope.train import ScopeTrainConfig
+    from baselines.scope.train import SCOPE_RECIPES, ScopeTrainConfig
 
     d = ScopeTrainConfig()
     p.add_argument("--method", choices=METHODS, required=True)
@@ -31,12 +37,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teacher", default="", help="SO-SCOPE: the SCOPE teacher's .safetensors")
     p.add_argument("--init", default="", help="start from these weights of the same method (fine-tune), "
                    "e.g. baselines/assets/scope.safetensors")
+    p.add_argument("--recipe", choices=sorted(SCOPE_RECIPES), default=d.recipe,
+                   help="optimisation recipe: 'reference' (published: Adam wd 1e-3, lr 1e-4 held, batch 128, "
+                   "50 epochs, float32, no EMA) or 'project' (lr 1e-3 warm-up + cosine, batch 64, EMA, bf16)")
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-clock budget")
-    p.add_argument("--max-steps", type=int, default=0, help="step cap (0 = budget only)")
+    p.add_argument("--max-steps", type=int, default=0, help="step cap (0 = the budget and --epochs only)")
+    p.add_argument("--epochs", type=int, default=None, help="passes over the training windows (default: the recipe's)")
     p.add_argument("--session-minutes", type=float, default=0.0, help="pause this invocation after so many minutes")
-    p.add_argument("--batch", type=int, default=d.batch, help="windows per step (the paper: 128)")
-    p.add_argument("--lr", type=float, default=d.lr)
-    p.add_argument("--no-bf16", action="store_true", help="float32 instead of bfloat16 autocast")
+    p.add_argument("--batch", type=int, default=None, help="windows per step (default: the recipe's; published 128)")
+    p.add_argument("--lr", type=float, default=None, help="learning rate (default: the recipe's)")
+    p.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=None,
+                   help="bfloat16 autocast (default: the recipe's; --no-bf16 for float32)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.add_argument("--window-stride", type=int, default=2, help="stride between training window starts")
@@ -52,14 +63,14 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.threads import set_torch_threads, warn_if_bf16_emulated
 
     set_torch_threads(args.threads)
-    if not args.no_bf16:
-        warn_if_bf16_emulated("train-scope (pass --no-bf16 for float32)")
-    cfg = ScopeTrainConfig(
-        method=args.method, out=args.out, seed=args.seed, minutes=args.minutes, max_steps=args.max_steps,
-        batch=args.batch, lr=args.lr, bf16=not args.no_bf16, teacher=args.teacher, init=args.init, val_windows=args.val_windows,
-        val_every_s=args.val_every, ckpt_every_s=args.ckpt_every, session_minutes=args.session_minutes,
-        progress=not args.no_progress,
+    cfg = ScopeTrainConfig.from_recipe(
+        args.recipe, method=args.method, out=args.out, seed=args.seed, minutes=args.minutes, max_steps=args.max_steps,
+        epochs=args.epochs, batch=args.batch, lr=args.lr, bf16=args.bf16, teacher=args.teacher, init=args.init,
+        val_windows=args.val_windows, val_every_s=args.val_every, ckpt_every_s=args.ckpt_every,
+        session_minutes=args.session_minutes, progress=not args.no_progress,
     )
+    if cfg.bf16:
+        warn_if_bf16_emulated("train-scope (pass --no-bf16 for float32)")
     print(f"[train-scope] loading {args.data} (train, val)", flush=True)
     train_ds = OGMWindowDataset(args.data, "train", stride=args.window_stride, progress=cfg.progress)
     val_ds = OGMWindowDataset(args.data, "val", progress=cfg.progress)

@@ -1,5 +1,5 @@
 """The budgeted training loop every trainer of the project shares (the LDM stages, the SCOPE
-family): an optimizer, warm-up + cosine-by-elapsed-time learning rate, EMA, CSV rows, a
+family): an optimizer, warm-up + cosine-by-elapsed-time (or held) learning rate, EMA, CSV rows, a
 progress bar, a validation callback and resumable checkpoints (``train_state.py``), for a
 wall-clock budget or a step cap, pausable at a session limit.
 """
@@ -31,7 +31,8 @@ class LoopSettings:
     seed: int = 0
     warmup_steps: int = 200
     weight_decay: float = 0.0
-    ema_decay: float = 0.999
+    ema_decay: float = 0.999  # 0: the exported weights are the trained ones (no average)
+    lr_schedule: str = "cosine"  # or "constant" (optim.LR_SCHEDULES)
     grad_clip: float = 1.0  # max gradient norm (<= 0: no clipping, the norm is still logged)
     log_every: int = 20
     val_every_s: float = 120.0
@@ -99,7 +100,7 @@ class BudgetedLoop:
                 break
             # with a step cap the schedule follows the steps, so a resumed run is bit-for-bit
             frac = step / max_steps if max_steps > 0 else elapsed / budget_s
-            cur_lr = lr_at(step, frac, lr, cfg.warmup_steps)
+            cur_lr = lr_at(step, frac, lr, cfg.warmup_steps, schedule=cfg.lr_schedule)
             for grp in opt.param_groups:
                 grp["lr"] = cur_lr
             loss, stats = loss_fn(np_rng, gen)

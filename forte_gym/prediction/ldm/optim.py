@@ -6,10 +6,18 @@ from typing import Any
 
 import torch
 
+LR_SCHEDULES = ("cosine", "constant")
 
-def lr_at(step: int, frac: float, base: float, warmup: int, final_ratio: float = 0.1) -> float:
-    """Linear warm-up over ``warmup`` steps, then cosine decay over the elapsed fraction of the budget."""
+
+def lr_at(step: int, frac: float, base: float, warmup: int, final_ratio: float = 0.1, schedule: str = "cosine") -> float:
+    """Linear warm-up over ``warmup`` steps, then cosine decay over the elapsed fraction of the
+    budget (``schedule="cosine"``), or the warm-up then ``base`` held (``"constant"``: SCOPE's
+    published recipe, no warm-up there)."""
+    if schedule not in LR_SCHEDULES:
+        raise ValueError(f"schedule must be one of {LR_SCHEDULES}, got {schedule!r}")
     w = min(1.0, (step + 1) / max(1, warmup))
+    if schedule == "constant":
+        return base * w
     c = final_ratio + (1 - final_ratio) * 0.5 * (1 + math.cos(math.pi * min(1.0, max(0.0, frac))))
     return base * w * c
 
