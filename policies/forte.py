@@ -24,6 +24,7 @@ import dataclasses
 import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -147,6 +148,9 @@ class ForteConfig:
     forecast_grid: "forward" (the paper's grid ahead of the robot) or "wide" (our extension:
         ``WIDE_GRID``, which also covers the sides and rear; the local planner checks the whole
         of it, TSR its forward sub-block); "wide" needs a predictor that consumes "grid"
+    forecast_calibration: path of a ``forte_gym.metrics.calibration.Calibrator`` JSON (fitted by
+        ``forecast-closed-loop --fit-calibration``) applied to every forecast layer before the
+        planners read it; "" (the default, the paper's): the predictor's probabilities as they are
     planners: each planner's own parameter namespace, planner name -> overrides of its
         parameter dataclass (strict keys; planner-specific knobs only: the robot's limits, the
         control period and tau come from the robot spec, the env and ``tau``), as nav2's
@@ -171,6 +175,7 @@ class ForteConfig:
     horizon_extension: str = "none"
     forecast_every: int = 1  # control cycles per forecast
     forecast_grid: str = "forward"
+    forecast_calibration: str = ""
     planners: dict[str, dict[str, Any]] = field(
         default_factory=lambda: {k: dict(v) for k, v in FORTE_PLANNERS.items()})
     predictor_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -206,6 +211,8 @@ class ForteConfig:
             parse_aggregate(self.sample_aggregate)
         except ValueError as e:
             raise ConfigError(f"sample_aggregate: {e}") from None
+        if self.forecast_calibration and not Path(self.forecast_calibration).is_file():
+            raise ConfigError(f"forecast_calibration: no such file {self.forecast_calibration!r}")
         # the planner names and each namespace's keys now (strict), not at the first step; the
         # values are checked against the robot when the policy builds its planners
         if not isinstance(self.planners, dict) or not all(isinstance(v, dict) for v in self.planners.values()):
@@ -345,6 +352,11 @@ class FortePolicy:
         self._episodes: list[int] = []
         self.timings: list[dict[str, float]] = []
         self.overlay_index = 0
+        self.calibrator = None
+        if self.config.forecast_calibration:
+            from forte_gym.metrics.calibration import Calibrator
+
+            self.calibrator = Calibrator.load(self.config.forecast_calibration)
         self._state(0)  # build the planners and the predictor now: bad weights fail here
 
     # -- setup ---------------------------------------------------------------------------
@@ -460,6 +472,8 @@ class FortePolicy:
             if st.forecast is None or st.forecast_age >= cfg.forecast_every:
                 st.forecast = fit_horizon(st.predictor.forecast(st.history.as_history(), n_samples=cfg.n_samples,
                                                                 generator=st.generator), cfg.tau)
+                if self.calibrator is not None:
+                    st.forecast = dataclasses.replace(st.forecast, probs=self.calibrator(st.forecast.probs))
                 st.forecast_age = 0
             fc_probs, fc_frames = aged_forecast(st.forecast, st.forecast_age)
             st.forecast_age += 1

@@ -15,6 +15,14 @@ the true future occupancy; both are brought into the current robot frame
 
 copy-last has new recall 0 by construction; the oracle has 1 everywhere. (The same definitions as
 ``forte_gym.metrics.prediction.motion_counts`` with ``dilation=1``, which ``predict-bench`` reports.)
+
+Calibration, without a threshold (``forte_gym.metrics.calibration``): the Brier score and the
+expected calibration error of each predictor's probabilities over every cell and layer, and
+``--reliability PNG`` draws the reliability diagram (observed frequency against forecast
+probability). ``--fit-calibration DIR`` fits a temperature and an isotonic calibrator per
+predictor on these drives (``DIR/<predictor>_<method>.json``); ``--calibration '{"ldm":
+"DIR/ldm_isotonic.json"}'`` scores a predictor through one, on other seeds (``--first-seed``),
+as ``ForteConfig.forecast_calibration`` would hand it to the planners.
 """
 from __future__ import annotations
 
@@ -28,7 +36,8 @@ import numpy as np
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictors", default="ldm,copy-last", help="comma-separated predictor names")
     parser.add_argument("--envs", default="ForteScenario1-v0,ForteScenario2-v0,ForteScenario5-v0")
-    parser.add_argument("--seeds", type=int, default=2, help="episodes per env (seeds 0..N-1)")
+    parser.add_argument("--seeds", type=int, default=2, help="episodes per env (seeds K..K+N-1, K = --first-seed)")
+    parser.add_argument("--first-seed", type=int, default=0, help="first seed of each env")
     parser.add_argument("--steps", type=int, default=120, help="max env steps per episode")
     parser.add_argument("--every", type=int, default=2, help="forecast every this many steps")
     parser.add_argument("--thresholds", default="0.5,0.2", help="comma-separated occupancy thresholds")
@@ -40,6 +49,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictor-kwargs", default="{}", help='JSON {"name": {kwargs}} passed to make_predictor, '
                         'e.g. \'{"ldm": {"weights": "runs/ldm/ldm_ogm.safetensors"}}\'')
     parser.add_argument("--out", default=None, help="also write every k's figures to this JSON file")
+    parser.add_argument("--reliability", default=None, help="draw the reliability diagram of every predictor to this PNG")
+    parser.add_argument("--fit-calibration", default=None,
+                        help="fit temperature and isotonic calibrators per predictor on these drives into this folder")
+    parser.add_argument("--calibration", default="{}",
+                        help='JSON {"predictor": "calibrator.json"}: score that predictor through the calibrator')
     parser.add_argument("--figure", default=None,
                         help="also draw the forecast with the most newly occupied cells within 2 m ahead at k=5 "
                              "(rows: truth and each predictor; columns k = 1, 5, 10) to this PNG")
@@ -55,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.mapping.history import HistoryBuffer
     from forte_gym.mapping.ogm import scans_to_ogm
     from forte_gym.mapping.transform import transform_grids
+    from forte_gym.metrics.calibration import Calibrator, ReliabilityStats
     from forte_gym.prediction.base import consumed_kwargs, make_predictor
     from forte_gym.rollout import rollout
     from forte_gym.sim.controllers import GoalSeekingController
@@ -77,12 +92,17 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"predictor(s) {short} forecast fewer than {tau} layers")
     history_length = max([tau] + [int(getattr(pr, "history_length", None) or tau) for pr in preds.values()])
     acc = {(n, t): np.zeros((4, tau)) for n in names for t in ths}  # inter, union, new_hit, new_pred
+    rel = {n: ReliabilityStats(tau) for n in names}
+    calibrators = {n: Calibrator.load(f) for n, f in json.loads(args.calibration).items()}
+    unknown = sorted(set(calibrators) - set(names))
+    if unknown:
+        raise SystemExit(f"--calibration names {unknown}, not among --predictors {names}")
     new_true = np.zeros(tau)
     gen = torch.Generator().manual_seed(0)
     n_fc = 0
     best: dict = {"new": -1}  # the forecast drawn by --figure
     for env_id in [e.strip() for e in args.envs.split(",") if e.strip()]:
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             env = gym.make(env_id)
             oracle = make_predictor("oracle", tau=tau)
             oracle.attach_env(env)
@@ -107,8 +127,10 @@ def run(args: argparse.Namespace) -> int:
                 probs_here = {}
                 for n, pr in preds.items():
                     fc = pr.forecast(h, n_samples=args.n_samples, generator=gen)
-                    prob = transform_grids(fc.probs[:tau], np.asarray(fc.frames)[:tau], pose, g)
+                    probs = fc.probs[:tau] if n not in calibrators else calibrators[n](fc.probs[:tau])
+                    prob = transform_grids(probs, np.asarray(fc.frames)[:tau], pose, g)
                     probs_here[n] = prob
+                    rel[n].update(prob, truth)
                     for t in ths:
                         p = prob >= t
                         a = acc[(n, t)]
@@ -123,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
 
             rollout(env, GoalSeekingController(), seed, max_steps=args.steps, before_step=score, record=False)
             env.close()
-    print(f"forte-gym forecast-closed-loop: {n_fc} forecasts, envs {args.envs}, seeds 0-{args.seeds - 1}, "
+    seeds = f"{args.first_seed}-{args.first_seed + args.seeds - 1}"
+    print(f"forte-gym forecast-closed-loop: {n_fc} forecasts, envs {args.envs}, seeds {seeds}, "
           f"N_s={args.n_samples}, aggregate {aggregate}, torch threads {args.torch_threads}, {platform.machine()} {os.cpu_count()} CPUs")
     ks = [0, 4, 9]
     table = {}
@@ -142,6 +165,32 @@ def run(args: argparse.Namespace) -> int:
                 return " / ".join(f"{x[k]:.3f}" for k in ks)
 
             print(f"{n:10s} {t:4.2f}  {fmt(iou):22s} {fmt(rec):24s} {fmt(prec):24s}")
+    print(f"{'predictor':10s} {'Brier':>8s} {'Brier k=1/5/10':24s} {'ECE':>7s}  (every cell; base rate "
+          f"{rel[names[0]].base_rate():.4f})" if names else "")
+    for n in names:
+        r = rel[n]
+        bk = " / ".join(f"{r.brier(k):.4f}" for k in ks)
+        label = n + (" (cal.)" if n in calibrators else "")
+        print(f"{label:10s} {r.brier():8.5f} {bk:24s} {r.ece():7.4f}")
+        table.setdefault("calibration", {})[n] = {**r.to_dict(), "calibrator": args_calibration(args, n)}
+    if args.reliability:
+        plot_reliability(args.reliability, rel, f"{args.envs}, seeds {seeds}, {n_fc} forecasts, aggregate {aggregate}",
+                         {n: n + (" (calibrated)" if n in calibrators else "") for n in names})
+        print(f"wrote {args.reliability}")
+    if args.fit_calibration:
+        from pathlib import Path
+
+        from forte_gym.metrics.calibration import from_stats
+
+        for n in names:
+            for method in ("temperature", "isotonic"):
+                cal = from_stats(rel[n], method)
+                cal = Calibrator(cal.method, cal.temperature, cal.xs, cal.ys,
+                                 {**cal.info, "predictor": n, "aggregate": aggregate, "envs": args.envs, "seeds": seeds,
+                                  "forecasts": n_fc, "n_samples": args.n_samples})
+                path = cal.save(Path(args.fit_calibration) / f"{n}_{method}.json")
+                extra = f" T = {cal.temperature:.3f}" if method == "temperature" else ""
+                print(f"wrote {path}{extra}")
     if args.figure and best["new"] >= 0:
         plot_forecasts(args.figure, best, names)
         print(f"wrote {args.figure} ({best['where']})")
@@ -152,6 +201,43 @@ def run(args: argparse.Namespace) -> int:
         Path(args.out).write_text(json.dumps({"forecasts": n_fc, "envs": args.envs, "seeds": args.seeds,
                                               "n_samples": args.n_samples, "results": table}, indent=1))
     return 0
+
+
+def args_calibration(args: argparse.Namespace, name: str) -> str | None:
+    import json
+
+    return json.loads(args.calibration).get(name)
+
+
+def plot_reliability(path: str, rel: dict, where: str, labels: dict[str, str]) -> None:
+    """Observed occupancy frequency against forecast probability (every cell and layer), one
+    curve per predictor, with the cells per bin below (log scale)."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, axc) = plt.subplots(2, 1, figsize=(4.6, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1.2]})
+    ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls="--", label="calibrated")
+    for n, r in rel.items():
+        mp, fr, c = r.curve()
+        keep = c >= 50  # bins with too few cells say nothing
+        line, = ax.plot(mp[keep], fr[keep], marker="o", ms=3, lw=1.2,
+                        label=f"{labels.get(n, n)}: Brier {r.brier():.4f}, ECE {r.ece():.4f}")
+        axc.semilogy(mp, c, color=line.get_color(), lw=1)
+    ax.set_ylabel("observed frequency")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title(where, fontsize=7)
+    axc.set_xlabel("forecast probability")
+    axc.set_ylabel("cells")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def plot_forecasts(path: str, best: dict, names: list[str], ks: tuple[int, ...] = (1, 5, 10)) -> None:

@@ -73,6 +73,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--window-stride", type=int, default=1, help="stride between training window starts")
     p.add_argument("--val-windows", type=int, default=d.val_windows)
     p.add_argument("--val-every", type=float, default=d.val_every_s, help="seconds between validation forecasts")
+    p.add_argument("--select-metric", default=d.select_metric,
+                   help="which validated denoiser snapshot to ship: the best by this val_log.csv metric "
+                        "('new_f1@0.2_5': new-cell F1 at threshold 0.2, k = 5; any column, e.g. iou_6_10) or 'final'")
     p.add_argument("--ckpt-every", type=float, default=d.ckpt_every_s, help="seconds between checkpoints")
     p.add_argument("--sample-steps", type=int, default=None, help="default DDIM steps written to the config")
     p.add_argument("--model-config", default=None, help="JSON file of LDMConfig overrides (new runs only)")
@@ -108,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         ae_max_steps=args.ae_max_steps, ldm_max_steps=args.ldm_max_steps, ae_batch=args.ae_batch,
         ldm_batch=args.ldm_batch, ae_lr=args.ae_lr, ldm_lr=args.ldm_lr, ema_decay=args.ema_decay, bf16=args.bf16,
         mirror_aug=not args.no_mirror, val_windows=args.val_windows, val_every_s=args.val_every,
-        ckpt_every_s=args.ckpt_every, progress=not args.no_progress,
+        ckpt_every_s=args.ckpt_every, progress=not args.no_progress, select_metric=args.select_metric,
     )
     if args.resume_from:
         copy_train_state(Path(args.resume_from), Path(args.out))

@@ -38,6 +38,7 @@ from .evaluate import forecast_iou, forecast_scores, reconstruction_iou, residua
 from .logs import CSVLog
 from .loop import BudgetedLoop, LoopSettings
 from .model import LatentDiffusionOGM
+from .selection import DEFAULT_SELECT_METRIC, selection_score
 from .train_state import load_train_state, save_train_state
 
 __all__ = [
@@ -90,6 +91,10 @@ class TrainConfig:
     ckpt_every_s: float = 120.0
     log_every: int = 20
     progress: bool = True
+    # which validated snapshot of the denoiser stage is shipped (``selection.py``): the best by
+    # this metric of the validation rows (default: new-cell F1 at threshold 0.2, k = 5), or
+    # "final" (the last EMA)
+    select_metric: str = DEFAULT_SELECT_METRIC
 
 
 
@@ -361,6 +366,7 @@ class Trainer:
                 if int(k) <= tau:
                     row[name] = float(r[f"{metric}@{t}"][int(k) - 1])
             log.write(row)
+            self.last_val_row = row
             print(f"[{tag}] val step {step}: IoU 6-10 {row['iou_6_10']:.3f} (copy-last {row['copy_last_6_10']:.3f}); "
                   f"new recall@0.2 k=1/5/10 " + " / ".join(f"{row.get(f'new_recall@0.2_{k}', float('nan')):.3f}" for k in (1, 5, 10))
                   + "; new precision@0.2 " + " / ".join(f"{row.get(f'new_precision@0.2_{k}', float('nan')):.3f}" for k in (1, 5, 10)),
@@ -392,17 +398,46 @@ class Trainer:
             return loss, {}
 
         on_val = self._val_callback("ldm")
+
+        def validate_and_keep(m, s, e):
+            out = on_val(m, s, e)
+            self._keep_best(m, s)
+            return out
+
         ema = self._train_loop("ldm", params, model, loss_fn, cfg.ldm_minutes * 60, cfg.ldm_max_steps,
-                               cfg.ldm_lr, ["loss", "grad_norm"], on_val=lambda m, s, e: on_val(m, s, e))
+                               cfg.ldm_lr, ["loss", "grad_norm"], on_val=validate_and_keep)
         if self.paused:
             return
         final = ema.module.eval()
         score = on_val(final, self.state["steps"]["ldm"], self.state["wall_s"]["ldm"])
+        self._keep_best(final, self.state["steps"]["ldm"])
+        best = self.state.get("selected")
+        if best is not None and best["step"] != self.state["steps"]["ldm"]:  # an earlier snapshot won
+            final.load_state_dict(load_tensors(self.out / "ldm_best.safetensors"))
+            score = best["iou_6_10"]
+            print(f"[ldm] shipping the snapshot of step {best['step']} ({cfg.select_metric} {best['score']:.4f})", flush=True)
         self.state["ldm_val_iou_6_10"] = score
         meta = self._meta(final, "ldm")
         save_model(final, self.out / "ldm_teacher.safetensors", meta)
         save_model(final, self.out / "ldm_ogm.safetensors", meta)
         self.state["stage"] = "distill" if cfg.distill_minutes > 0 and cfg.distill_rounds > 0 else "done"
+        self._save_state()
+
+    def _keep_best(self, model: LatentDiffusionOGM, step: int) -> None:
+        """Keep the snapshot of ``model`` at ``<out>/ldm_best.safetensors`` when its last
+        validation row is at least as good as the best so far under ``TrainConfig.select_metric``
+        (on a tie the later, longer-trained snapshot wins; a nan score never does)."""
+        metric = self.cfg.select_metric
+        row = getattr(self, "last_val_row", None)
+        if metric == "final" or row is None:
+            return
+        score = selection_score(row, metric)
+        best = self.state.get("selected")
+        if score != score or (best is not None and score < best["score"]):  # nan, or worse
+            return
+        save_model(model, self.out / "ldm_best.safetensors", {**self._meta(model, "ldm"), "selected_step": int(step)})
+        self.state["selected"] = {"metric": metric, "score": float(score), "step": int(step),
+                                  "iou_6_10": float(row.get("iou_6_10", float("nan")))}
         self._save_state()
 
     # -- stage 4: progressive distillation -------------------------------------------------
@@ -468,6 +503,7 @@ class Trainer:
             "steps": dict(self.state.get("steps", {})),
             "ae_val_reconstruction_iou": self.state.get("ae_val_reconstruction_iou"),
             "ldm_val_iou_6_10": self.state.get("ldm_val_iou_6_10"),
+            "selected": self.state.get("selected"),
             "params": model.num_parameters(),
             "latent_shape": list(model.latent_shape),
             "seed": self.cfg.seed,
