@@ -222,7 +222,7 @@ def plot_reliability(path: str, rel: dict, where: str, labels: dict[str, str]) -
     fig, (ax, axc) = plt.subplots(2, 1, figsize=(4.6, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1.2]})
     ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls="--", label="calibrated")
     for n, r in rel.items():
-        mp, fr, c = r.curve()
+        mp, fr, c = r.curve(merge=max(1, r.n_bins // 10))  # 10 bins of 0.1
         keep = c >= 50  # bins with too few cells say nothing
         line, = ax.plot(mp[keep], fr[keep], marker="o", ms=3, lw=1.2,
                         label=f"{labels.get(n, n)}: Brier {r.brier():.4f}, ECE {r.ece():.4f}")
@@ -231,7 +231,7 @@ def plot_reliability(path: str, rel: dict, where: str, labels: dict[str, str]) -
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1)
     ax.legend(fontsize=7, loc="upper left")
-    ax.set_title(where, fontsize=7)
+    ax.set_title(where.replace(", seeds", "\nseeds"), fontsize=7)
     axc.set_xlabel("forecast probability")
     axc.set_ylabel("cells")
     fig.tight_layout()

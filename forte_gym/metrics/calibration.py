@@ -83,10 +83,13 @@ class ReliabilityStats:
         total = self.sum_p2[s].sum() - 2 * self.sum_py[s].sum() + self.pos[s].sum()
         return float(total / max(self.count[s].sum(), 1))
 
-    def curve(self, layers: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(mean p, observed frequency, cells) per non-empty bin over the chosen layers."""
+    def curve(self, layers: Any = None, merge: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(mean p, observed frequency, cells) per non-empty bin over the chosen layers, with
+        every ``merge`` adjacent bins pooled (e.g. 5: 50 bins drawn as 10)."""
         s = self._sel(layers)
         c, sp, po = self.count[s].sum(0), self.sum_p[s].sum(0), self.pos[s].sum(0)
+        if merge > 1:
+            c, sp, po = (np.add.reduceat(a, np.arange(0, len(a), merge)) for a in (c, sp, po))
         keep = c > 0
         return sp[keep] / c[keep], po[keep] / c[keep], c[keep]
 
