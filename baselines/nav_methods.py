@@ -21,9 +21,10 @@ def _scope(predictor: str, n_samples: int, horizon: int, **options: Any):
 
 
 def _scope_realtime(predictor: str, **options: Any):
-    from baselines.scope_pipeline import REALTIME_SCOPE, make_scope_pipeline
+    from baselines.scope_pipeline import REALTIME_SCOPE, make_scope_pipeline, realtime_dtype
 
-    return make_scope_pipeline(predictor, **{**REALTIME_SCOPE, **options})
+    kw = {**REALTIME_SCOPE, **options}
+    return make_scope_pipeline(predictor, **{**kw, "dtype": realtime_dtype(kw["dtype"])})
 
 
 def _pipeline_oracle(forecast_every: int, **options: Any):

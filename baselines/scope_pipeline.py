@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["SCOPE_DWA", "REALTIME_SCOPE", "make_scope_pipeline"]
+__all__ = ["SCOPE_DWA", "REALTIME_SCOPE", "make_scope_pipeline", "realtime_dtype"]
 
 SCOPE_DWA: dict[str, Any] = {"n_steps": 10, "use_forecast": True}  # 1 s rollouts against the forecast
 
@@ -31,7 +31,19 @@ SCOPE_DWA: dict[str, Any] = {"n_steps": 10, "use_forecast": True}  # 1 s rollout
 # bfloat16 (AMX; the same IoU as float32 to 0.002 on 30 test windows), 0.60 s per SCOPE forecast
 # and 0.48 s per SO-SCOPE one on one thread (idle machine), so a new forecast every 6 cycles
 # (0.6 s, 1.7 Hz), which its 6 steps still cover. At 10 Hz one 20-seed row would take ~6 h here.
-REALTIME_SCOPE: dict[str, Any] = {"n_samples": 1, "horizon": 6, "forecast_every": 6, "dtype": "bfloat16"}
+# "dtype": "auto" is bfloat16 where the CPU runs it natively and float32 where torch would
+# emulate it (``realtime_dtype``; an AMD EPYC without AVX512-BF16 takes minutes a forecast in
+# emulated bf16, 1.9 s in float32); the resolved dtype is what the run's config.json records.
+REALTIME_SCOPE: dict[str, Any] = {"n_samples": 1, "horizon": 6, "forecast_every": 6, "dtype": "auto"}
+
+
+def realtime_dtype(dtype: str = "auto") -> str:
+    """``dtype``, with "auto" resolved to "bfloat16" on CPUs with native bf16, else "float32"."""
+    if dtype != "auto":
+        return dtype
+    from forte_gym.threads import cpu_bf16_supported
+
+    return "bfloat16" if cpu_bf16_supported() else "float32"
 
 
 def make_scope_pipeline(predictor: str = "scope", n_samples: int = 8, horizon: int = 10, seed: int = 0,

@@ -49,15 +49,24 @@ def test_baselines_are_in_the_benchmark_registry():
     assert {"scope", "scope++", "so-scope", "so-scope-6", "scope-6", "scope++-6"} <= names
 
 
-def test_realtime_scope_rows_forecast_every_six_cycles_in_bf16():
+def test_realtime_scope_rows_forecast_every_six_cycles_in_bf16_where_the_cpu_has_it(monkeypatch):
     import torch
 
-    from policies import available_methods
+    import forte_gym.threads
+    from baselines.scope_pipeline import realtime_dtype
+    from policies import available_methods, make_policy
 
+    native = forte_gym.threads.cpu_bf16_supported()
     methods = available_methods()
     for name in ("scope-rt", "scope++-rt", "so-scope-rt"):
         policy = methods[name].make()
         cfg = policy.config
         assert (cfg.forecast_every, cfg.tau, cfg.n_samples, cfg.guidance) == (6, 6, 1, "astar")
-        assert cfg.predictor_kwargs["dtype"] == "bfloat16"
-        assert policy._new_predictor().dtype == torch.bfloat16
+        want = "bfloat16" if native else "float32"
+        assert cfg.predictor_kwargs["dtype"] == want
+        assert policy._new_predictor().dtype == getattr(torch, want)
+    # "auto" follows the CPU; an explicit dtype is kept
+    for has_bf16, want in ((True, "bfloat16"), (False, "float32")):
+        monkeypatch.setattr(forte_gym.threads, "cpu_bf16_supported", lambda v=has_bf16: v)
+        assert realtime_dtype("auto") == want and realtime_dtype("float32") == "float32"
+    assert make_policy("scope-rt", dtype="bfloat16").config.predictor_kwargs["dtype"] == "bfloat16"

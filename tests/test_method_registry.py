@@ -22,8 +22,8 @@ from policies import available_methods, get_method, make_policy
 from policies.forte import fit_horizon
 
 # the SCOPE rows at the paper's N_s = 8 over 10 steps take ~10 s per forecast on one core, and
-# the -rt rows run the network in bfloat16, which a CPU without bf16 units (e.g. AMD EPYC
-# before Zen 4) emulates at minutes per forecast: their step is in the slow suite; every
+# the -rt rows 0.6-1.9 s (bfloat16 where the CPU has it, else float32): their step is in the
+# slow suite; every
 # method is built in the default one, and every other method steps there
 HEAVY = {"scope", "scope++", "scope-rt", "scope++-rt", "so-scope-rt"}
 
