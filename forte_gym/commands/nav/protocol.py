@@ -31,7 +31,7 @@ PROTOCOL_KEYS = ("env_kwargs", "max_steps", "personal_space_radius")
 # ForteConfig fields added after run folders existed -> the value that reproduces the earlier
 # behaviour (each was added switched off); a folder without the field agrees with that value
 ADDED_FIELDS: dict[str, Any] = {"forecast_grid": "forward", "teb_fallback": False, "teb_risk_speed": False,
-                                "forecast_every": 1, "horizon_extension": "none"}
+                                "forecast_every": 1, "horizon_extension": "none", "forecast_calibration": ""}
 # ForteConfig's one field per planner before the planner namespaces (ForteConfig.planners)
 LEGACY_PLANNER_FIELDS = ("tsr", "dwa", "teb", "astar")
 
