@@ -36,6 +36,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                    "FORTE control-step median from a plain Python script vs the CLI, side by side"),
     "forecast-closed-loop": ("forte_gym.commands.forecast_closed_loop",
                              "forecast quality along simulated drives vs the oracle (predicted motion)"),
+    "trace-failures": ("forte_gym.commands.trace_failures",
+                       "rerun FORTE episodes and name each failure: missed walker, late forecast, phantom block"),
     "eval-nav": ("forte_gym.commands.eval_nav", "navigation benchmark: success rate and time to goal per scenario"),
     "nav-table": ("forte_gym.commands.nav_table", "one Table I from (run folder, method) rows of several eval-nav runs"),
     "train-height": ("forte_gym.commands.train_height",

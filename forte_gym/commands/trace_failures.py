@@ -1,0 +1,80 @@
+"""``forte-gym trace-failures``: why did FORTE fail? Each episode is rerun and its failure named
+(``forte_gym.metrics.failures``): a pedestrian collision is ``seen`` (the forecast showed the
+walker at the collision spot at least 0.3 s ahead), ``late``, ``missed`` (a false negative) or
+``off-grid``; a timeout is ``phantom`` when the robot stood at least 3 s before forecast cells
+that the truth left free; every episode reports its phantom-blocked and standing seconds.
+
+Example (the failures of one predictor beside another's, on the same episodes)::
+
+    forte-gym trace-failures --method forte-mppi --predictor ldm --episodes 3 --first-episode 40 --out runs/trace_ldm.csv
+    forte-gym trace-failures --method forte-mppi --predictor ldm --only-failed runs/eval_nav/ldm/episodes.csv --out ...
+"""
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from forte_gym.commands.nav.protocol import PAPER_SCENARIOS
+
+    p.add_argument("--method", default="forte-dwa", help="a FORTE method (make_policy name)")
+    p.add_argument("--predictor", default=None, help="its predictor (default: the method's)")
+    p.add_argument("--overrides", default="{}", help="JSON dict of ForteConfig overrides")
+    p.add_argument("--envs", default=",".join(PAPER_SCENARIOS), help="comma-separated env ids")
+    p.add_argument("--episodes", type=int, default=2, help="episodes per env from the protocol list")
+    p.add_argument("--first-episode", type=int, default=0, help="position of the first in the protocol list")
+    p.add_argument("--only-failed", default=None,
+                   help="an eval-nav episodes.csv: trace only the episodes of --method (or --only-failed-method) that failed there")
+    p.add_argument("--only-failed-method", default=None, help="the method column to read in --only-failed")
+    p.add_argument("--threshold", type=float, default=0.5, help="occupancy threshold of the forecast")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--out", default=None, help="write one row per episode to this CSV")
+
+
+def run(args: argparse.Namespace) -> int:
+    import collections
+    import csv
+    import json
+    from pathlib import Path
+
+    import gymnasium as gym
+
+    import forte_gym  # noqa: F401  (registers the envs)
+    from forte_gym.commands.nav.protocol import check_envs, protocol_seeds
+    from forte_gym.metrics.failures import trace_episode
+    from forte_gym.threads import set_torch_threads
+    from policies import make_policy
+
+    set_torch_threads(args.torch_threads)
+    envs = [e.strip() for e in args.envs.split(",") if e.strip()]
+    check_envs(envs)
+    if args.only_failed:
+        col = args.only_failed_method or args.method
+        rows = list(csv.DictReader(open(args.only_failed)))
+        tasks = [(r["env"], int(r["seed"])) for r in rows if r["method"] == col and r["success"] == "0"]
+        if not tasks:
+            raise SystemExit(f"no failed episodes of {col!r} in {args.only_failed}")
+    else:
+        tasks = [(e, s) for e in envs for s in protocol_seeds(e, args.episodes, args.first_episode)]
+    options = json.loads(args.overrides)
+    if args.predictor:
+        options["predictor"] = args.predictor
+    traces = []
+    for env_id, seed in tasks:
+        env = gym.make(env_id)
+        tr = trace_episode(make_policy(args.method, **options), env, seed, threshold=args.threshold)
+        env.close()
+        traces.append(tr)
+        print(" ".join(f"{k}={v}" for k, v in tr.row().items()), flush=True)
+    counts = collections.Counter(t.failure or "success" for t in traces)
+    print(f"forte-gym trace-failures: {args.method}, predictor {args.predictor or 'default'}, {len(traces)} episodes: "
+          + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    print(f"phantom-blocked s per episode: {sum(t.phantom_blocked_s for t in traces) / max(len(traces), 1):.2f}")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(traces[0].row()))
+            w.writeheader()
+            for t in traces:
+                w.writerow(t.row())
+    return 0

@@ -1,0 +1,157 @@
+"""Why did a FORTE episode fail? A missed walker, a late forecast, or a phantom that blocked.
+
+``trace_episode`` reruns one episode of a FORTE policy and, cycle by cycle, keeps the forecast
+the planners read (the policy's own, aged as they read it, in the current robot frame) beside
+the true future occupancy (the privileged oracle on the same history, the same grid). It then
+names the failure:
+
+* a **pedestrian collision** at step T with walker j is classed by the earliest *lead* L
+  (steps before T) at which a forecast showed j's footprint at its collision position in its
+  layer L: ``"seen"`` when some forecast made at least ``lead_min`` steps (0.3 s) ahead
+  covered it (the forecast was right; the planner did not get out of the way), ``"late"``
+  when only forecasts made closer than that did, ``"missed"`` when none of the last
+  ``tau`` forecasts did although the spot was on their grid (a false negative), and
+  ``"off-grid"`` when the spot lay outside every one of their grids (beside or behind the
+  robot on the forward grid);
+* along every episode, **phantom blocking**: the seconds the robot stood (|v| < 0.05 m/s)
+  while the forecast marked cells in its way (the corridor ``reach`` m ahead, its width plus
+  a margin, layers 1-5) that the truth left free (not within one cell of a true occupied
+  cell) and the truth had nothing in that corridor; a timeout with at least
+  ``phantom_timeout_s`` of it is classed ``"phantom"``.
+
+The class names are what issue 25 asks to count (false negative, false positive of the
+per-cell max, late forecast). ``classify_collision`` is the pure rule, tested on hand-made
+coverage.
+"""
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["EpisodeTrace", "classify_collision", "trace_episode", "COLLISION_CLASSES"]
+
+COLLISION_CLASSES = ("seen", "late", "missed", "off-grid")
+
+
+def classify_collision(covered: Mapping[int, bool | None], lead_min: int = 3) -> str:
+    """The class of a collision from ``covered[L]``: whether the forecast made L steps before
+    it showed the walker at the collision spot (None: the spot was off that forecast's grid)."""
+    on_grid = {lead: c for lead, c in covered.items() if c is not None}
+    if not on_grid:
+        return "off-grid"
+    if any(c for lead, c in on_grid.items() if lead >= lead_min):
+        return "seen"
+    if any(on_grid.values()):
+        return "late"
+    return "missed"
+
+
+@dataclass
+class EpisodeTrace:
+    """One traced episode: its outcome, the failure class (None for a success), the coverage of
+    the colliding walker by lead, and the phantom and standing times (s)."""
+
+    env_id: str
+    seed: int
+    outcome: str
+    failure: str | None
+    covered: dict[int, bool | None] = field(default_factory=dict)
+    phantom_blocked_s: float = 0.0
+    standing_s: float = 0.0
+    steps: int = 0
+
+    def row(self) -> dict[str, Any]:
+        leads = ";".join(f"{k}:{'-' if v is None else int(v)}" for k, v in sorted(self.covered.items()))
+        return {"env": self.env_id, "seed": self.seed, "outcome": self.outcome, "failure": self.failure or "",
+                "phantom_blocked_s": round(self.phantom_blocked_s, 2), "standing_s": round(self.standing_s, 2),
+                "steps": self.steps, "covered_by_lead": leads}
+
+
+def _corridor(grid: Any, reach: float, half_width: float) -> np.ndarray:
+    """(H, W) bool: the cells ahead of the robot (x in (0, reach], |y| <= half_width) in ``grid``."""
+    c = grid.cell_centers()
+    return (c[..., 0] > 0) & (c[..., 0] <= reach) & (np.abs(c[..., 1]) <= half_width)
+
+
+def _footprint_max(prob: np.ndarray, grid: Any, xy_robot: np.ndarray, radius: float) -> float | None:
+    """Max of ``prob`` (H, W) over the cells within ``radius`` of ``xy_robot`` (robot frame);
+    None when that point is off the grid."""
+    if not grid.in_bounds(grid.point_to_cell(np.asarray(xy_robot)[None]))[0]:
+        return None
+    c = grid.cell_centers()
+    near = (c[..., 0] - xy_robot[0]) ** 2 + (c[..., 1] - xy_robot[1]) ** 2 <= radius ** 2
+    return float(prob[near].max()) if near.any() else float(prob[tuple(grid.point_to_cell(np.asarray(xy_robot)[None])[0])])
+
+
+def trace_episode(policy: Any, env: Any, seed: int, threshold: float = 0.5, lead_min: int = 3,
+                  reach: float = 1.0, phantom_timeout_s: float = 3.0) -> EpisodeTrace:
+    """Run ``policy`` (a ``FortePolicy``) on ``env`` from ``env.reset(seed=seed)`` and trace it
+    (module docstring). The oracle runs beside it on the same history and grid."""
+    from scipy import ndimage
+
+    from forte_gym.geometry import inverse_transform_points
+    from forte_gym.mapping.history import HistoryBuffer
+    from forte_gym.mapping.transform import transform_grids
+    from forte_gym.prediction.base import make_predictor
+    from forte_gym.rollout import rollout
+    from policies.forte import FORECAST_GRIDS, aged_forecast, fit_horizon
+
+    cfg = policy.config
+    grid = FORECAST_GRIDS[cfg.forecast_grid]
+    oracle = make_predictor("oracle", tau=cfg.tau, grid=grid)
+    policy.attach_env(env)
+    oracle.attach_env(env)
+    dt = float(policy.dt)
+    robot_r = float(policy.robot.radius)
+    ahead = _corridor(grid, reach, robot_r + 0.1)
+    recent: deque = deque(maxlen=cfg.tau)  # (pose at t, the planners' forecast in F_t)
+    stats = {"phantom": 0, "standing": 0}
+    hist = HistoryBuffer(max(cfg.tau, 10), dt, policy.sensor)
+    now: dict[str, Any] = {}
+
+    def before(obs, env) -> None:  # the env at time t: the oracle's true future from here
+        hist.push(obs["scan"], obs["pose"], obs["velocity"])
+        now["pose"] = pose = np.asarray(obs["pose"], dtype=np.float64)
+        tf = fit_horizon(oracle.forecast(hist.as_history(), n_samples=1), cfg.tau)
+        now["truth"] = transform_grids(tf.probs, tf.frames, pose, grid) >= 0.5
+
+    def after(obs, action, reward, info) -> None:  # the forecast the planners read at time t
+        st = policy._state(0)
+        if st.forecast is None:
+            return
+        probs, frames = aged_forecast(st.forecast, st.forecast_age - 1)
+        fc = transform_grids(probs, frames, now["pose"], grid)
+        recent.append((now["pose"], fc))
+        truth = now["truth"]
+        free = ~ndimage.binary_dilation(truth, structure=np.ones((1, 3, 3), bool))
+        phantom = bool(((fc[:5] >= threshold) & free[:5] & ahead[None]).any())
+        truly = bool((truth[:5] & ahead[None]).any())
+        standing = abs(float(obs["velocity"][0])) < 0.05
+        stats["standing"] += standing
+        stats["phantom"] += standing and phantom and not truly
+
+    hist.reset()
+    ro = rollout(env, policy, seed, before_step=before, on_step=after)
+    failure, covered = None, {}
+    if ro.outcome == "collision_pedestrian" and len(ro.humans):
+        hum = ro.humans[-1]  # the walkers at the collision (after step T)
+        d = np.linalg.norm(hum[:, :2] - ro.xy[-1], axis=1) - hum[:, 4]
+        j = int(np.argmin(d))
+        spot, r_j = hum[j, :2], float(hum[j, 4])
+        for lead, (pose_t, fc_t) in enumerate(reversed(recent), start=1):
+            if lead > len(fc_t):
+                break
+            p_local = inverse_transform_points(pose_t, spot[None])[0]
+            m = _footprint_max(fc_t[lead - 1], grid, p_local, r_j + 0.5 * grid.resolution)
+            covered[lead] = None if m is None else m >= threshold
+        failure = classify_collision(covered, lead_min)
+    elif ro.outcome == "timeout":
+        failure = "phantom" if stats["phantom"] * dt >= phantom_timeout_s else "timeout"
+    elif ro.outcome != "success":
+        failure = ro.outcome
+    return EpisodeTrace(str(getattr(env.spec, "id", "")), int(seed), ro.outcome, failure, covered,
+                        stats["phantom"] * dt, stats["standing"] * dt, ro.steps)
