@@ -20,7 +20,7 @@ setup(
         "gymnasium>=1.0",
         "pymunk>=6.6",
         "numpy>=1.24",
-        "scipy>=1.10",
+        "scipy>=1.12",  # 1.12: scipy.optimize.isotonic_regression (forecast calibration)
         "stable-baselines3>=2.3",
         "scikit-image>=0.22",
         "safetensors>=0.4",
