@@ -308,8 +308,12 @@ def test_forecast_closed_loop_command_known_answers(capsys):
     assert main(["forecast-closed-loop", "--predictors", "oracle,copy-last", "--envs", "ForteScenario5-v0",
                  "--seeds", "1", "--steps", "40", "--every", "5", "--thresholds", "0.5",
                  "--torch-threads", "1"]) == 0
-    rows = {ln.split()[0]: ln.split() for ln in capsys.readouterr().out.splitlines()
-            if ln.startswith(("oracle", "copy-last"))}
-    o, c = rows["oracle"], rows["copy-last"]  # name thr IoU(k=1 / 5 / 10) recall(...) precision(...)
+    lines = [ln.split() for ln in capsys.readouterr().out.splitlines() if ln.startswith(("oracle", "copy-last"))]
+    rows = {ln[0]: ln for ln in lines if len(ln) > 10}  # name thr IoU(k=1 / 5 / 10) recall(...) precision(...)
+    brier = {ln[0]: ln for ln in lines if len(ln) <= 10}  # name Brier Brier(k=1 / 5 / 10) ECE
+    o, c = rows["oracle"], rows["copy-last"]
     assert [o[i] for i in (2, 4, 6, 9, 11, 14, 16)] == ["1.000"] * 7
     assert float(c[9]) < 0.05 and float(c[11]) < 0.05 and float(c[6]) < 1.0
+    # the oracle's probabilities are its own truth up to the grid transform's interpolation at
+    # the edges of occupied cells (the truth is thresholded): far below copy-last's Brier score
+    assert 0.0 <= float(brier["oracle"][1]) < 0.5 * float(brier["copy-last"][1])
