@@ -16,7 +16,9 @@ def test_collision_classes_on_hand_made_coverage():
     assert classify_collision({1: True, 2: True, 3: False, 4: False}) == "late"
     assert classify_collision({1: False, 2: False, 3: False}) == "missed"
     assert classify_collision({1: None, 2: None}) == "off-grid"
-    assert classify_collision({1: None, 2: False, 5: None}) == "missed"  # on the grid once, never shown
+    # on the grid a second ahead, but beside / behind at the contact: not a forecast miss on the grid
+    assert classify_collision({1: None, 2: None, 9: False, 10: False}) == "off-grid"
+    assert classify_collision({1: None, 2: False, 5: None}) == "missed"  # on the grid at the contact, never shown
     assert classify_collision({}) == "off-grid"
     assert classify_collision({1: True, 2: True}, lead_min=2) == "seen"
 

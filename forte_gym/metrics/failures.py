@@ -9,10 +9,10 @@ names the failure:
   (steps before T) at which a forecast showed j's footprint at its collision position in its
   layer L: ``"seen"`` when some forecast made at least ``lead_min`` steps (0.3 s) ahead
   covered it (the forecast was right; the planner did not get out of the way), ``"late"``
-  when only forecasts made closer than that did, ``"missed"`` when none of the last
-  ``tau`` forecasts did although the spot was on their grid (a false negative), and
-  ``"off-grid"`` when the spot lay outside every one of their grids (beside or behind the
-  robot on the forward grid);
+  when only forecasts made closer than that did, ``"off-grid"`` when none did and the spot
+  lay outside the grids of the last forecasts before the contact (beside or behind the robot
+  on the forward grid), and ``"missed"`` when none did although the spot was on their grid
+  (a false negative);
 * along every episode, **phantom blocking**: the seconds the robot stood (|v| < 0.05 m/s)
   while the forecast marked cells in its way (the corridor ``reach`` m ahead, its width plus
   a margin, layers 1-5) that the truth left free (not within one cell of a true occupied
@@ -39,14 +39,18 @@ COLLISION_CLASSES = ("seen", "late", "missed", "off-grid")
 
 def classify_collision(covered: Mapping[int, bool | None], lead_min: int = 3) -> str:
     """The class of a collision from ``covered[L]``: whether the forecast made L steps before
-    it showed the walker at the collision spot (None: the spot was off that forecast's grid)."""
-    on_grid = {lead: c for lead, c in covered.items() if c is not None}
-    if not on_grid:
-        return "off-grid"
-    if any(c for lead, c in on_grid.items() if lead >= lead_min):
+    it showed the walker at the collision spot (None: the spot was off that forecast's grid).
+    ``"seen"``: shown at some lead >= ``lead_min``; ``"late"``: shown only closer; else
+    ``"off-grid"`` when the spot was off the grid at every lead < ``lead_min`` (the contact was
+    beside or behind the robot, where a forward grid does not look), else ``"missed"``."""
+    shown = [lead for lead, c in covered.items() if c]
+    if any(lead >= lead_min for lead in shown):
         return "seen"
-    if any(on_grid.values()):
+    if shown:
         return "late"
+    final = [covered[lead] for lead in covered if lead < lead_min]
+    if all(c is None for c in final):
+        return "off-grid"
     return "missed"
 
 
