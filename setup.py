@@ -22,6 +22,7 @@ setup(
         "numpy>=1.24",
         "scipy>=1.10",
         "stable-baselines3>=2.3",
+        "sb3-contrib>=2.9",  # RecurrentPPO: the recurrent HEIGHT-style agent
         "scikit-image>=0.22",
         "safetensors>=0.4",
         "tqdm>=4.60",

@@ -8,10 +8,19 @@ integration of the chosen increment into the commanded (v, omega), one command p
 index, zeroed where ``episode_start`` is true. Its actions are the env's own (v m/s,
 omega rad/s), so ``eval-nav`` and ``evaluate_policy`` run it like any other method.
 
-Weights: an SB3 PPO zip (``baselines/height/assets/height_ppo.zip``) holding
-``height_config.json`` (the :class:`HeightConfig`). The policy is rebuilt from that JSON and
-the zip's ``policy.pth`` is read with ``torch.load(weights_only=True)``: nothing is unpickled.
-(``PPO.load`` on the same zip resumes training.)
+Weights: an SB3 PPO or sb3-contrib RecurrentPPO zip (``baselines/height/assets/height_ppo.zip``)
+holding ``height_config.json`` (the :class:`HeightConfig`). The policy is rebuilt from that JSON
+(``arch``: ``"feedforward"``, SB3's ``MultiInputActorCriticPolicy``, or ``"recurrent"``,
+sb3-contrib's ``RecurrentMultiInputActorCriticPolicy``: the same HEIGHT extractor, then an
+LSTM of ``lstm_hidden_size`` for the actor and one for the critic, then the heads) and the zip's
+``policy.pth`` is read with ``torch.load(weights_only=True)``: nothing is unpickled. A zip
+without ``arch`` in its JSON is a feed-forward one (written before the recurrent agent).
+(``PPO.load`` / ``RecurrentPPO.load`` on the same zip resumes training.)
+
+A recurrent agent keeps its LSTM state between ``predict`` calls, one per batch index: the
+state passed in (SB3's ``evaluate_policy`` passes back the one returned), or else the one kept
+from the previous call (``rollout`` / ``eval-nav`` pass none); it is zeroed where
+``episode_start`` is true and by :meth:`HeightPolicy.reset`.
 """
 from __future__ import annotations
 
@@ -29,7 +38,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticPolicy
 from torch import nn
 
 from baselines.height.actions import (
@@ -55,6 +64,7 @@ ASSETS = Path(__file__).resolve().parent / "assets"
 DEFAULT_WEIGHTS = ASSETS / "height_ppo.zip"
 CONFIG_NAME = "height_config.json"  # inside the zip
 STAGES = ("prediction", "transform", "guidance", "local_planner", "total")  # eval-nav's timing keys
+ARCHS = ("recurrent", "feedforward")
 
 
 @dataclass(frozen=True)
@@ -67,10 +77,21 @@ class HeightConfig:
     net_arch: tuple[int, ...] = (256, 256)  # actor and critic MLPs (tanh)
     extractor: dict[str, int] = field(default_factory=dict)  # HeightExtractor kwargs
     log_std_init: float = 0.0  # continuous actions: initial log std of the Gaussian (SB3's default 0)
+    # "feedforward" (SB3 PPO; node embedding straight into the heads) or "recurrent"
+    # (sb3-contrib RecurrentPPO: an LSTM of lstm_hidden_size between the extractor and the heads,
+    # HEIGHT's GRU 128). The default stays feed-forward so zips written before the field load as such.
+    arch: str = "feedforward"
+    lstm_hidden_size: int = 128  # recurrent only
 
     def __post_init__(self) -> None:
         if self.action not in ACTION_MODES:
             raise ConfigError(f"HeightConfig.action must be one of {ACTION_MODES}, got {self.action!r}")
+        if self.arch not in ARCHS:
+            raise ConfigError(f"HeightConfig.arch must be one of {ARCHS}, got {self.arch!r}")
+
+    @property
+    def recurrent(self) -> bool:
+        return self.arch == "recurrent"
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -102,7 +123,24 @@ def height_policy_kwargs(cfg: HeightConfig) -> dict[str, Any]:
           "net_arch": {"pi": arch, "vf": arch}, "activation_fn": nn.Tanh}
     if cfg.action == "continuous":
         kw["log_std_init"] = cfg.log_std_init
+    if cfg.recurrent:  # sb3-contrib: separate actor and critic LSTMs over the shared extractor
+        kw.update(lstm_hidden_size=cfg.lstm_hidden_size, n_lstm_layers=1, shared_lstm=False, enable_critic_lstm=True)
     return kw
+
+
+def policy_class(cfg: HeightConfig) -> type[BasePolicy]:
+    """The SB3 policy class of ``cfg.arch``."""
+    if cfg.recurrent:
+        from sb3_contrib.common.recurrent.policies import RecurrentMultiInputActorCriticPolicy
+
+        return RecurrentMultiInputActorCriticPolicy
+    return MultiInputActorCriticPolicy
+
+
+def build_actor_critic(cfg: HeightConfig) -> BasePolicy:
+    """A freshly initialized actor-critic of ``cfg`` (CPU) on the agent's spaces."""
+    obs_space, act_space = agent_spaces(cfg)
+    return policy_class(cfg)(obs_space, act_space, lambda _: 0.0, **height_policy_kwargs(cfg))
 
 
 def agent_spaces(cfg: HeightConfig, robot: RobotSpec = DEFAULT_ROBOT) -> tuple[spaces.Dict, spaces.Space]:
@@ -123,7 +161,19 @@ def write_height_config(zip_path: str | Path, cfg: HeightConfig) -> None:
         z.writestr(CONFIG_NAME, json.dumps(cfg.to_dict(), indent=2))
 
 
-def load_actor_critic(zip_path: str | Path) -> tuple[MultiInputActorCriticPolicy, HeightConfig]:
+def strip_optimizer(zip_path: str | Path) -> None:
+    """Drop the optimizer state (``policy.optimizer.pth``, two thirds of the bytes) from an agent
+    zip: the shipped ``height`` method needs only ``policy.pth`` and the config (``--init-from``
+    too; ``--resume`` needs a checkpoint, which keeps it)."""
+    zip_path = Path(zip_path)
+    with zipfile.ZipFile(zip_path) as z:
+        items = {n: z.read(n) for n in z.namelist() if n != "policy.optimizer.pth"}
+    with zipfile.ZipFile(zip_path, "w", zipfile.ZIP_DEFLATED) as z:
+        for n, b in items.items():
+            z.writestr(n, b)
+
+
+def load_actor_critic(zip_path: str | Path) -> tuple[BasePolicy, HeightConfig]:
     """The SB3 actor-critic of an agent zip (eval mode, CPU) and its config, without unpickling."""
     zip_path = Path(zip_path)
     if not zip_path.is_file():
@@ -136,8 +186,7 @@ def load_actor_critic(zip_path: str | Path) -> tuple[MultiInputActorCriticPolicy
             raise ValueError(f"{zip_path} is not a HEIGHT agent zip (needs {CONFIG_NAME} and policy.pth)")
         cfg = HeightConfig.from_dict(json.loads(z.read(CONFIG_NAME)))
         state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)
-    obs_space, act_space = agent_spaces(cfg)
-    net = MultiInputActorCriticPolicy(obs_space, act_space, lambda _: 0.0, **height_policy_kwargs(cfg))
+    net = build_actor_critic(cfg)
     net.load_state_dict(state)
     return net.eval(), cfg
 
@@ -150,12 +199,13 @@ class HeightPolicy:
     needed for ``obstacles="static"`` agents (the default).
     """
 
-    def __init__(self, net: MultiInputActorCriticPolicy, cfg: HeightConfig, robot: RobotSpec | None = None,
+    def __init__(self, net: BasePolicy, cfg: HeightConfig, robot: RobotSpec | None = None,
                  name: str = "height") -> None:
         self.net, self.config, self.name = net, cfg, name
         self.robot = robot or DEFAULT_ROBOT
         self._envs: list[gym.Env] = []
         self._command = np.zeros((0, 2))
+        self._lstm_state: tuple[np.ndarray, ...] | None = None  # recurrent: (h, c), each (layers, B, H)
         self.timings: list[dict[str, float]] = []
 
     @classmethod
@@ -172,11 +222,15 @@ class HeightPolicy:
         return self
 
     def reset(self, index: int | None = None) -> None:
-        """Zero the commanded velocity of one batch index (or all)."""
+        """Zero the commanded velocity (and a recurrent agent's LSTM state) of one batch index (or all)."""
         if index is None:
             self._command[:] = 0.0
+            self._lstm_state = None
         else:
             self._command[index] = 0.0
+            if self._lstm_state is not None:
+                for s in self._lstm_state:
+                    s[:, index] = 0.0
 
     def obstacle_ranges(self, scans: np.ndarray) -> np.ndarray:
         """(B, n_beams) ranges the obstacle branch sees: the static-only casts of the attached envs,
@@ -214,7 +268,15 @@ class HeightPolicy:
         starts = np.zeros(b, bool) if episode_start is None else np.asarray(episode_start, bool).reshape(b)
         agent_obs = height_observation(obs, self.obstacle_ranges(obs["scan"]), self.config.obs)
         with torch.no_grad():
-            raw, _ = self.net.predict(agent_obs, deterministic=deterministic)
+            if self.config.recurrent:
+                state_in = self._lstm_state if state is None else state
+                if state_in is not None and np.shape(state_in[0])[1] != b:
+                    state_in = None  # another batch size: start from zeros
+                raw, state = self.net.predict(agent_obs, state=state_in, episode_start=starts,
+                                              deterministic=deterministic)
+                self._lstm_state = tuple(np.array(s, copy=True) for s in state)
+            else:
+                raw, _ = self.net.predict(agent_obs, deterministic=deterministic)
         actions = self.to_env_action(np.asarray(raw), starts)
         self.timings.append({"total": time.perf_counter() - t0})
         return (actions[0] if single else actions), state

@@ -25,6 +25,18 @@ checkpoint with ``reset_num_timesteps=False`` (the learning-rate schedule contin
 previous ``progress.csv`` is kept as ``progress_until_<steps>.csv``). ``init_from`` starts a
 fresh run from the policy weights of an agent zip (fine-tuning: this run's hyperparameters and a
 fresh optimizer; the step count starts at 0 and the first evaluation is the loaded policy).
+
+``arch`` (``--arch``) picks the agent: ``"recurrent"`` (the default since issue 26) is
+sb3-contrib's ``RecurrentPPO`` with the HEIGHT extractor followed by an LSTM of 128 (actor and
+critic one each; HEIGHT has one GRU of 128: sb3-contrib has no GRU, and its shared LSTM would
+take no value gradient) and HEIGHT's PPO settings scaled to one core: 30-step rollouts (HEIGHT's
+BPTT length), 5 epochs, 2 minibatches, clipped value loss (``clip_range_vf`` 0.2; SB3 clips the
+new value around the old one and takes that loss, HEIGHT the max of the clipped and unclipped
+losses), lr linearly decayed; its ``n_envs`` envs are stepped in one process (``vec_env``
+``"dummy"``) instead of 28 processes. ``"feedforward"`` is the earlier SB3 PPO agent
+(``--arch feedforward --n-envs 2 --n-steps 128 --lr 3e-4 --clip-range-vf 0 --vec-env subproc``
+are its shipped settings). ``init_from`` with a feed-forward zip and a recurrent run loads the
+extractor's weights only (the LSTMs and heads start fresh).
 """
 from __future__ import annotations
 
@@ -40,6 +52,7 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import (
     BaseCallback,
     CallbackList,
@@ -70,16 +83,20 @@ class TrainConfig:
     """One ``train-height`` run."""
 
     out: str = "runs/height"
+    arch: str = "recurrent"  # "recurrent" (RecurrentPPO, LSTM 128; HEIGHT's GRU) or "feedforward" (PPO)
+    lstm_hidden_size: int = 128  # recurrent (HEIGHT: GRU of 128)
     action: str = "increments"  # "increments" (HEIGHT) or "continuous"
     log_std_init: float = 0.0  # continuous: initial log std of the Gaussian policy (in the [-1, 1] box)
     obstacles: str = "static"  # "static" (HEIGHT, privileged) or "raw"
     total_steps: int = 1_000_000  # env steps the learning-rate schedule spans
     minutes: float = 0.0  # wall-clock budget of this invocation (0 = until total_steps)
-    n_envs: int = 2  # env processes (HEIGHT: 28)
-    n_steps: int = 128  # rollout steps per env per update (HEIGHT: 30)
+    n_envs: int = 8  # envs (HEIGHT: 28 processes)
+    vec_env: str = "dummy"  # "dummy": all envs in this process (one core), "subproc": one process each
+    n_steps: int = 30  # rollout steps per env per update (HEIGHT: 30)
     n_epochs: int = 5
     n_minibatches: int = 2
     lr: float = 3e-4  # initial Adam learning rate, linearly decayed (HEIGHT: 5e-5)
+    clip_range_vf: float = 0.2  # clipped value loss (HEIGHT: clipped, 0.2); 0 = unclipped
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -88,7 +105,7 @@ class TrainConfig:
     max_grad_norm: float = 0.5
     seed: int = 0
     eval_every: int = 50_000  # env steps between held-out evaluations
-    eval_per_env: int = 2  # held-out seeds per registered env id
+    eval_per_env: int = 4  # held-out seeds per registered env id (4 x 8 ids = the 32 held-out episodes)
     ckpt_every: int = 50_000  # env steps between checkpoints
     env_ids: tuple[str, ...] = ENV_IDS
     torch_threads: int = 1
@@ -109,9 +126,9 @@ def _make_eval_env(cfg: TrainConfig, agent: HeightConfig):
 def make_train_vec_env(cfg: TrainConfig, agent: HeightConfig, seed_offset: int = 0) -> VecEnv:
     """``n_envs`` randomized scenario mixes, each seeded from ``cfg.seed``, its rank and
     ``seed_offset`` (the resumed step count, so a resumed run draws new episodes;
-    ``SubprocVecEnv`` when n_envs > 1)."""
+    ``SubprocVecEnv`` when n_envs > 1 and ``vec_env == "subproc"``)."""
     fns = [partial(_make_train_env, i, cfg, agent, seed_offset) for i in range(cfg.n_envs)]
-    if cfg.n_envs == 1:
+    if cfg.n_envs == 1 or cfg.vec_env == "dummy":
         return DummyVecEnv(fns)
     return SubprocVecEnv(fns)
 
@@ -121,24 +138,60 @@ def linear_schedule(lr: float):
     return lambda progress_remaining: lr * progress_remaining
 
 
-def new_model(cfg: TrainConfig, agent: HeightConfig, env: VecEnv, logger_dir: str | None = None) -> PPO:
-    """A fresh PPO with HEIGHT's hyperparameters scaled to ``cfg``."""
+def algorithm(cfg_or_agent: TrainConfig | HeightConfig) -> type[BaseAlgorithm]:
+    """``RecurrentPPO`` (sb3-contrib) for a recurrent agent, else SB3's ``PPO``."""
+    if cfg_or_agent.arch == "recurrent":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+    return PPO
+
+
+def new_model(cfg: TrainConfig, agent: HeightConfig, env: VecEnv, logger_dir: str | None = None) -> BaseAlgorithm:
+    """A fresh PPO (or RecurrentPPO) with HEIGHT's hyperparameters scaled to ``cfg``."""
     rollout = cfg.n_envs * cfg.n_steps
-    return PPO("MultiInputPolicy", env, learning_rate=linear_schedule(cfg.lr), n_steps=cfg.n_steps,
-               batch_size=rollout // cfg.n_minibatches, n_epochs=cfg.n_epochs, gamma=cfg.gamma,
-               gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
-               max_grad_norm=cfg.max_grad_norm, policy_kwargs=height_policy_kwargs(agent), seed=cfg.seed,
-               device="cpu", verbose=0)
+    policy = "MultiInputLstmPolicy" if agent.recurrent else "MultiInputPolicy"
+    return algorithm(agent)(policy, env, learning_rate=linear_schedule(cfg.lr), n_steps=cfg.n_steps,
+                            batch_size=rollout // cfg.n_minibatches, n_epochs=cfg.n_epochs, gamma=cfg.gamma,
+                            gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
+                            clip_range_vf=cfg.clip_range_vf if cfg.clip_range_vf > 0 else None,
+                            ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm,
+                            policy_kwargs=height_policy_kwargs(agent), seed=cfg.seed, device="cpu", verbose=0)
 
 
-def init_weights(model: PPO, zip_path: str | Path, agent: HeightConfig) -> None:
-    """Load the policy weights of the agent zip ``zip_path`` into ``model`` (fine-tuning); its
-    :class:`HeightConfig` must be this run's, so the networks and spaces match."""
+EXTRACTOR_PREFIXES = ("features_extractor.", "pi_features_extractor.", "vf_features_extractor.")
+
+
+def init_weights(model: BaseAlgorithm, zip_path: str | Path, agent: HeightConfig) -> list[str]:
+    """Load the policy weights of the agent zip ``zip_path`` into ``model`` (fine-tuning); returns
+    the keys loaded. Its :class:`HeightConfig` must be this run's, so the networks and spaces
+    match, except that a feed-forward zip may start a recurrent run of the same interface: then
+    only the HEIGHT extractor's weights are loaded (the LSTMs and heads stay fresh)."""
     net, saved = load_actor_critic(zip_path)
-    if saved != agent:
-        raise ValueError(f"--init-from {zip_path}: its agent config {saved.to_dict()} is not this run's "
-                         f"{agent.to_dict()} (pass the same --action / --obstacles)")
-    model.policy.load_state_dict(net.state_dict())
+    if saved == agent:
+        model.policy.load_state_dict(net.state_dict())
+        return list(net.state_dict())
+    if agent.recurrent and not saved.recurrent and dataclasses.replace(saved, arch=agent.arch,
+                                                                       lstm_hidden_size=agent.lstm_hidden_size) == agent:
+        state = {k: v for k, v in net.state_dict().items() if k.startswith(EXTRACTOR_PREFIXES)}
+        missing, unexpected = model.policy.load_state_dict(state, strict=False)
+        assert not unexpected, unexpected
+        return list(state)
+    raise ValueError(f"--init-from {zip_path}: its agent config {saved.to_dict()} is not this run's "
+                     f"{agent.to_dict()} (pass the same --action / --obstacles)")
+
+
+class StatefulPredictor:
+    """``predict(obs, episode_start=...)`` of a recurrent SB3 model that keeps its LSTM state
+    between calls (``rollout`` passes none back); zeroed at episode starts by the model."""
+
+    def __init__(self, model: BaseAlgorithm) -> None:
+        self.model, self.state = model, None
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        action, self.state = self.model.predict(observation, state=self.state if state is None else state,
+                                                episode_start=episode_start, deterministic=deterministic)
+        return action, self.state
 
 
 def latest_checkpoint(out: Path) -> Path | None:
@@ -245,7 +298,8 @@ class TqdmProgress(BaseCallback):
 
 def agent_config(cfg: TrainConfig) -> HeightConfig:
     return HeightConfig(obs=HeightObsConfig(obstacles=cfg.obstacles), action=cfg.action,
-                        log_std_init=cfg.log_std_init if cfg.action == "continuous" else 0.0)
+                        log_std_init=cfg.log_std_init if cfg.action == "continuous" else 0.0, arch=cfg.arch,
+                        lstm_hidden_size=cfg.lstm_hidden_size if cfg.arch == "recurrent" else 128)
 
 
 def train(cfg: TrainConfig, resume: bool = False) -> Path:
@@ -260,15 +314,15 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     env = make_train_vec_env(cfg, agent, checkpoint_steps(ckpt) if ckpt else 0)
     eval_env = DummyVecEnv([partial(_make_eval_env, cfg, agent)])
     if ckpt is not None:
-        model = PPO.load(ckpt, env=env, device="cpu")
+        model = algorithm(agent).load(ckpt, env=env, device="cpu")
         print(f"[train-height] resuming from {ckpt} at {model.num_timesteps} steps", flush=True)
     else:
         if resume:
             print(f"[train-height] --resume: no checkpoint in {out / 'checkpoints'}; starting fresh", flush=True)
         model = new_model(cfg, agent, env)
         if cfg.init_from:
-            init_weights(model, cfg.init_from, agent)
-            print(f"[train-height] fresh run from the weights of {cfg.init_from}", flush=True)
+            keys = init_weights(model, cfg.init_from, agent)
+            print(f"[train-height] fresh run from {len(keys)} weight tensors of {cfg.init_from}", flush=True)
         for f in ("eval_log.csv", "progress.csv"):
             (out / f).unlink(missing_ok=True)
     if ckpt is not None and (out / "progress.csv").is_file():  # SB3's CSV logger truncates its file
@@ -300,10 +354,14 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     return final
 
 
-def evaluate_agent(model: PPO, cfg: TrainConfig, episodes: list[tuple[str, dict[str, Any], int]]) -> dict[str, Any]:
+def evaluate_agent(model: BaseAlgorithm, cfg: TrainConfig,
+                   episodes: list[tuple[str, dict[str, Any], int]]) -> dict[str, Any]:
     """Play ``episodes`` deterministically with ``model`` on HEIGHT-wrapped envs: success rate,
-    mean return and the outcome of each episode."""
+    mean return and the outcome of each episode (a recurrent model keeps its LSTM state within
+    an episode and starts each from zeros)."""
     agent = agent_config(cfg)
+    if agent.recurrent:
+        model = StatefulPredictor(model)
     env = wrap_height_env(ScenarioMix(cfg.env_ids, episodes=episodes), agent, monitor=False)
     outcomes, returns = [], []
     for _ in episodes:  # the mix plays its fixed episodes in order (reset without a seed)

@@ -7,11 +7,17 @@ The run folder (``--out``) gets ``config.json``, ``progress.csv`` (SB3's logger)
 (``reset_num_timesteps=False``). Copy ``best_model.zip`` to
 ``baselines/height/assets/height_ppo.zip`` to make it the shipped ``height`` method.
 
-Example (the shipped model)::
+``--arch recurrent`` (the default) trains sb3-contrib's RecurrentPPO (the HEIGHT extractor, then
+an LSTM of 128, HEIGHT's GRU) with HEIGHT's PPO settings scaled to one core (``--n-envs`` envs
+in this process, 30-step rollouts, 5 epochs, 2 minibatches, clipped value loss);
+``--arch feedforward`` the earlier SB3 PPO agent. Examples (docs/baselines.md has the runs)::
 
-    forte-gym train-height --out runs/height --total-steps 600000 --minutes 35
-    forte-gym train-height --out runs/height --total-steps 600000 --minutes 35 --resume
-    forte-gym train-height --out runs/height_ft --init-from baselines/height/assets/height_ppo.zip ...
+    forte-gym train-height --out runs/height_rec --init-from baselines/height/assets/height_ppo.zip \
+        --total-steps 400000 --minutes 60 --torch-threads 1
+    forte-gym train-height --out runs/height_rec --total-steps 400000 --minutes 30 --resume
+    # the earlier feed-forward agent (its shipped settings)
+    forte-gym train-height --arch feedforward --n-envs 2 --n-steps 128 --lr 3e-4 --clip-range-vf 0 \
+        --vec-env subproc --out runs/height --total-steps 600000 --minutes 35
 """
 from __future__ import annotations
 
@@ -26,6 +32,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init-from", default=d.init_from,
                    help="agent zip whose policy weights start this (fresh) run: fine-tuning with these settings")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+    p.add_argument("--arch", choices=("recurrent", "feedforward"), default=d.arch,
+                   help="recurrent: RecurrentPPO with an LSTM after the HEIGHT extractor (HEIGHT's GRU); "
+                        "feedforward: SB3 PPO (the earlier agent)")
+    p.add_argument("--lstm-hidden", type=int, default=d.lstm_hidden_size, help="recurrent: LSTM size")
     p.add_argument("--action", choices=("increments", "continuous"), default=d.action,
                    help="HEIGHT's 9 velocity increments or the continuous (v, omega) box")
     p.add_argument("--log-std-init", type=float, default=d.log_std_init,
@@ -34,12 +44,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="obstacle scan: static geometry only (HEIGHT, privileged) or the raw scan")
     p.add_argument("--total-steps", type=int, default=d.total_steps, help="env steps the lr schedule spans")
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-clock budget of this invocation (0 = none)")
-    p.add_argument("--n-envs", type=int, default=d.n_envs, help="env processes (SubprocVecEnv when > 1)")
+    p.add_argument("--n-envs", type=int, default=d.n_envs, help="envs stepped together (HEIGHT: 28)")
+    p.add_argument("--vec-env", choices=("dummy", "subproc"), default=d.vec_env,
+                   help="dummy: all envs in this process (one core); subproc: a process per env")
     p.add_argument("--n-steps", type=int, default=d.n_steps, help="rollout steps per env per update")
     p.add_argument("--n-epochs", type=int, default=d.n_epochs, help="PPO epochs per update")
     p.add_argument("--n-minibatches", type=int, default=d.n_minibatches,
                    help="minibatches per epoch (batch = n_envs x n_steps / n_minibatches)")
-    p.add_argument("--lr", type=float, default=d.lr, help="initial learning rate (linear decay to 0)")
+    p.add_argument("--lr", type=float, default=d.lr,
+                   help="initial learning rate, linear decay to 0 (HEIGHT: 5e-5 over 2e8 steps; default larger for "
+                        "runs of 1e5-1e6 steps)")
+    p.add_argument("--clip-range-vf", type=float, default=d.clip_range_vf,
+                   help="clipped value loss range (HEIGHT: 0.2); 0 = unclipped")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--eval-every", type=int, default=d.eval_every, help="env steps between held-out evaluations")
     p.add_argument("--eval-per-env", type=int, default=d.eval_per_env, help="held-out seeds per env id")
@@ -53,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     from baselines.height.train import TrainConfig, train
 
     cfg = TrainConfig(
-        out=args.out, action=args.action, log_std_init=args.log_std_init, obstacles=args.obstacles,
+        out=args.out, arch=args.arch, lstm_hidden_size=args.lstm_hidden, vec_env=args.vec_env,
+        clip_range_vf=args.clip_range_vf, action=args.action, log_std_init=args.log_std_init, obstacles=args.obstacles,
         total_steps=args.total_steps, minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps,
         n_epochs=args.n_epochs, n_minibatches=args.n_minibatches, lr=args.lr, seed=args.seed,
         eval_every=args.eval_every, eval_per_env=args.eval_per_env, ckpt_every=args.ckpt_every,
