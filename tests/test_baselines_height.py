@@ -263,7 +263,8 @@ def test_init_from_loads_the_agent_weights_and_refuses_another_config(tmp_path):
 
     from baselines.height.train import TrainConfig, agent_config, init_weights, new_model
 
-    cfg = TrainConfig(n_envs=1, n_steps=16, env_ids=("ForteCorridor-v0",))
+    arch = HeightPolicy.load(DEFAULT_WEIGHTS).config.arch  # the shipped agent's (recurrent or feed-forward)
+    cfg = TrainConfig(arch=arch, n_envs=1, n_steps=16, env_ids=("ForteCorridor-v0",))
     agent = agent_config(cfg)
     env = DummyVecEnv([lambda: wrap_height_env(ScenarioMix(cfg.env_ids), agent)])
     model = new_model(cfg, agent, env)
