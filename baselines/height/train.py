@@ -1,20 +1,28 @@
-"""Training the HEIGHT-style agent with stable-baselines3 PPO (``forte-gym train-height``).
+"""Training the HEIGHT-style agent with stable-baselines3 PPO or sb3-contrib RecurrentPPO
+(``forte-gym train-height``).
 
 HEIGHT's PPO (CrowdNav_HEIGHT config: 28 envs x 30-step rollouts, 5 epochs, 2 minibatches,
-clip 0.2, value coefficient 0.5, entropy 0.01, GAE 0.95, gamma 0.99, Adam 5e-5 linearly
-decayed, gradient clip 0.5, 2e8 steps) scaled to a small CPU machine: ``n_envs`` processes
-(``SubprocVecEnv``) x ``n_steps`` rollouts, the same epochs, minibatch count, clip, loss
+clip 0.2, clipped value loss, value coefficient 0.5, entropy 0.01, GAE 0.95, gamma 0.99, Adam
+5e-5 linearly decayed, gradient clip 0.5, 2e8 steps, a GRU of 128) scaled to a small CPU
+machine: ``n_envs`` envs x ``n_steps`` rollouts, the same epochs, minibatch count, clip, loss
 coefficients, GAE, gamma and gradient clip, and a larger learning rate (``lr``, linearly
 decayed to 0 over ``total_steps``) because the budget is about 1/1000 of HEIGHT's steps.
-Changed from HEIGHT: 28 -> 2 envs, 30 -> 128 rollout steps (256 samples per update instead of
-840, minibatches of 128), lr 5e-5 -> 3e-4, 2e8 -> a few 1e5 steps, no GRU (feed-forward PPO;
-see ``network.py``). The action space is HEIGHT's increments: in two 20k-step runs side by
+
+The defaults are the recurrent agent's (``arch="recurrent"``, see below): 28 -> 8 envs, all
+stepped in this process (``vec_env="dummy"``, one core), 30-step rollouts (240 samples per
+update instead of 840, minibatches of 120), clipped value loss 0.2, lr 5e-5 -> 3e-4, 2e8 -> a
+few 1e5 steps, 32 held-out episodes (``eval_per_env`` 4).
+
+The feed-forward agent (``arch="feedforward"``; the shipped ``height_ppo.zip``) ran 28 -> 2
+envs (``SubprocVecEnv``), 30 -> 128 rollout steps (256 samples per update, minibatches of
+128), lr 3e-4, no value clipping, no GRU (``network.py``): ``--arch feedforward --n-envs 2
+--n-steps 128 --clip-range-vf 0 --vec-env subproc --eval-per-env 2 --total-steps 600000``.
+The action space is HEIGHT's increments: in two 20k-step runs side by
 side (1 env each, same seed) the held-out return of the increment agent rose from -47.0 to
 -21.6 while the continuous-box agent's fell from -20.1 to -28.4 (neither succeeded yet). At 16
 envs x 64 steps in 8 minibatches (a later measurement; ``docs/baselines.md``, ``docs/results/height/``) the continuous box
 (``log_std_init`` -1) learned at least as fast as the increments, and neither beat the shipped
-increment agent on the held-out episodes within 0.5-1.2M steps. The defaults are the shipped
-agent's settings (its run added ``--total-steps 600000``).
+increment agent on the held-out episodes within 0.5-1.2M steps.
 
 A run folder holds ``config.json``, SB3's ``progress.csv`` (the logger's CSV), ``eval_log.csv``
 (one row per held-out evaluation, the first at step 0 = the untrained policy) and its plot
