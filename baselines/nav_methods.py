@@ -60,8 +60,8 @@ NAV_METHODS: dict[str, dict[str, Any]] = {
     # the same at the rate this CPU sustains (baselines.scope_pipeline.REALTIME_SCOPE): the rows
     # the 2-core machine can afford at 20 seeds per scenario
     **{f"{m}-rt": {"make": partial(_scope_realtime, m), "local_planner": "DWA",
-                   "description": f"{label}, 1 sample, 6 steps, bf16, a forecast every 0.6 s (1.7 Hz, the rate one "
-                                  f"core here sustains) -> A* -> DWA"}
+                   "description": f"{label}, 1 sample, 6 steps, a forecast every 0.6 s (1.7 Hz, the rate one Xeon "
+                                  f"core sustains in bf16; bf16 where the CPU has it, else float32) -> A* -> DWA"}
        for m, label in (("scope", "SCOPE"), ("scope++", "SCOPE++"), ("so-scope", "SO-SCOPE"))},
     # diagnostics of those rows: the same A* + DWA pipeline fed the privileged true future over
     # 6 steps, every cycle and at the -rt rows' rate, so the pipeline's ceiling and the cost of
