@@ -87,6 +87,20 @@ def write_rollout_log(run: str | Path, out_csv: str | Path) -> Path:
     return out_csv
 
 
+def keep_run_records(run: str | Path, dest: str | Path) -> Path:
+    """Copy what a training run folder's figures need into ``dest`` (committed; the run folder
+    is not): its ``eval_log.csv`` and ``config.json``, and the rollout curve as ``rollouts.csv``
+    (:func:`write_rollout_log`)."""
+    import shutil
+
+    run, dest = Path(run), Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("eval_log.csv", "config.json"):
+        shutil.copy(run / f, dest / f)
+    write_rollout_log(run, dest / "rollouts.csv")
+    return dest
+
+
 def plot_run_comparison(runs: dict[str, tuple[str | Path, str | Path | None]], out_png: str | Path,
                         title: str = "HEIGHT-style PPO: training configurations") -> Path:
     """Several runs side by side: held-out mean return and success rate (markers, from each

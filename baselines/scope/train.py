@@ -96,10 +96,8 @@ class ScopeTrainConfig:
     @classmethod
     def from_recipe(cls, recipe: str = "reference", **fields: Any) -> ScopeTrainConfig:
         """The recipe's optimiser settings, then ``fields`` on top (a field set to None keeps the recipe's)."""
-        if recipe not in SCOPE_RECIPES:
-            raise ValueError(f"recipe must be one of {sorted(SCOPE_RECIPES)}, got {recipe!r}")
         given = {k: v for k, v in fields.items() if v is not None}
-        return cls(recipe=recipe, **{**SCOPE_RECIPES[recipe], **given})
+        return cls(recipe=recipe, **{**SCOPE_RECIPES.get(recipe, {}), **given})  # __post_init__ checks the name
 
     def step_cap(self, n_windows: int) -> int:
         """The step limit: ``max_steps`` if set, else ``epochs`` passes over ``n_windows`` at

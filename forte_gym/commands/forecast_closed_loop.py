@@ -93,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     history_length = max([tau] + [int(getattr(pr, "history_length", None) or tau) for pr in preds.values()])
     acc = {(n, t): np.zeros((4, tau)) for n in names for t in ths}  # inter, union, new_hit, new_pred
     rel = {n: ReliabilityStats(tau) for n in names}
-    calibrators = {n: Calibrator.load(f) for n, f in json.loads(args.calibration).items()}
+    calibration_files = json.loads(args.calibration)
+    calibrators = {n: Calibrator.load(f) for n, f in calibration_files.items()}
     unknown = sorted(set(calibrators) - set(names))
     if unknown:
         raise SystemExit(f"--calibration names {unknown}, not among --predictors {names}")
@@ -166,18 +167,19 @@ def run(args: argparse.Namespace) -> int:
 
             print(f"{n:10s} {t:4.2f}  {fmt(iou):22s} {fmt(rec):24s} {fmt(prec):24s}")
     print(f"{'predictor':10s} {'Brier':>8s} {'Brier k=1/5/10':24s} {'ECE':>7s}  (every cell; base rate "
-          f"{rel[names[0]].base_rate():.4f})" if names else "")
+          f"{rel[names[0]].base_rate():.4f})")
     for n in names:
         r = rel[n]
         bk = " / ".join(f"{r.brier(k):.4f}" for k in ks)
         label = n + (" (cal.)" if n in calibrators else "")
         print(f"{label:10s} {r.brier():8.5f} {bk:24s} {r.ece():7.4f}")
-        table.setdefault("calibration", {})[n] = {**r.to_dict(), "calibrator": args_calibration(args, n)}
+        table.setdefault("calibration", {})[n] = {**r.to_dict(), "calibrator": calibration_files.get(n)}
     if args.reliability:
         plot_reliability(args.reliability, rel, f"{args.envs}, seeds {seeds}, {n_fc} forecasts, aggregate {aggregate}",
                          {n: n + (" (calibrated)" if n in calibrators else "") for n in names})
         print(f"wrote {args.reliability}")
     if args.fit_calibration:
+        import dataclasses
         from pathlib import Path
 
         from forte_gym.metrics.calibration import from_stats
@@ -185,9 +187,8 @@ def run(args: argparse.Namespace) -> int:
         for n in names:
             for method in ("temperature", "isotonic"):
                 cal = from_stats(rel[n], method)
-                cal = Calibrator(cal.method, cal.temperature, cal.xs, cal.ys,
-                                 {**cal.info, "predictor": n, "aggregate": aggregate, "envs": args.envs, "seeds": seeds,
-                                  "forecasts": n_fc, "n_samples": args.n_samples})
+                cal = dataclasses.replace(cal, info={**cal.info, "predictor": n, "aggregate": aggregate, "envs": args.envs,
+                                                     "seeds": seeds, "forecasts": n_fc, "n_samples": args.n_samples})
                 path = cal.save(Path(args.fit_calibration) / f"{n}_{method}.json")
                 extra = f" T = {cal.temperature:.3f}" if method == "temperature" else ""
                 print(f"wrote {path}{extra}")
@@ -201,12 +202,6 @@ def run(args: argparse.Namespace) -> int:
         Path(args.out).write_text(json.dumps({"forecasts": n_fc, "envs": args.envs, "seeds": args.seeds,
                                               "n_samples": args.n_samples, "results": table}, indent=1))
     return 0
-
-
-def args_calibration(args: argparse.Namespace, name: str) -> str | None:
-    import json
-
-    return json.loads(args.calibration).get(name)
 
 
 def plot_reliability(path: str, rel: dict, where: str, labels: dict[str, str]) -> None:

@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ReliabilityStats", "Calibrator", "fit_temperature", "fit_isotonic", "brier_score", "CALIBRATION_METHODS"]
+__all__ = ["ReliabilityStats", "Calibrator", "fit_temperature", "fit_isotonic", "from_stats", "brier_score",
+           "CALIBRATION_METHODS"]
 
 CALIBRATION_METHODS = ("temperature", "isotonic")
 _EPS = 1e-6

@@ -11,11 +11,10 @@ from those copies (so it redraws without the run folders, which are not committe
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 from pathlib import Path
 
-from baselines.height.plots import plot_run_comparison, write_rollout_log
+from baselines.height.plots import keep_run_records, plot_run_comparison
 
 HERE = Path(__file__).resolve().parent
 
@@ -30,11 +29,7 @@ def label(cfg: dict) -> str:
 
 def main(run_dirs: list[str]) -> None:
     for run in map(Path, run_dirs):
-        dest = HERE / run.name
-        dest.mkdir(exist_ok=True)
-        for f in ("eval_log.csv", "config.json"):
-            shutil.copy(run / f, dest / f)
-        write_rollout_log(run, dest / "rollouts.csv")
+        keep_run_records(run, HERE / run.name)
     runs = {}
     for d in sorted(p for p in HERE.iterdir() if (p / "config.json").is_file()):
         cfg = json.loads((d / "config.json").read_text())

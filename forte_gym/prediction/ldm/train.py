@@ -142,6 +142,7 @@ class Trainer:
         nv = min(cfg.val_windows, len(val_ds))
         self.val_idx = np.sort(rs.choice(len(val_ds), nv, replace=False)) if nv else np.zeros(0, np.int64)
         self.paused = False
+        self.last_val_row: dict[str, Any] | None = None  # the latest validation row (checkpoint selection)
         self.loop = BudgetedLoop(self.out, LoopSettings(
             seed=cfg.seed, warmup_steps=cfg.warmup_steps, weight_decay=cfg.weight_decay, ema_decay=cfg.ema_decay,
             grad_clip=cfg.grad_clip, log_every=cfg.log_every, val_every_s=cfg.val_every_s,
@@ -428,7 +429,7 @@ class Trainer:
         validation row is at least as good as the best so far under ``TrainConfig.select_metric``
         (on a tie the later, longer-trained snapshot wins; a nan score never does)."""
         metric = self.cfg.select_metric
-        row = getattr(self, "last_val_row", None)
+        row = self.last_val_row
         if metric == "final" or row is None:
             return
         score = selection_score(row, metric)

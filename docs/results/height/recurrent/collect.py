@@ -9,15 +9,14 @@ run folder given, its ``eval_log.csv``, ``config.json`` and training rollouts' c
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 from pathlib import Path
 
 from baselines.height.plots import (
+    keep_run_records,
     plot_learning_curve,
     plot_run_comparison,
     read_eval_log,
-    write_rollout_log,
 )
 
 HERE = Path(__file__).resolve().parent
@@ -32,11 +31,7 @@ def label(name: str, cfg: dict) -> str:
 def main(run_dirs: list[str]) -> None:
     names = []
     for run in map(Path, run_dirs):
-        dest = HERE / run.name
-        dest.mkdir(exist_ok=True)
-        for f in ("eval_log.csv", "config.json"):
-            shutil.copy(run / f, dest / f)
-        write_rollout_log(run, dest / "rollouts.csv")
+        keep_run_records(run, HERE / run.name)
         names.append(run.name)
     first = HERE / names[0]
     plot_learning_curve(first / "eval_log.csv", HERE / "learning_curve.png",
