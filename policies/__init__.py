@@ -37,6 +37,8 @@ FORTE_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "forte-dwa": ("FORTE (DWA): forecast -> TSR -> DWA", {}),
     "forte-teb": ("FORTE (TEB): forecast -> TSR -> TEB-like", {"local_planner": "teb"}),
     "forte-mppi": ("FORTE (MPPI): forecast -> TSR -> MPPI", {"local_planner": "mppi"}),
+    "forte-lattice": ("FORTE (ST-lattice): forecast -> TSR -> space-time lattice search",
+                      {"local_planner": "lattice"}),
     "forte-no-tsr": ("FORTE w/o TSR planner: A* on the flattened forecast -> DWA", {"guidance": "astar"}),
     "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"planners": {"tsr": {**FORTE_TSR, "w_dir": 0.0}}}),
     "forte-oracle": ("FORTE (DWA) with oracle prediction (privileged upper bound)", {"predictor": "oracle"}),

@@ -1,4 +1,4 @@
-"""``forte-gym bench-planning``: per-cycle wall time of TSR, A* reference, DWA, TEB-like and MPPI.
+"""``forte-gym bench-planning``: per-cycle wall time of TSR, A* reference, DWA, TEB-like, MPPI and the lattice.
 
 The scene is synthetic but shaped like the env's: a 3 m wide corridor ahead of the robot
 with a few pedestrian blobs (0.25 m radius) walking toward and away from the robot and
@@ -11,7 +11,8 @@ FORTE configuration the policy runs (``policies.forte.FORTE_TSR`` / ``FORTE_DWA`
 rollouts with forecast extrapolation, and the robot-centred local costmap); the bars apply
 to the latter. MPPI (``forte_gym.planning.mppi``, the ``forte-mppi`` local planner) runs
 beside DWA on the same FORTE scene in the same loop, so their medians are comparable (same
-machine, same load): its bar is twice the FORTE DWA's median.
+machine, same load): its bar is twice the FORTE DWA's median. So does the space-time lattice
+search (``forte_gym.planning.lattice``, the ``forte-lattice`` local planner), with the same bar.
 """
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
         TSRPlanner,
     )
     from forte_gym.planning.dwa import LOCAL_GRID
+    from forte_gym.planning.lattice import LatticeParams, LatticePlanner, commands
     from forte_gym.planning.mppi import MPPIParams, MPPIPlanner
     from policies.forte import FORTE_DWA, FORTE_TSR
 
@@ -82,14 +84,16 @@ def run(args: argparse.Namespace) -> int:
     tsr_f = TSRPlanner(TSRParams.from_kwargs(**FORTE_TSR))
     dwa_f = DWAPlanner(DWAParams.from_kwargs(**FORTE_DWA))
     mppi = MPPIPlanner(MPPIParams(tau=10), seed=args.seed)
+    lattice = LatticePlanner(LatticeParams(tau=10))
     # the local costmap of the same scene: the corridor walls on the robot-centred grid
     lc = LOCAL_GRID.cell_centers()
     local_map = ((np.abs(lc[..., 1]) > 1.5) & (np.abs(lc[..., 1]) < 1.7)).astype(np.float64)
     times: dict[str, list[float]] = {k: [] for k in ("tsr", "tsr_no_prev", "astar_ref", "dwa", "teb",
-                                                     "tsr_forte", "dwa_forte", "mppi")}
+                                                     "tsr_forte", "dwa_forte", "mppi", "lattice")}
     modes: dict[str, int] = {}
     teb_nfev = []
     mppi_modes: dict[str, int] = {}
+    lattice_modes: dict[str, int] = {}
     prev, prev_f, v = None, None, 0.3
     for c, (o, fc) in enumerate(scenes):
         timed = c >= args.warmup
@@ -110,13 +114,17 @@ def run(args: argparse.Namespace) -> int:
         t7 = time.perf_counter()
         m = mppi.plan(o, fc, rf.path, v, 0.0, local_map=local_map, goal=goal)
         t8 = time.perf_counter()
+        la = lattice.plan(o, fc, rf.path, v, 0.0, local_map=local_map, goal=goal)
+        t9 = time.perf_counter()
         prev, prev_f = r.path, rf.path
         if timed:
-            for k, dt_ in zip(times, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6, t8 - t7)):
+            for k, dt_ in zip(times, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6, t8 - t7,
+                                      t9 - t8)):
                 times[k].append(dt_)
             modes[r.status] = modes.get(r.status, 0) + 1
             teb_nfev.append(e.nfev)
             mppi_modes[m.status] = mppi_modes.get(m.status, 0) + 1
+            lattice_modes[la.status] = lattice_modes.get(la.status, 0) + 1
         del d
     load = os.getloadavg()
     print(f"forte-gym bench-planning: {n} cycles, synthetic corridor with 4 moving pedestrians, seed {args.seed}")
@@ -125,11 +133,12 @@ def run(args: argparse.Namespace) -> int:
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     bars = {"tsr": 5.0, "tsr_no_prev": 5.0, "dwa": 10.0, "teb": 30.0, "tsr_forte": 5.0, "dwa_forte": 10.0,
-            "mppi": 2.0 * 1e3 * float(np.median(times["dwa_forte"]))}
+            "mppi": 2.0 * 1e3 * float(np.median(times["dwa_forte"])),
+            "lattice": 2.0 * 1e3 * float(np.median(times["dwa_forte"]))}
     labels = {"tsr": "TSR (with hysteresis)", "tsr_no_prev": "TSR (no previous path)",
               "astar_ref": "A* reference (w/o TSR)", "dwa": "DWA (module defaults)", "teb": "TEB-like",
               "tsr_forte": "TSR (FORTE_TSR)", "dwa_forte": "DWA (FORTE_DWA + local map)",
-              "mppi": "MPPI (MPPIParams + local map)"}
+              "mppi": "MPPI (MPPIParams + local map)", "lattice": "ST-lattice (LatticeParams + map)"}
     for k, ts in times.items():
         bar = bars.get(k)
         verdict = "" if bar is None else (f"  bar {bar:.1f} ms: " + ("PASS" if np.median(ts) * 1e3 <= bar else "FAIL"))
@@ -138,4 +147,8 @@ def run(args: argparse.Namespace) -> int:
     p = mppi.params
     print(f"  MPPI: {p.iterations} iterations x ({p.batch_size} sampled + structured) sequences of {p.n_steps} steps "
           f"({p.horizon:.1f} s); bar = 2 x DWA (FORTE_DWA)'s median; statuses {mppi_modes}")
+    q = lattice.params
+    print(f"  ST-lattice: beam {q.beam_width} x {len(commands(q))} primitives of {q.segment_steps} steps, "
+          f"{q.n_steps // q.segment_steps} layers ({q.n_steps * q.model_dt:.1f} s); bar = 2 x DWA (FORTE_DWA)'s "
+          f"median; statuses {lattice_modes}")
     return 0

@@ -8,7 +8,7 @@ overrides: ``overrides`` hold only planner-specific knobs (a limit there is a ``
 
 Registered guidance planners: ``tsr`` (the TSR planner, paper Sec. V), ``astar`` (A* on the
 flattened forecast, the w/o-TSR ablation and the SCOPE pipeline's global planner) and
-``straight`` (the straight line robot -> goal). Local planners: ``dwa``, ``teb`` and ``mppi``.
+``straight`` (the straight line robot -> goal). Local planners: ``dwa``, ``teb``, ``mppi`` and ``lattice``.
 Add one with :func:`register_guidance` / :func:`register_local`: its parameter dataclass is
 its own namespace, ``ForteConfig.planners[name]`` (``make_policy("forte-dwa",
 local_planner="mine", planners={"mine": {...}})``), validated key by key.
@@ -24,6 +24,7 @@ import numpy as np
 from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.planning.astar import AStarParams, AStarReferencePlanner
 from forte_gym.planning.dwa import DWAParams, DWAPlanner
+from forte_gym.planning.lattice import LatticeParams, LatticePlanner
 from forte_gym.planning.mppi import MPPIParams, MPPIPlanner
 from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
 from forte_gym.planning.teb import TEBParams, TEBPlanner, band_forecast_check
@@ -237,6 +238,25 @@ class MPPILocal:
         return LocalCommand(res.v, res.omega, res)
 
 
+class LatticeLocal:
+    """The space-time lattice search on the guidance path (``forte_gym.planning.lattice``),
+    costed against the local planner's forecast layer by layer; deterministic.
+    ``risk_speed_span`` is accepted and not used: the search times its speed on the forecast."""
+
+    def __init__(self, params: LatticeParams, risk_speed_span: float | None = None) -> None:
+        self.planner = LatticePlanner(params)
+        self.local_grid = params.local_grid
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
+        forecast, forecast_grid = ctx.local_planner_forecast()
+        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
+                                forecast_grid=forecast_grid, goal=ctx.goal)
+        return LocalCommand(res.v, res.omega, res)
+
+
 # -- registries --------------------------------------------------------------------------------
 
 class PlannerEntry(NamedTuple):
@@ -257,6 +277,7 @@ LOCAL_PLANNERS: dict[str, PlannerEntry] = {
     "dwa": PlannerEntry(DWAParams, DWALocal, "DWA"),
     "teb": PlannerEntry(TEBParams, TEBLocal, "TEB-like"),
     "mppi": PlannerEntry(MPPIParams, MPPILocal, "MPPI"),
+    "lattice": PlannerEntry(LatticeParams, LatticeLocal, "ST-lattice"),
 }
 
 
@@ -283,7 +304,8 @@ def _register(registry: dict[str, PlannerEntry], other: dict[str, PlannerEntry],
 # reverse limit (RobotSpec); the planners' floors are the lowest commanded speed (DWA, TEB) and
 # the floor of TSR's arrival-time speed v_bar
 RENAMED_KNOBS: dict[tuple[str, str], str] = {("tsr", "v_min"): "v_bar_min", ("dwa", "v_min"): "v_cmd_min",
-                                             ("teb", "v_min"): "v_cmd_min", ("mppi", "v_min"): "v_cmd_min"}
+                                             ("teb", "v_min"): "v_cmd_min", ("mppi", "v_min"): "v_cmd_min",
+                                             ("lattice", "v_min"): "v_cmd_min"}
 
 
 def planner_names() -> set[str]:

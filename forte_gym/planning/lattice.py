@@ -1,0 +1,519 @@
+"""A space-time lattice search on the time-indexed forecast: the second design beside MPPI.
+
+MPPI (:mod:`forte_gym.planning.mppi`) samples command sequences around a warm start and
+averages them; where a walker closes in, the few sequences that wait, back off or slip through
+a gap are a small share of the batch. This planner enumerates them instead: a time-layered
+beam search over the robot's reachable commands, in the manner of the privileged planner's
+beam fallback (:mod:`policies.privileged`), but on what FORTE knows: the forecast layers and the
+scan, in the robot frame of the cycle. Per cycle:
+
+1. **Motion primitives** (:func:`children`): from every state (x, y, theta, v, omega) of layer k,
+   the commands of the reachable window {v - a_v h, v, v + a_v h} x {omega + j a_omega h / 2,
+   j = -2..2} (h = ``model_dt``), clipped to [v_cmd_min, v_max] x [-omega_max, omega_max]:
+   waiting, slowing down, backing off and turning are all one step away. Each command is held
+   for one ``model_dt`` step through the robot's velocity smoother and unicycle arcs at
+   ``substeps`` substeps, the same operations as :func:`forte_gym.planning.mppi.rollout` and the
+   env's :class:`~forte_gym.sim.robot.DiffDriveRobot`.
+2. **Costs per step** (:func:`step_costs`): the state reached at step k against the forecast
+   layer of that instant and the static map, with MPPI's critics and maps
+   (:meth:`~forte_gym.planning.mppi.MPPIPlanner.cost_maps`: layer k inside the inflated
+   occupancy is a collision, a soft margin beyond it; beyond the forecast's horizon the last
+   layers' motion continued or the last layer held; scan cells the forecast shows vacated are
+   a walker's, not a wall's). Everything is in seconds: a step costs ``model_dt``; a forecast
+   collision ``w_forecast_collision`` s (discounted by ``collision_discount`` ** k: later is
+   less sure), the margin ``w_forecast_margin`` s per step at full intrusion, a static
+   collision ``w_static_collision`` s (never chosen while another state exists), the static
+   margin ``w_static_margin`` s, reversing ``w_reverse`` s per step at v_cmd_min.
+3. **Cost to go** (:func:`cost_to_go`): the time to cover what remains of the guidance path at
+   v_max (its arc length left, plus the distance to it, plus the goal's distance from its
+   end), plus the time to turn onto its tangent at omega_max. A state within ``goal_tolerance``
+   of the goal has arrived: it leaves the beam with its arrival time as its cost.
+4. **Beam** (:func:`select_beam`): duplicates on a (x, y, theta, v, omega) lattice (``xy_res``,
+   ``heading_res``, the velocity levels) keep their cheapest; of the rest ``beam_width`` states
+   go on: a ``greedy_share`` by least f = cost so far + cost to go, the others round robin over
+   ``diversity_cell`` m squares, so a state that waits stays beside the ones that rush ahead.
+5. **Choice**: the least f among the last layer and the arrived states; the command is its
+   first step's. The chosen sequence is the plan of the cycle (drawn; ``status`` "forecast_hit"
+   when even it meets the forecast, "brake" when every state entered the static map).
+
+The search is deterministic (no sampling). Everything is in the robot frame of the cycle
+(x forward, y left, m).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from functools import partial
+
+import numpy as np
+from scipy import ndimage
+
+from forte_gym.config import from_kwargs
+from forte_gym.geometry import wrap_angle
+from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
+from forte_gym.planning.collision import lookup
+from forte_gym.planning.mppi import (
+    CostMaps,
+    MPPIParams,
+    MPPIPlanner,
+    PathField,
+    crop_to_window,
+    layer_clearance,
+    static_step_cost,
+    truncate_path,
+)
+from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
+
+__all__ = ["LatticeParams", "LatticeResult", "LatticePlanner", "children", "step_costs", "cost_to_go",
+           "select_beam", "lattice_keys", "diversity_keys", "advance", "forecast_clearance_at", "path_progress",
+           "braking_risk", "commands", "moving_clearance"]
+
+
+@dataclass(frozen=True)
+class LatticeParams:
+    """Parameters of the space-time lattice search (the robot's limits, ``dt`` and ``tau`` come
+    from the robot spec and the policy through ``registry.derived_limits``). The forecast,
+    static and path fields mean what MPPI's of the same name mean (:class:`MPPIParams`)."""
+
+    # robot and time
+    v_cmd_min: float = -0.15  # m/s, lowest command (a small reverse)
+    v_max: float = DEFAULT_ROBOT.v_max  # m/s
+    omega_max: float = DEFAULT_ROBOT.omega_max  # rad/s
+    acc_v: float = DEFAULT_ROBOT.acc_v  # m/s^2
+    acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2
+    robot_radius: float = DEFAULT_ROBOT.radius  # m
+    dt: float = CONTROL_DT  # s, control period = forecast layer spacing
+    tau: int = 10  # forecast layers
+    substeps: int = 2  # velocity-smoother substeps per model step
+    model_dt: float = 0.1  # s, one layer of the search
+    n_steps: int = 25  # layers (2.5 s)
+    # search
+    segment_steps: int = 5  # model steps a primitive holds its command (0.5 s): one layer of the search
+    speed_levels: tuple[float, ...] = (0.0, 0.5, 1.0)  # commanded speeds / v_max (+ v_cmd_min)
+    turn_levels: tuple[float, ...] = (-1.0, -0.6, -0.25, 0.0, 0.25, 0.6, 1.0)  # commanded turn rates / omega_max
+    beam_width: int = 192  # states kept per layer
+    greedy_share: float = 0.5  # of them, the cheapest by f; the rest round robin over squares
+    diversity_cell: float = 0.25  # m, the round robin's squares
+    diversity_heading: float = 0.25  # rad, and its heading sectors
+    diversity_speed: float = 0.2  # m/s, and its speed bands
+    diversity_turn: float = 0.6  # rad/s, and its turn-rate bands
+    braking_weight: float = 1.0  # share of the braking foresight in the beam's ranking (0: none)
+    xy_res: float = 0.05  # m, duplicate lattice
+    heading_res: float = 0.0873  # rad (5 deg), duplicate lattice
+    # forecast costs (MPPI's critics)
+    forecast_threshold: float = 0.5
+    forecast_margin: float = 0.1  # m beyond robot_radius (+ half a cell)
+    forecast_clearance: float = 0.6  # m, soft margin beyond it
+    beyond_horizon: str = "extrapolate"  # "extrapolate" | "hold"
+    extrapolate_lag: int = 5
+    extrapolate_max_shift: float = 0.9  # m
+    collision_discount: float = 0.97  # per step
+    w_forecast_collision: float = 20.0  # s per step inside the inflated forecast
+    w_forecast_margin: float = 1.0  # s per step at full intrusion of the margin band
+    margin_moving_only: bool = True  # the margin band around moving forecast cells only (not walls)
+    # static costs
+    occupancy_threshold: float = 0.5
+    static_from_forecast: bool = True
+    static_tolerance: float = 0.15  # m
+    w_static_collision: float = 1000.0  # s per step inside the static map
+    clearance_max: float = 0.25  # m, soft static margin
+    w_static_margin: float = 0.05  # s per step at full intrusion
+    w_reverse: float = 0.05  # s per step reversing at v_cmd_min
+    # path and goal
+    path_horizon: float = 3.0  # m of the guidance path followed
+    path_resolution: float = 0.05  # m
+    turn_weight: float = 0.5  # share of the heading error to the path tangent counted in the cost to go
+    goal_tolerance: float = 0.25  # m, a state this close to the goal has arrived
+    grid: GridSpec = DEFAULT_GRID
+    local_grid: GridSpec = LOCAL_GRID
+
+    def __post_init__(self) -> None:
+        if not (self.v_max > 0 >= self.v_cmd_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
+            raise ValueError("LatticeParams: need v_max > 0 >= v_cmd_min and omega_max, acc_v, acc_omega > 0")
+        if (self.n_steps < 1 or self.beam_width < 1 or self.substeps < 1 or self.segment_steps < 1
+                or self.n_steps % self.segment_steps or not self.speed_levels or not self.turn_levels):
+            raise ValueError("LatticeParams: n_steps, beam_width, substeps, segment_steps >= 1, n_steps a multiple of "
+                             "segment_steps, speed_levels and turn_levels not empty")
+        if not (self.model_dt > 0 and self.dt > 0 and self.xy_res > 0 and self.heading_res > 0
+                and self.diversity_cell > 0 and self.diversity_heading > 0 and self.diversity_speed > 0 and self.diversity_turn > 0
+                and 0.0 <= self.greedy_share <= 1.0):
+            raise ValueError("LatticeParams: model_dt, dt, xy_res, heading_res, diversity_cell > 0, greedy_share in [0, 1]")
+        if self.beyond_horizon not in ("extrapolate", "hold"):
+            raise ValueError(f"LatticeParams: beyond_horizon must be 'extrapolate' or 'hold', got {self.beyond_horizon!r}")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> LatticeParams:
+        return from_kwargs(cls, **kwargs)
+
+    @property
+    def reach(self) -> float:
+        """m, the farthest the search can drive (v_max over the horizon)."""
+        return self.v_max * self.n_steps * self.model_dt
+
+    def maps_params(self) -> MPPIParams:
+        """The same maps and critics as MPPI's (the fields both dataclasses share)."""
+        names = {f.name for f in fields(MPPIParams)}
+        return MPPIParams(**{f.name: getattr(self, f.name) for f in fields(self) if f.name in names})
+
+
+@dataclass
+class LatticeResult:
+    """One cycle of the lattice search (robot frame)."""
+
+    v: float  # m/s command
+    omega: float  # rad/s command
+    status: str  # ok | arrived (the plan reaches the goal) | forecast_hit | brake | no_path
+    controls: np.ndarray  # (T, 2) the chosen sequence of reached (v, omega)
+    trajectory: np.ndarray  # (T + 1, 3) its states (x, y, yaw), state 0 = robot
+    cost: float  # s, its f (time so far + penalties + cost to go)
+    n_expanded: int = 0  # states expanded this cycle
+    layers_beyond: int = 0  # layers costed past the forecast horizon
+    terms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def best_trajectory(self) -> np.ndarray:
+        return self.trajectory
+
+
+# -- the search's pieces ---------------------------------------------------------------------------
+
+def commands(p: LatticeParams) -> np.ndarray:
+    """The primitives' commands (C, 2): every speed of ``speed_levels`` (fractions of v_max, and
+    v_cmd_min when it reverses) with every turn rate of ``turn_levels`` (fractions of omega_max)."""
+    v = [f * p.v_max for f in p.speed_levels] + ([p.v_cmd_min] if p.v_cmd_min < 0 else [])
+    w = [f * p.omega_max for f in p.turn_levels]
+    return np.array([(vv, ww) for vv in v for ww in w], dtype=np.float64)
+
+
+def children(X: np.ndarray, p: LatticeParams, cmds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Every state (N, 5) = (x, y, theta, v, omega) driven ``segment_steps`` steps of ``model_dt``
+    under each command of :func:`commands` held for the segment (the velocity smoother moves
+    the reached velocity toward it under the acceleration limits). Returns ``(states (N * C,
+    segment_steps, 5) after each step, parent (N * C,) int)``; a state's v, omega are the
+    velocities reached at that step (commanding them drives the same step)."""
+    X = np.asarray(X, dtype=np.float64)
+    cmds = commands(p) if cmds is None else cmds
+    C = len(cmds)
+    parent = np.repeat(np.arange(len(X)), C)
+    vc, wc = np.tile(cmds[:, 0], len(X)), np.tile(cmds[:, 1], len(X))
+    Y = X[parent]
+    out = np.empty((len(Y), p.segment_steps, 5))
+    for j in range(p.segment_steps):
+        Y = advance(Y, vc, wc, p)
+        out[:, j] = Y
+    return out, parent
+
+
+def advance(X: np.ndarray, v_cmd: np.ndarray, w_cmd: np.ndarray, p: LatticeParams) -> np.ndarray:
+    """States (N, 5) one ``model_dt`` step on under commands (N,) already within the limits:
+    ``substeps`` substeps of the velocity smoother (a_v h, a_omega h per substep) and the exact
+    unicycle arc (the chord v h sinc(omega h / 2) at the mid heading, sinc by its series)."""
+    x, y, th, v, w = (X[:, i].copy() for i in range(5))
+    h = p.model_dt / p.substeps
+    sv, sw = p.acc_v * h, p.acc_omega * h
+    for _ in range(p.substeps):
+        v = np.minimum(np.maximum(v_cmd, v - sv), v + sv)
+        w = np.minimum(np.maximum(w_cmd, w - sw), w + sw)
+        dth = w * h
+        chord = v * h * (1.0 - dth * dth / 24.0)
+        mid = th + 0.5 * dth
+        x = x + chord * np.cos(mid)
+        y = y + chord * np.sin(mid)
+        th = th + dth
+    return np.stack([x, y, th, v, w], axis=1)
+
+
+def forecast_clearance_at(X: np.ndarray, k: int, maps: CostMaps) -> np.ndarray:
+    """Distance (m) from states (N, 5) reached at step k (1-based) to the nearest occupied cell
+    centre of the forecast layer of that step (inf off the grid or without a forecast)."""
+    if maps.forecast_clearance is None:
+        return np.full(len(X), np.inf)
+    layer = maps.forecast_clearance[maps.forecast_layer[k - 1]]
+    return lookup(layer, X[:, :2], maps.forecast_grid, outside=np.inf)
+
+
+def moving_clearance(maps: CostMaps) -> np.ndarray | None:
+    """Clearance layers (L', H', W') m like ``maps.forecast_clearance`` but to the forecast cells
+    that are not in the static map (dilated by one cell): the walkers, not the walls (which the
+    oracle's and the learned forecasts show too). None without a forecast, a static map or a
+    shared cell lattice."""
+    if maps.forecast_clearance is None or maps.static_clearance is None:
+        return None
+    static = crop_to_window(maps.static_clearance <= 0.0, maps.static_grid, maps.forecast_grid)
+    if static is None:
+        return None
+    static = ndimage.binary_dilation(static, iterations=1)
+    return layer_clearance((maps.forecast_clearance <= 0.0) & ~static[None], maps.forecast_grid.resolution)
+
+
+def step_costs(X: np.ndarray, k: int, maps: CostMaps, p: LatticeParams, mp: MPPIParams,
+               moving: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Costs (s) of states (N, 5) reached at step k (1-based) against the forecast layer of that
+    step and the static map: ``(cost (N,), forecast_hit (N,) bool, static_hit (N,) bool)``.
+
+    Against the forecast, with c the clearance to the layer's nearest occupied cell centre:
+    c < r_c = robot_radius + half a cell is a collision (the footprint meets a forecast cell):
+    ``w_forecast_collision`` s, discounted by ``collision_discount`` ** (k - 1); below r_c +
+    ``forecast_margin`` + ``forecast_clearance`` a penalty ``w_forecast_margin`` * ((r_c +
+    forecast_margin + forecast_clearance - c) / (forecast_margin + forecast_clearance))^2, so the
+    deeper a state cuts into the margin, the more it costs. ``forecast_hit`` is c < r_c +
+    forecast_margin (MPPI's inflated occupancy). With ``moving`` (:func:`moving_clearance`) the
+    margin is measured to the moving cells only: walls keep the static critic's margin, so a
+    doorway is no wider a detour than it is."""
+    N = len(X)
+    cost = np.full(N, p.model_dt)
+    c = forecast_clearance_at(X, k, maps)
+    res = maps.forecast_grid.resolution
+    r_c = p.robot_radius + 0.5 * res
+    band = p.forecast_margin + p.forecast_clearance
+    collide = c < r_c
+    f_hit = c < r_c + p.forecast_margin
+    cost += p.w_forecast_collision * p.collision_discount ** (k - 1) * collide
+    if band > 0:
+        cm = c if moving is None else lookup(moving[maps.forecast_layer[k - 1]], X[:, :2], maps.forecast_grid,
+                                             outside=np.inf)
+        cost += p.w_forecast_margin * np.clip((r_c + band - cm) / band, 0.0, 1.0) ** 2
+    s_hit = np.zeros(N, dtype=bool)
+    if maps.static_clearance is not None:
+        hit, margin = static_step_cost(X[:, None, :2], maps.static_clearance, maps.static_grid, mp)
+        s_hit = hit[:, 0]
+        cost += p.w_static_collision * s_hit + p.w_static_margin * margin[:, 0]
+    if p.v_cmd_min < 0:
+        cost += p.w_reverse * np.clip(-X[:, 3], 0.0, None) / -p.v_cmd_min
+    return cost, f_hit, s_hit
+
+
+def path_progress(xy: np.ndarray, field: PathField, path: np.ndarray,
+                  s_path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (N, 2) against the guidance path (n, 2) (arc lengths ``s_path`` (n,)): ``(distance
+    (N,) m, arc length (N,) m, tangent yaw (N,) rad)`` of the nearest path point. The path field
+    gives the nearest point's arc length and tangent on its grid; the point's offset from there
+    along the tangent refines the arc length and the distance, so both are continuous in the
+    point (a few centimetres more progress always count)."""
+    _, s, tan = field.lookup(xy)
+    foot = np.stack([np.interp(s, s_path, path[:, 0]), np.interp(s, s_path, path[:, 1])], axis=1)
+    rel = xy - foot
+    c, si = np.cos(tan), np.sin(tan)
+    along = rel[:, 0] * c + rel[:, 1] * si
+    return np.abs(rel[:, 1] * c - rel[:, 0] * si), s + along, tan
+
+
+def cost_to_go(X: np.ndarray, maps: CostMaps, path: np.ndarray, s_path: np.ndarray, goal_beyond: float,
+               p: LatticeParams) -> np.ndarray:
+    """Lower bound (s) on the time still to drive from states (N, 5): what remains of the
+    guidance ``path`` (its arc length left + the distance to it + ``goal_beyond`` m, the goal's
+    distance from the path's end) at v_max, plus ``turn_weight`` times the turn onto the path's
+    tangent at omega_max."""
+    d, s, tan = path_progress(X[:, :2], maps.path, path, s_path)
+    rest = np.clip(s_path[-1] - s, 0.0, None) + d + goal_beyond
+    turn = np.abs(wrap_angle(X[:, 2] - tan)) / p.omega_max
+    return rest / p.v_max + p.turn_weight * turn
+
+
+def braking_risk(X: np.ndarray, k: int, maps: CostMaps, p: LatticeParams) -> np.ndarray:
+    """The foresight of the beam (s, (N,)): the forecast collisions that states (N, 5) reached at
+    step k would still meet if they braked to a stop now (command (0, 0) to the horizon's end),
+    at ``w_forecast_collision`` * ``collision_discount`` ** (step - 1) each. A state from which
+    even braking meets a walker (it stands in the walker's way) ranks below one that has moved
+    out of it, although the collision itself lies beyond the layers searched so far."""
+    risk = np.zeros(len(X))
+    if maps.forecast_clearance is None or k >= p.n_steps:
+        return risk
+    r_c = p.robot_radius + 0.5 * maps.forecast_grid.resolution
+    # the smoother stops every state within n_stop steps; from then on the pose stays put
+    dv, dw = p.acc_v * p.model_dt, p.acc_omega * p.model_dt
+    n_stop = int(np.ceil(max(np.abs(X[:, 3]).max() / dv, np.abs(X[:, 4]).max() / dw, 0.0) - 1e-9))
+    zero = np.zeros(len(X))
+    Y = X
+    kk = k
+    for kk in range(k + 1, min(k + n_stop, p.n_steps) + 1):
+        Y = advance(Y, zero, zero, p)
+        risk += (forecast_clearance_at(Y, kk, maps) < r_c) * p.collision_discount ** (kk - 1)
+    rest = np.arange(kk + 1, p.n_steps + 1)
+    if len(rest):  # standing still: the same cell in every later layer
+        g = maps.forecast_grid
+        cells = g.point_to_cell(Y[:, :2])
+        inb = g.in_bounds(cells)
+        ci = np.clip(cells, 0, g.size - 1)
+        c = maps.forecast_clearance[maps.forecast_layer[rest - 1][:, None], ci[None, :, 0], ci[None, :, 1]]
+        hit = (c < r_c) & inb[None]
+        risk += (hit * (p.collision_discount ** (rest - 1))[:, None]).sum(axis=0)
+    return p.w_forecast_collision * p.braking_weight * risk
+
+
+def lattice_keys(X: np.ndarray, p: LatticeParams) -> np.ndarray:
+    """One int64 per state: its cell of the duplicate lattice (x, y, theta, v, omega)."""
+    ix = np.rint(X[:, 0] / p.xy_res).astype(np.int64) + 4096
+    iy = np.rint(X[:, 1] / p.xy_res).astype(np.int64) + 4096
+    it = np.rint(wrap_angle(X[:, 2]) / p.heading_res).astype(np.int64) + 64
+    iv = np.rint(X[:, 3] / (0.5 * p.acc_v * p.model_dt)).astype(np.int64) + 64
+    iw = np.rint(X[:, 4] / (0.5 * p.acc_omega * p.model_dt)).astype(np.int64) + 64
+    return ((((ix * 8192 + iy) * 128 + it) * 128 + iv) * 128) + iw
+
+
+def diversity_keys(X: np.ndarray, p: LatticeParams) -> np.ndarray:
+    """One int64 per state: its group of the round robin, a ``diversity_cell`` m square, a
+    ``diversity_heading`` rad sector of heading, a ``diversity_speed`` m/s band of speed and a
+    ``diversity_turn`` rad/s band of turn rate (so the states that turn away early, or slow down,
+    keep places beside those that rush on, long before their positions differ)."""
+    ix = np.floor(X[:, 0] / p.diversity_cell).astype(np.int64) + 512
+    iy = np.floor(X[:, 1] / p.diversity_cell).astype(np.int64) + 512
+    it = np.floor(wrap_angle(X[:, 2]) / p.diversity_heading).astype(np.int64) + 64
+    iv = np.floor(X[:, 3] / p.diversity_speed).astype(np.int64) + 64
+    iw = np.floor(X[:, 4] / p.diversity_turn).astype(np.int64) + 64
+    return (((ix * 1024 + iy) * 128 + it) * 128 + iv) * 128 + iw
+
+
+def select_beam(X: np.ndarray, f: np.ndarray, p: LatticeParams, foresight=None) -> np.ndarray:
+    """Indices of the states (N, 5) that go on, cheapest first: duplicates on the lattice keep
+    their least f; ``foresight(states) -> (M,)`` (optional) is added to the f of the distinct
+    states; then ``greedy_share`` of ``beam_width`` by least f, the rest round robin over the
+    groups of :func:`diversity_keys` (each group's cheapest, then each one's second, ...)."""
+    order = np.argsort(f, kind="stable")
+    _, first = np.unique(lattice_keys(X[order], p), return_index=True)
+    idx = order[np.sort(first)]  # distinct states, by f
+    if foresight is not None:
+        idx = idx[np.argsort(f[idx] + foresight(X[idx]), kind="stable")]
+    W = p.beam_width
+    if len(idx) <= W:
+        return idx
+    n_greedy = int(round(p.greedy_share * W))
+    greedy, rest = idx[:n_greedy], idx[n_greedy:]
+    sq = diversity_keys(X[rest], p)
+    by_sq = np.lexsort((np.arange(len(rest)), sq))  # grouped by square, by f inside
+    sqs = sq[by_sq]
+    start = np.r_[0, np.flatnonzero(np.diff(sqs)) + 1]
+    rank = np.arange(len(rest)) - np.repeat(start, np.diff(np.r_[start, len(rest)]))
+    rr = by_sq[np.lexsort((by_sq, rank))][: W - n_greedy]  # round robin, cheapest first in each round
+    return np.concatenate([greedy, rest[rr]])
+
+
+# -- the planner -------------------------------------------------------------------------------------
+
+class LatticePlanner:
+    """Space-time lattice search on the forecast; stateless between cycles (``reset`` is a no-op)."""
+
+    def __init__(self, params: LatticeParams | None = None) -> None:
+        self.params = params or LatticeParams()
+        self._mp = self.params.maps_params()
+        self._maps = MPPIPlanner(self._mp)
+
+    def reset(self) -> None:
+        pass
+
+    def plan(self, o_t: np.ndarray, forecast: np.ndarray | None, path_robot_frame: np.ndarray, v_t: float,
+             omega_t: float, local_map: np.ndarray | None = None, forecast_grid: GridSpec | None = None,
+             goal: np.ndarray | None = None) -> LatticeResult:
+        """One cycle, with the inputs of :meth:`MPPIPlanner.plan`: ``o_t`` (H, W) on
+        ``params.grid``, ``forecast`` (tau, H', W') or None on ``forecast_grid``, the guidance path
+        (n, 2) m, the measured (v_t, omega_t), the optional ``local_map`` and the goal (2,) m."""
+        p = self.params
+        path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
+        status = "ok"
+        if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
+            status = "no_path"
+            if goal is None or np.hypot(*goal[:2]) < 1e-6:
+                return self._hold(v_t, omega_t, "no_path")
+            path = np.stack([np.zeros(2), np.asarray(goal[:2], dtype=np.float64)])
+        maps, beyond = self._maps.cost_maps(o_t, forecast, path, goal, local_map, forecast_grid)
+        moving = moving_clearance(maps) if p.margin_moving_only else None
+        guide = truncate_path(path, p.path_horizon)  # the path of maps.path
+        s_guide = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(guide, axis=0).T))])
+        goal_beyond = 0.0 if goal is None else float(np.hypot(*(np.asarray(goal[:2], dtype=np.float64) - guide[-1])))
+
+        X = np.array([[0.0, 0.0, 0.0, float(v_t), float(omega_t)]])
+        g = np.zeros(1)
+        cmds = commands(p)
+        seg = p.segment_steps
+        layers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (states, parent, f_hit, s_hit)
+        arrival = None  # the cheapest arrival: (cost, its layer, step in the segment, (states, parent, f_hit, s_hit))
+        n_expanded, last_f = 0, None
+        for layer in range(p.n_steps // seg):
+            Y, parent = children(X, p, cmds)
+            n_expanded += len(X)
+            M = len(Y)
+            gy = g[parent].copy()
+            f_hit = np.zeros((M, seg), dtype=bool)
+            s_hit = np.zeros((M, seg), dtype=bool)
+            live = np.ones(M, dtype=bool)  # not yet at the goal
+            arrived_at = np.full(M, -1)
+            for j in range(seg):
+                k = layer * seg + j + 1
+                c, f_hit[:, j], s_hit[:, j] = step_costs(Y[:, j], k, maps, p, self._mp, moving)
+                gy += np.where(live, c, 0.0)
+                if maps.goal is not None:  # a state at the goal ends the episode: later steps cost nothing
+                    at = live & (np.hypot(Y[:, j, 0] - maps.goal[0], Y[:, j, 1] - maps.goal[1]) <= p.goal_tolerance)
+                    arrived_at[at] = j
+                    live &= ~at
+            f_hit &= (np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None])
+            s_hit &= (np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None])
+            done = arrived_at >= 0
+            if done.any():
+                i = int(np.flatnonzero(done)[np.argmin(gy[done])])
+                if arrival is None or gy[i] < arrival[0]:  # this layer's parents are layers[-1]
+                    arrival = (float(gy[i]), len(layers), int(arrived_at[i]), (Y[i], int(parent[i]), f_hit[i], s_hit[i]))
+            go = ~done
+            if not go.any():
+                break
+            Y, parent, gy, f_hit, s_hit = Y[go], parent[go], gy[go], f_hit[go], s_hit[go]
+            f = gy + cost_to_go(Y[:, -1], maps, guide, s_guide, goal_beyond, p)
+            if arrival is not None and f.min() >= arrival[0]:  # nothing left can arrive sooner
+                break
+            foresight = None
+            if p.braking_weight > 0 and layer + 1 < p.n_steps // seg:
+                foresight = partial(braking_risk, k=(layer + 1) * seg, maps=maps, p=p)
+            sel = select_beam(Y[:, -1], f, p, foresight)
+            layers.append((Y[sel], parent[sel], f_hit[sel], s_hit[sel]))
+            X, g, last_f = Y[sel, -1], gy[sel], f[sel]
+        if arrival is not None and (last_f is None or len(layers) < p.n_steps // seg or arrival[0] <= last_f.min()):
+            cost, at_layer, j, (Yi, par, fh, sh) = arrival
+            states, f_hits, s_hits = _backtrack(layers, at_layer - 1, par)
+            states += list(Yi[:j + 1])
+            f_hits += list(fh[:j + 1])
+            s_hits += list(sh[:j + 1])
+            status = "arrived" if status == "ok" else status
+        else:
+            i = int(np.argmin(last_f))
+            cost = float(last_f[i])
+            states, f_hits, s_hits = _backtrack(layers, len(layers) - 1, i)
+        S = np.array(states)
+        controls = S[:, 3:5]
+        trajectory = np.concatenate([np.zeros((1, 3)), S[:, :3]], axis=0)
+        if any(s_hits):
+            status = "brake"
+            if maps.static_clearance is not None and not static_step_cost(
+                    np.zeros((1, 1, 2)), maps.static_clearance, maps.static_grid, self._mp)[0][0, 0]:
+                return self._hold(v_t, omega_t, "brake", n_expanded, beyond, cost)
+        elif any(f_hits) and status in ("ok", "arrived"):
+            status = "forecast_hit"
+        return LatticeResult(float(controls[0, 0]), float(controls[0, 1]), status, controls, trajectory, cost,
+                             n_expanded, beyond)
+
+    def _hold(self, v_t: float, omega_t: float, status: str, n_expanded: int = 0, beyond: int = 0,
+              cost: float = float("nan")) -> LatticeResult:
+        """Brake: command (0, 0) and the states the smoother drives to a stop."""
+        p = self.params
+        X = np.array([[0.0, 0.0, 0.0, float(v_t), float(omega_t)]])
+        states = []
+        for _ in range(p.n_steps):
+            X = advance(X, np.zeros(1), np.zeros(1), p)
+            states.append(X[0])
+        S = np.array(states)
+        return LatticeResult(0.0, 0.0, status, S[:, 3:5], np.concatenate([np.zeros((1, 3)), S[:, :3]]), cost,
+                             n_expanded, beyond)
+
+
+def _backtrack(layers: list, i: int, j: int) -> tuple[list, list, list]:
+    """States, forecast hits and static hits of every step from the first to the end of row j of
+    layer i (0-based), each layer holding ``(states (N, seg, 5), parent, f_hit (N, seg), s_hit)``."""
+    parts = []
+    while i >= 0:
+        Y, parent, f_hit, s_hit = layers[i]
+        parts.append((list(Y[j]), list(f_hit[j]), list(s_hit[j])))
+        j = int(parent[j])
+        i -= 1
+    states, f_hits, s_hits = [], [], []
+    for st, fh, sh in parts[::-1]:
+        states += st
+        f_hits += [bool(x) for x in fh]
+        s_hits += [bool(x) for x in sh]
+    return states, f_hits, s_hits
