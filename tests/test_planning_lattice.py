@@ -79,10 +79,10 @@ def test_forecast_cost_is_read_at_the_step_the_state_is_reached():
     k = 12
     occ = np.zeros((TAU, WIDE_GRID.size, WIDE_GRID.size))
     occ[k - 1, cell[0], cell[1]] = 1.0
-    maps, _ = planner._maps.cost_maps(np.zeros((64, 64)), occ, straight(), GOAL, np.zeros((64, 64)), WIDE_GRID)
-    costs = {kk: step_costs(X, kk, maps, p, planner._mp) for kk in (k - 1, k, k + 1)}
+    sm, _ = planner.search_maps(np.zeros((64, 64)), occ, straight(), GOAL, np.zeros((64, 64)), WIDE_GRID)
+    costs = {kk: step_costs(X, kk, sm, p) for kk in (k - 1, k, k + 1)}
     assert costs[k][1][0] and not costs[k - 1][1][0] and not costs[k + 1][1][0]
-    assert forecast_clearance_at(X, k, maps)[0] < 0.05
+    assert forecast_clearance_at(X, k, sm)[0] < 0.05
     np.testing.assert_allclose(costs[k][0][0], p.model_dt + p.w_forecast_collision * p.collision_discount ** (k - 1))
     np.testing.assert_allclose(costs[k - 1][0][0], p.model_dt)
 

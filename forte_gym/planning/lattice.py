@@ -50,7 +50,6 @@ from scipy import ndimage
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
-from forte_gym.planning.collision import lookup
 from forte_gym.planning.mppi import (
     CostMaps,
     MPPIParams,
@@ -58,14 +57,14 @@ from forte_gym.planning.mppi import (
     PathField,
     crop_to_window,
     layer_clearance,
-    static_step_cost,
     truncate_path,
 )
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["LatticeParams", "LatticeResult", "LatticePlanner", "children", "step_costs", "cost_to_go",
            "select_beam", "lattice_keys", "diversity_keys", "advance", "forecast_clearance_at", "path_progress",
-           "braking_risk", "commands", "moving_clearance"]
+           "braking_risk", "commands", "moving_clearance",
+           "PaddedLayers", "SearchMaps"]
 
 
 @dataclass(frozen=True)
@@ -207,7 +206,7 @@ def advance(X: np.ndarray, v_cmd: np.ndarray, w_cmd: np.ndarray, p: LatticeParam
     """States (N, 5) one ``model_dt`` step on under commands (N,) already within the limits:
     ``substeps`` substeps of the velocity smoother (a_v h, a_omega h per substep) and the exact
     unicycle arc (the chord v h sinc(omega h / 2) at the mid heading, sinc by its series)."""
-    x, y, th, v, w = (X[:, i].copy() for i in range(5))
+    x, y, th, v, w = X[:, 0], X[:, 1], X[:, 2], X[:, 3], X[:, 4]
     h = p.model_dt / p.substeps
     sv, sw = p.acc_v * h, p.acc_omega * h
     for _ in range(p.substeps):
@@ -219,16 +218,57 @@ def advance(X: np.ndarray, v_cmd: np.ndarray, w_cmd: np.ndarray, p: LatticeParam
         x = x + chord * np.cos(mid)
         y = y + chord * np.sin(mid)
         th = th + dth
-    return np.stack([x, y, th, v, w], axis=1)
+    out = np.empty((len(X), 5))
+    out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4] = x, y, th, v, w
+    return out
 
 
-def forecast_clearance_at(X: np.ndarray, k: int, maps: CostMaps) -> np.ndarray:
+class PaddedLayers:
+    """Layers (L, n, n) (or one (n, n)) on a square grid, padded by one cell of ``outside`` and
+    flattened, so that a point anywhere reads its cell's value with two floors, a clip and one
+    index (a point off the grid reads the padding: ``outside``)."""
+
+    def __init__(self, layers: np.ndarray, grid: GridSpec, outside: float = np.inf) -> None:
+        layers = np.asarray(layers, dtype=np.float64)
+        layers = layers[None] if layers.ndim == 2 else layers
+        n = grid.size
+        pad = np.full((len(layers), n + 2, n + 2), outside)
+        pad[:, 1:-1, 1:-1] = layers
+        self.flat = pad.reshape(-1)
+        self.width, self.stride, self.n = n + 2, (n + 2) ** 2, n
+        self.x0, self.y0, self.res = grid.x_min, grid.y_min, grid.resolution
+
+    def index(self, xy: np.ndarray) -> np.ndarray:
+        """Flat cell index (within a layer) of points (..., 2)."""
+        i = np.clip(np.floor((xy[..., 0] - self.x0) / self.res), -1, self.n).astype(np.int64) + 1
+        j = np.clip(np.floor((xy[..., 1] - self.y0) / self.res), -1, self.n).astype(np.int64) + 1
+        return i * self.width + j
+
+    def at(self, index: np.ndarray, layer) -> np.ndarray:
+        """Values at flat cell ``index`` of ``layer`` (an int or an array broadcasting with it)."""
+        return self.flat[np.asarray(layer) * self.stride + index]
+
+
+@dataclass
+class SearchMaps:
+    """What one cycle's search reads: MPPI's maps (:meth:`MPPIPlanner.cost_maps`) and their
+    clearance fields as :class:`PaddedLayers`: ``forecast`` (every forecast cell), ``moving``
+    (the cells not in the static map, :func:`moving_clearance`), ``static`` (the static map),
+    each None when absent; ``layer`` (T,) the forecast layer of each step."""
+
+    maps: CostMaps
+    forecast: PaddedLayers | None
+    moving: PaddedLayers | None
+    static: PaddedLayers | None
+    layer: np.ndarray | None
+
+
+def forecast_clearance_at(X: np.ndarray, k: int, sm: SearchMaps) -> np.ndarray:
     """Distance (m) from states (N, 5) reached at step k (1-based) to the nearest occupied cell
     centre of the forecast layer of that step (inf off the grid or without a forecast)."""
-    if maps.forecast_clearance is None:
+    if sm.forecast is None:
         return np.full(len(X), np.inf)
-    layer = maps.forecast_clearance[maps.forecast_layer[k - 1]]
-    return lookup(layer, X[:, :2], maps.forecast_grid, outside=np.inf)
+    return sm.forecast.at(sm.forecast.index(X[:, :2]), sm.layer[k - 1])
 
 
 def moving_clearance(maps: CostMaps) -> np.ndarray | None:
@@ -245,8 +285,7 @@ def moving_clearance(maps: CostMaps) -> np.ndarray | None:
     return layer_clearance((maps.forecast_clearance <= 0.0) & ~static[None], maps.forecast_grid.resolution)
 
 
-def step_costs(X: np.ndarray, k: int, maps: CostMaps, p: LatticeParams, mp: MPPIParams,
-               moving: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def step_costs(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Costs (s) of states (N, 5) reached at step k (1-based) against the forecast layer of that
     step and the static map: ``(cost (N,), forecast_hit (N,) bool, static_hit (N,) bool)``.
 
@@ -256,27 +295,33 @@ def step_costs(X: np.ndarray, k: int, maps: CostMaps, p: LatticeParams, mp: MPPI
     ``forecast_margin`` + ``forecast_clearance`` a penalty ``w_forecast_margin`` * ((r_c +
     forecast_margin + forecast_clearance - c) / (forecast_margin + forecast_clearance))^2, so the
     deeper a state cuts into the margin, the more it costs. ``forecast_hit`` is c < r_c +
-    forecast_margin (MPPI's inflated occupancy). With ``moving`` (:func:`moving_clearance`) the
-    margin is measured to the moving cells only: walls keep the static critic's margin, so a
-    doorway is no wider a detour than it is."""
+    forecast_margin (MPPI's inflated occupancy). With ``sm.moving`` (:func:`moving_clearance`)
+    the margin is measured to the moving cells only: walls keep the static margin, so a doorway
+    is no wider a detour than it is. Against the static map (MPPI's ``static_step_cost``):
+    closer than robot_radius + half a cell is a collision (``w_static_collision``), then a soft
+    margin of ``clearance_max`` m (``w_static_margin``)."""
     N = len(X)
     cost = np.full(N, p.model_dt)
-    c = forecast_clearance_at(X, k, maps)
-    res = maps.forecast_grid.resolution
-    r_c = p.robot_radius + 0.5 * res
-    band = p.forecast_margin + p.forecast_clearance
-    collide = c < r_c
-    f_hit = c < r_c + p.forecast_margin
-    cost += p.w_forecast_collision * p.collision_discount ** (k - 1) * collide
-    if band > 0:
-        cm = c if moving is None else lookup(moving[maps.forecast_layer[k - 1]], X[:, :2], maps.forecast_grid,
-                                             outside=np.inf)
-        cost += p.w_forecast_margin * np.clip((r_c + band - cm) / band, 0.0, 1.0) ** 2
+    xy = X[:, :2]
+    f_hit = np.zeros(N, dtype=bool)
+    if sm.forecast is not None:
+        fi = sm.forecast.index(xy)
+        layer = sm.layer[k - 1]
+        c = sm.forecast.at(fi, layer)
+        r_c = p.robot_radius + 0.5 * sm.forecast.res
+        band = p.forecast_margin + p.forecast_clearance
+        f_hit = c < r_c + p.forecast_margin
+        cost += (p.w_forecast_collision * p.collision_discount ** (k - 1)) * (c < r_c)
+        if band > 0:
+            cm = c if sm.moving is None else sm.moving.at(fi, layer)
+            cost += p.w_forecast_margin * np.clip((r_c + band - cm) / band, 0.0, 1.0) ** 2
     s_hit = np.zeros(N, dtype=bool)
-    if maps.static_clearance is not None:
-        hit, margin = static_step_cost(X[:, None, :2], maps.static_clearance, maps.static_grid, mp)
-        s_hit = hit[:, 0]
-        cost += p.w_static_collision * s_hit + p.w_static_margin * margin[:, 0]
+    if sm.static is not None:
+        cs = sm.static.at(sm.static.index(xy), 0)
+        r_s = p.robot_radius + 0.5 * sm.static.res
+        s_hit = cs < r_s
+        cost += p.w_static_collision * s_hit + p.w_static_margin * np.clip(
+            1.0 - (cs - r_s) / max(p.clearance_max, 1e-6), 0.0, 1.0)
     if p.v_cmd_min < 0:
         cost += p.w_reverse * np.clip(-X[:, 3], 0.0, None) / -p.v_cmd_min
     return cost, f_hit, s_hit
@@ -297,28 +342,29 @@ def path_progress(xy: np.ndarray, field: PathField, path: np.ndarray,
     return np.abs(rel[:, 1] * c - rel[:, 0] * si), s + along, tan
 
 
-def cost_to_go(X: np.ndarray, maps: CostMaps, path: np.ndarray, s_path: np.ndarray, goal_beyond: float,
+def cost_to_go(X: np.ndarray, sm: SearchMaps, path: np.ndarray, s_path: np.ndarray, goal_beyond: float,
                p: LatticeParams) -> np.ndarray:
     """Lower bound (s) on the time still to drive from states (N, 5): what remains of the
     guidance ``path`` (its arc length left + the distance to it + ``goal_beyond`` m, the goal's
     distance from the path's end) at v_max, plus ``turn_weight`` times the turn onto the path's
     tangent at omega_max."""
-    d, s, tan = path_progress(X[:, :2], maps.path, path, s_path)
+    d, s, tan = path_progress(X[:, :2], sm.maps.path, path, s_path)
     rest = np.clip(s_path[-1] - s, 0.0, None) + d + goal_beyond
     turn = np.abs(wrap_angle(X[:, 2] - tan)) / p.omega_max
     return rest / p.v_max + p.turn_weight * turn
 
 
-def braking_risk(X: np.ndarray, k: int, maps: CostMaps, p: LatticeParams) -> np.ndarray:
+def braking_risk(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams) -> np.ndarray:
     """The foresight of the beam (s, (N,)): the forecast collisions that states (N, 5) reached at
     step k would still meet if they braked to a stop now (command (0, 0) to the horizon's end),
-    at ``w_forecast_collision`` * ``collision_discount`` ** (step - 1) each. A state from which
-    even braking meets a walker (it stands in the walker's way) ranks below one that has moved
-    out of it, although the collision itself lies beyond the layers searched so far."""
+    at ``w_forecast_collision`` * ``collision_discount`` ** (step - 1) each, times
+    ``braking_weight``. A state from which even braking meets a walker (it stands in the
+    walker's way) ranks below one that has moved out of it, although the collision itself lies
+    beyond the layers searched so far."""
     risk = np.zeros(len(X))
-    if maps.forecast_clearance is None or k >= p.n_steps:
+    if sm.forecast is None or k >= p.n_steps:
         return risk
-    r_c = p.robot_radius + 0.5 * maps.forecast_grid.resolution
+    r_c = p.robot_radius + 0.5 * sm.forecast.res
     # the smoother stops every state within n_stop steps; from then on the pose stays put
     dv, dw = p.acc_v * p.model_dt, p.acc_omega * p.model_dt
     n_stop = int(np.ceil(max(np.abs(X[:, 3]).max() / dv, np.abs(X[:, 4]).max() / dw, 0.0) - 1e-9))
@@ -327,16 +373,11 @@ def braking_risk(X: np.ndarray, k: int, maps: CostMaps, p: LatticeParams) -> np.
     kk = k
     for kk in range(k + 1, min(k + n_stop, p.n_steps) + 1):
         Y = advance(Y, zero, zero, p)
-        risk += (forecast_clearance_at(Y, kk, maps) < r_c) * p.collision_discount ** (kk - 1)
+        risk += (forecast_clearance_at(Y, kk, sm) < r_c) * p.collision_discount ** (kk - 1)
     rest = np.arange(kk + 1, p.n_steps + 1)
     if len(rest):  # standing still: the same cell in every later layer
-        g = maps.forecast_grid
-        cells = g.point_to_cell(Y[:, :2])
-        inb = g.in_bounds(cells)
-        ci = np.clip(cells, 0, g.size - 1)
-        c = maps.forecast_clearance[maps.forecast_layer[rest - 1][:, None], ci[None, :, 0], ci[None, :, 1]]
-        hit = (c < r_c) & inb[None]
-        risk += (hit * (p.collision_discount ** (rest - 1))[:, None]).sum(axis=0)
+        c = sm.forecast.at(sm.forecast.index(Y[:, :2])[None], sm.layer[rest - 1][:, None])
+        risk += ((c < r_c) * (p.collision_discount ** (rest - 1))[:, None]).sum(axis=0)
     return p.w_forecast_collision * p.braking_weight * risk
 
 
@@ -400,6 +441,19 @@ class LatticePlanner:
     def reset(self) -> None:
         pass
 
+    def search_maps(self, o_t: np.ndarray, forecast: np.ndarray | None, path: np.ndarray, goal: np.ndarray | None,
+                    local_map: np.ndarray | None, forecast_grid: GridSpec | None) -> tuple[SearchMaps, int]:
+        """The cycle's :class:`SearchMaps` (inputs as :meth:`plan`'s) and the steps past the forecast horizon."""
+        maps, beyond = self._maps.cost_maps(o_t, forecast, path, goal, local_map, forecast_grid)
+        fc = mv = st = None
+        if maps.forecast_clearance is not None:
+            fc = PaddedLayers(maps.forecast_clearance, maps.forecast_grid)
+            moving = moving_clearance(maps) if self.params.margin_moving_only else None
+            mv = None if moving is None else PaddedLayers(moving, maps.forecast_grid)
+        if maps.static_clearance is not None:
+            st = PaddedLayers(maps.static_clearance, maps.static_grid)
+        return SearchMaps(maps, fc, mv, st, maps.forecast_layer), beyond
+
     def plan(self, o_t: np.ndarray, forecast: np.ndarray | None, path_robot_frame: np.ndarray, v_t: float,
              omega_t: float, local_map: np.ndarray | None = None, forecast_grid: GridSpec | None = None,
              goal: np.ndarray | None = None) -> LatticeResult:
@@ -414,8 +468,8 @@ class LatticePlanner:
             if goal is None or np.hypot(*goal[:2]) < 1e-6:
                 return self._hold(v_t, omega_t, "no_path")
             path = np.stack([np.zeros(2), np.asarray(goal[:2], dtype=np.float64)])
-        maps, beyond = self._maps.cost_maps(o_t, forecast, path, goal, local_map, forecast_grid)
-        moving = moving_clearance(maps) if p.margin_moving_only else None
+        sm, beyond = self.search_maps(o_t, forecast, path, goal, local_map, forecast_grid)
+        maps = sm.maps
         guide = truncate_path(path, p.path_horizon)  # the path of maps.path
         s_guide = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(guide, axis=0).T))])
         goal_beyond = 0.0 if goal is None else float(np.hypot(*(np.asarray(goal[:2], dtype=np.float64) - guide[-1])))
@@ -438,7 +492,7 @@ class LatticePlanner:
             arrived_at = np.full(M, -1)
             for j in range(seg):
                 k = layer * seg + j + 1
-                c, f_hit[:, j], s_hit[:, j] = step_costs(Y[:, j], k, maps, p, self._mp, moving)
+                c, f_hit[:, j], s_hit[:, j] = step_costs(Y[:, j], k, sm, p)
                 gy += np.where(live, c, 0.0)
                 if maps.goal is not None:  # a state at the goal ends the episode: later steps cost nothing
                     at = live & (np.hypot(Y[:, j, 0] - maps.goal[0], Y[:, j, 1] - maps.goal[1]) <= p.goal_tolerance)
@@ -455,12 +509,12 @@ class LatticePlanner:
             if not go.any():
                 break
             Y, parent, gy, f_hit, s_hit = Y[go], parent[go], gy[go], f_hit[go], s_hit[go]
-            f = gy + cost_to_go(Y[:, -1], maps, guide, s_guide, goal_beyond, p)
+            f = gy + cost_to_go(Y[:, -1], sm, guide, s_guide, goal_beyond, p)
             if arrival is not None and f.min() >= arrival[0]:  # nothing left can arrive sooner
                 break
             foresight = None
             if p.braking_weight > 0 and layer + 1 < p.n_steps // seg:
-                foresight = partial(braking_risk, k=(layer + 1) * seg, maps=maps, p=p)
+                foresight = partial(braking_risk, k=(layer + 1) * seg, sm=sm, p=p)
             sel = select_beam(Y[:, -1], f, p, foresight)
             layers.append((Y[sel], parent[sel], f_hit[sel], s_hit[sel]))
             X, g, last_f = Y[sel, -1], gy[sel], f[sel]
@@ -480,8 +534,7 @@ class LatticePlanner:
         trajectory = np.concatenate([np.zeros((1, 3)), S[:, :3]], axis=0)
         if any(s_hits):
             status = "brake"
-            if maps.static_clearance is not None and not static_step_cost(
-                    np.zeros((1, 1, 2)), maps.static_clearance, maps.static_grid, self._mp)[0][0, 0]:
+            if sm.static is not None and not step_costs(np.zeros((1, 5)), 1, sm, p)[2][0]:
                 return self._hold(v_t, omega_t, "brake", n_expanded, beyond, cost)
         elif any(f_hits) and status in ("ok", "arrived"):
             status = "forecast_hit"
