@@ -7,36 +7,43 @@ beam search over the robot's reachable commands, in the manner of the privileged
 beam fallback (:mod:`policies.privileged`), but on what FORTE knows: the forecast layers and the
 scan, in the robot frame of the cycle. Per cycle:
 
-1. **Motion primitives** (:func:`children`): from every state (x, y, theta, v, omega) of layer k,
-   the commands of the reachable window {v - a_v h, v, v + a_v h} x {omega + j a_omega h / 2,
-   j = -2..2} (h = ``model_dt``), clipped to [v_cmd_min, v_max] x [-omega_max, omega_max]:
-   waiting, slowing down, backing off and turning are all one step away. Each command is held
-   for one ``model_dt`` step through the robot's velocity smoother and unicycle arcs at
-   ``substeps`` substeps, the same operations as :func:`forte_gym.planning.mppi.rollout` and the
-   env's :class:`~forte_gym.sim.robot.DiffDriveRobot`.
-2. **Costs per step** (:func:`step_costs`): the state reached at step k against the forecast
-   layer of that instant and the static map, with MPPI's critics and maps
-   (:meth:`~forte_gym.planning.mppi.MPPIPlanner.cost_maps`: layer k inside the inflated
-   occupancy is a collision, a soft margin beyond it; beyond the forecast's horizon the last
-   layers' motion continued or the last layer held; scan cells the forecast shows vacated are
-   a walker's, not a wall's). Everything is in seconds: a step costs ``model_dt``; a forecast
-   collision ``w_forecast_collision`` s (discounted by ``collision_discount`` ** k: later is
-   less sure), the margin ``w_forecast_margin`` s per step at full intrusion, a static
-   collision ``w_static_collision`` s (never chosen while another state exists), the static
-   margin ``w_static_margin`` s, reversing ``w_reverse`` s per step at v_cmd_min.
-3. **Cost to go** (:func:`cost_to_go`): the time to cover what remains of the guidance path at
-   v_max (its arc length left, plus the distance to it, plus the goal's distance from its
-   end), plus the time to turn onto its tangent at omega_max. A state within ``goal_tolerance``
-   of the goal has arrived: it leaves the beam with its arrival time as its cost.
-4. **Beam** (:func:`select_beam`): duplicates on a (x, y, theta, v, omega) lattice (``xy_res``,
-   ``heading_res``, the velocity levels) keep their cheapest; of the rest ``beam_width`` states
-   go on: a ``greedy_share`` by least f = cost so far + cost to go, the others round robin over
-   ``diversity_cell`` m squares, so a state that waits stays beside the ones that rush ahead.
+1. **Motion primitives** (:func:`commands`, :func:`children`): a primitive holds one command for
+   a segment of ``segment_steps`` steps of ``model_dt`` (0.5 s): every speed of
+   ``speed_levels`` x v_max and v_cmd_min (stop and a small reverse included) with every turn
+   rate of ``turn_levels`` x omega_max. Each step goes through the robot's velocity smoother
+   and unicycle arcs at ``substeps`` substeps (:func:`advance`: the same operations as
+   :func:`forte_gym.planning.mppi.rollout` and the env's
+   :class:`~forte_gym.sim.robot.DiffDriveRobot`). One segment is one layer of the search.
+2. **Costs per step, in seconds** (:func:`step_costs`): the state reached at step k against the
+   forecast layer of that instant and the static map, on MPPI's maps
+   (:meth:`~forte_gym.planning.mppi.MPPIPlanner.cost_maps`: beyond the forecast's horizon the
+   last layers' motion continued or the last layer held; scan cells the forecast shows vacated
+   are a walker's, not a wall's), read through :class:`PaddedLayers`. A step costs
+   ``model_dt``; a forecast collision (the footprint on a forecast cell)
+   ``w_forecast_collision`` s, discounted by ``collision_discount`` ** (k - 1); a margin band
+   around the *moving* forecast cells (:func:`moving_clearance`) up to ``w_forecast_margin`` s
+   per step; a static collision ``w_static_collision`` s (never chosen while another plan
+   exists), the static margin up to ``w_static_margin`` s; reversing ``w_reverse`` s per step.
+   A state within ``goal_tolerance`` of the goal has arrived: later steps cost nothing and it
+   leaves the search with its arrival time as its cost.
+3. **Cost to go** (:func:`cost_to_go`, :func:`path_progress`): the time to drive what remains
+   of the guidance path at v_max (arc length left from the state's projection, plus the
+   distance to the path, plus the goal's distance from its end), plus ``turn_weight`` times the
+   turn onto its tangent at omega_max. So f = time so far + penalties + cost to go estimates
+   the arrival time.
+4. **Beam** (:func:`select_beam`) after each segment: duplicates on a (x, y, theta, v, omega)
+   lattice (:func:`lattice_keys`) keep their cheapest; ``beam_width`` states go on, a
+   ``greedy_share`` by least f and the rest round robin over the groups of
+   :func:`diversity_keys` (position square, heading, speed, turn rate), so a state that turned
+   away early or slowed down stays beside the ones that rush ahead. The ranking adds the
+   **braking foresight** (:func:`braking_risk`): the forecast collisions a state would still
+   meet if it braked to a stop now.
 5. **Choice**: the least f among the last layer and the arrived states; the command is its
-   first step's. The chosen sequence is the plan of the cycle (drawn; ``status`` "forecast_hit"
-   when even it meets the forecast, "brake" when every state entered the static map).
+   first step's reached velocity. ``status``: "ok", "arrived", "forecast_hit" (even the chosen
+   plan enters the inflated forecast), "brake" (every plan entered the static map: (0, 0)),
+   "no_path" (no guidance: the straight line to the goal).
 
-The search is deterministic (no sampling). Everything is in the robot frame of the cycle
+The search is deterministic (no sampling, no warm start). Everything is in the robot frame of the cycle
 (x forward, y left, m).
 """
 from __future__ import annotations
