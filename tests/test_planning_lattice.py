@@ -5,9 +5,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_planning_mppi import R_WALKER, TAU, disc_layers, straight, wall_frame
+from test_planning_mppi import (
+    R_WALKER,
+    TAU,
+    disc_layers,
+    drive_toward_wall,
+    env_actions,
+    follow_curve,
+    straight,
+)
 
-from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, WIDE_GRID
+from forte_gym.mapping.grid import DEFAULT_GRID, WIDE_GRID
 from forte_gym.planning.lattice import (
     LatticeParams,
     LatticePlanner,
@@ -18,7 +26,7 @@ from forte_gym.planning.lattice import (
     select_beam,
     step_costs,
 )
-from forte_gym.planning.mppi import PathField, rollout
+from forte_gym.planning.mppi import rollout
 from forte_gym.sim.robot import DiffDriveRobot
 from forte_gym.spec import DEFAULT_ROBOT
 
@@ -90,26 +98,8 @@ def test_forecast_cost_is_read_at_the_step_the_state_is_reached():
 def test_empty_scene_follows_the_path_at_full_speed():
     """No forecast occupancy, no walls: from rest the robot follows a gentle curve at ~v_max."""
     p = params()
-    s = np.linspace(0.0, 8.0, 81)
-    path_world = np.column_stack([s, 0.3 * np.sin(s / 2.0)])
-    planner = LatticePlanner(p)
-    robot = DiffDriveRobot(DEFAULT_ROBOT)
-    robot.reset(np.array([0.0, 0.0, np.arctan2(0.15, 1.0)]))
-    empty = np.zeros((TAU, WIDE_GRID.size, WIDE_GRID.size))
-    speeds, dists = [], []
-    for c in range(40):
-        x, y, th = robot.pose
-        rel = path_world - [x, y]
-        path = np.column_stack([np.cos(th) * rel[:, 0] + np.sin(th) * rel[:, 1],
-                                -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]])
-        path = np.vstack([[0.0, 0.0], path[np.argmin(np.hypot(*path.T)):]])
-        res = plan(planner, empty, path, *robot.velocity, goal=path[-1])
-        assert res.status == "ok"
-        for _ in range(2):
-            robot.step(*robot.clip_command(res.v, res.omega), 0.05)
-        if c >= 10:
-            speeds.append(robot.velocity[0])
-            dists.append(PathField(path_world, 20.0, 0.05).lookup(robot.pose[None, :2])[0][0])
+    results, speeds, dists = follow_curve(LatticePlanner(p).plan)
+    assert all(res.status == "ok" for res in results)
     assert np.mean(speeds) > 0.95 * p.v_max
     assert max(dists) < 0.1
 
@@ -161,18 +151,7 @@ def test_head_on_walker_in_a_corridor_is_passed_aside():
 def test_static_wall_is_never_entered():
     """A wall across the guidance path 1.2 m ahead: closed loop on the env's robot for 4 s, the
     robot stops short of it although the path runs through."""
-    planner = LatticePlanner(params())
-    robot = DiffDriveRobot(DEFAULT_ROBOT)
-    robot.reset(np.zeros(3))
-    robot.velocity = np.array([0.5, 0.0])
-    wall_x = 1.2
-    for _ in range(40):
-        pose = robot.pose.copy()
-        o_t, lm = wall_frame(pose, DEFAULT_GRID, wall_x), wall_frame(pose, LOCAL_GRID, wall_x)
-        res = planner.plan(o_t, None, straight(), *robot.velocity, local_map=lm, goal=np.array([5.0, 0.0]))
-        for _ in range(2):
-            robot.step(*robot.clip_command(res.v, res.omega), 0.05)
-            assert robot.pose[0] < wall_x - DEFAULT_ROBOT.radius
+    _, robot = drive_toward_wall(LatticePlanner(params()).plan)
     assert robot.velocity[0] < 0.05
 
 
@@ -214,9 +193,6 @@ def test_deterministic_and_stateless():
 
 
 def test_policy_builds_forte_lattice_and_drives_the_env():
-    import gymnasium as gym
-
-    import forte_gym  # noqa: F401  (registers the envs)
     from forte_gym.config import ConfigError
     from forte_gym.planning.registry import LatticeLocal
     from policies import available_methods, make_policy
@@ -229,18 +205,7 @@ def test_policy_builds_forte_lattice_and_drives_the_env():
     with pytest.raises(ConfigError):
         make_policy("forte-lattice", lattice={"v_max": 1.0})
 
-    def run() -> np.ndarray:
-        env = gym.make("ForteScenario2-v0")
-        pol = make_policy("forte-lattice", predictor="copy-last", lattice={"beam_width": 64}).attach_env(env)
-        obs, _ = env.reset(seed=0)
-        acts = []
-        for k in range(5):
-            a, _ = pol.predict(obs, episode_start=np.array([k == 0]))
-            acts.append(a)
-            obs, *_ = env.step(a)
-        env.close()
-        return np.array(acts)
-
-    a, b = run(), run()
+    options = {"predictor": "copy-last", "lattice": {"beam_width": 64}}
+    a, b = env_actions("forte-lattice", **options), env_actions("forte-lattice", **options)
     np.testing.assert_array_equal(a, b)
     assert (a[:, 0] >= -0.15 - 1e-6).all() and (a[:, 0] <= 0.5 + 1e-6).all()

@@ -144,50 +144,68 @@ def wall_frame(pose: np.ndarray, grid, wall_x: float) -> np.ndarray:
     return ((xw >= wall_x) & (xw <= wall_x + 0.2)).astype(np.float64)
 
 
+def drive_toward_wall(plan, wall_x: float = 1.2, cycles: int = 40) -> list:
+    """Closed loop on the env's robot from 0.5 m/s toward a wall across the straight guidance path
+    (``wall_frame``); ``plan(o_t, forecast, path, v, omega, local_map=, goal=)`` is a planner's
+    ``plan``. Every substep asserts that no pose comes closer to the wall than the robot's radius.
+    Returns the cycles' results and the robot."""
+    robot = DiffDriveRobot(DEFAULT_ROBOT)
+    robot.reset(np.zeros(3))
+    robot.velocity = np.array([0.5, 0.0])
+    results = []
+    for _ in range(cycles):
+        pose = robot.pose.copy()
+        o_t, lm = wall_frame(pose, DEFAULT_GRID, wall_x), wall_frame(pose, LOCAL_GRID, wall_x)
+        res = plan(o_t, None, straight(), *robot.velocity, local_map=lm, goal=np.array([5.0, 0.0]))
+        results.append(res)
+        for _ in range(2):
+            robot.step(*robot.clip_command(res.v, res.omega), 0.05)
+            assert robot.pose[0] < wall_x - DEFAULT_ROBOT.radius
+    return results, robot
+
+
 def test_static_wall_is_never_entered():
     """A wall across the guidance path 1.2 m ahead: closed loop on the env's robot for 4 s, the
     robot stops short of it (no pose ever closer than its radius) although the path runs through."""
     p = params()
-    planner = MPPIPlanner(p, seed=0)
+    results, _ = drive_toward_wall(MPPIPlanner(p, seed=0).plan)
+    assert not any(res.status == "ok" and res.terms["static"] >= p.w_static_collision for res in results)
+
+
+def follow_curve(plan, cycles: int = 40, settle: int = 10):
+    """Closed loop on the env's robot along a gentle curve (y = 0.3 sin(x / 2)), no forecast
+    occupancy and no walls; ``plan`` as in :func:`drive_toward_wall`, also given the forecast
+    grid. Returns (the cycles' results, the speeds and the distances to the curve after the
+    first ``settle`` cycles)."""
+    s = np.linspace(0.0, 8.0, 81)
+    path_world = np.column_stack([s, 0.3 * np.sin(s / 2.0)])
     robot = DiffDriveRobot(DEFAULT_ROBOT)
-    robot.reset(np.zeros(3))
-    robot.velocity = np.array([0.5, 0.0])
-    wall_x = 1.2
-    for _ in range(40):
-        pose = robot.pose.copy()
-        o_t, lm = wall_frame(pose, DEFAULT_GRID, wall_x), wall_frame(pose, LOCAL_GRID, wall_x)
-        res = planner.plan(o_t, None, straight(), *robot.velocity, local_map=lm, goal=np.array([5.0, 0.0]))
+    robot.reset(np.array([0.0, 0.0, np.arctan2(0.15, 1.0)]))
+    empty = np.zeros((TAU, WIDE_GRID.size, WIDE_GRID.size))
+    field_ = PathField(path_world, 20.0, 0.05)
+    results, speeds, dists = [], [], []
+    for c in range(cycles):
+        x, y, th = robot.pose
+        rel = path_world - [x, y]
+        path = np.column_stack([np.cos(th) * rel[:, 0] + np.sin(th) * rel[:, 1],
+                                -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]])
+        path = np.vstack([[0.0, 0.0], path[np.argmin(np.hypot(*path.T)):]])
+        res = plan(np.zeros((64, 64)), empty, path, *robot.velocity, local_map=np.zeros((64, 64)),
+                   forecast_grid=WIDE_GRID, goal=path[-1])
+        results.append(res)
         for _ in range(2):
             robot.step(*robot.clip_command(res.v, res.omega), 0.05)
-            assert robot.pose[0] < wall_x - DEFAULT_ROBOT.radius
-        assert not (res.status == "ok" and res.terms["static"] >= p.w_static_collision)
+        if c >= settle:
+            speeds.append(robot.velocity[0])
+            dists.append(field_.lookup(robot.pose[None, :2])[0][0])
+    return results, speeds, dists
 
 
 def test_empty_scene_follows_the_path_at_full_speed():
     """No forecast occupancy, no walls: from rest the robot follows the guidance path (a gentle
     curve) at ~v_max."""
     p = params()
-    s = np.linspace(0.0, 8.0, 81)
-    path_world = np.column_stack([s, 0.3 * np.sin(s / 2.0)])
-    planner = MPPIPlanner(p, seed=0)
-    robot = DiffDriveRobot(DEFAULT_ROBOT)
-    robot.reset(np.array([0.0, 0.0, np.arctan2(0.15, 1.0)]))
-    empty = np.zeros((TAU, WIDE_GRID.size, WIDE_GRID.size))
-    speeds, dists = [], []
-    for c in range(40):
-        x, y, th = robot.pose
-        rel = path_world - [x, y]
-        path = np.column_stack([np.cos(th) * rel[:, 0] + np.sin(th) * rel[:, 1],
-                                -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]])
-        path = path[np.argmin(np.hypot(*path.T)):]
-        path = np.vstack([[0.0, 0.0], path])
-        res = planner.plan(np.zeros((64, 64)), empty, path, *robot.velocity, local_map=np.zeros((64, 64)),
-                           forecast_grid=WIDE_GRID, goal=path[-1])
-        for _ in range(2):
-            robot.step(*robot.clip_command(res.v, res.omega), 0.05)
-        if c >= 10:
-            speeds.append(robot.velocity[0])
-            dists.append(PathField(path_world, 20.0, 0.05).lookup(robot.pose[None, :2])[0][0])
+    _, speeds, dists = follow_curve(MPPIPlanner(p, seed=0).plan)
     assert np.mean(speeds) > 0.95 * p.v_max
     assert max(dists) < 0.1
 
@@ -244,26 +262,30 @@ def test_policy_builds_forte_mppi():
         make_policy("forte-mppi", mppi={"v_cmd_min": -0.5})  # below the robot's reverse limit
 
 
-def test_forte_mppi_drives_the_env():
-    """A few control steps of FORTE (MPPI) in a scenario, seeded per episode: the same actions twice."""
+def env_actions(method: str, steps: int = 5, **options) -> np.ndarray:
+    """The actions (steps, 2) of ``make_policy(method, **options)`` over the first control steps
+    of ForteScenario2-v0 seed 0."""
     import gymnasium as gym
 
     import forte_gym  # noqa: F401  (registers the envs)
     from policies import make_policy
 
-    def run() -> np.ndarray:
-        env = gym.make("ForteScenario2-v0")
-        pol = make_policy("forte-mppi", predictor="copy-last", mppi={"batch_size": 64}).attach_env(env)
-        obs, _ = env.reset(seed=0)
-        acts = []
-        for k in range(5):
-            a, _ = pol.predict(obs, episode_start=np.array([k == 0]))
-            acts.append(a)
-            obs, *_ = env.step(a)
-        env.close()
-        return np.array(acts)
+    env = gym.make("ForteScenario2-v0")
+    pol = make_policy(method, **options).attach_env(env)
+    obs, _ = env.reset(seed=0)
+    acts = []
+    for k in range(steps):
+        a, _ = pol.predict(obs, episode_start=np.array([k == 0]))
+        acts.append(a)
+        obs, *_ = env.step(a)
+    env.close()
+    return np.array(acts)
 
-    a, b = run(), run()
+
+def test_forte_mppi_drives_the_env():
+    """A few control steps of FORTE (MPPI) in a scenario, seeded per episode: the same actions twice."""
+    options = {"predictor": "copy-last", "mppi": {"batch_size": 64}}
+    a, b = env_actions("forte-mppi", **options), env_actions("forte-mppi", **options)
     np.testing.assert_array_equal(a, b)
     assert (a[:, 0] >= -0.15 - 1e-6).all() and (a[:, 0] <= 0.5 + 1e-6).all()
 

@@ -48,7 +48,7 @@ The search is deterministic (no sampling, no warm start). Everything is in the r
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from functools import partial
 
 import numpy as np
@@ -97,7 +97,7 @@ class LatticeParams:
     speed_levels: tuple[float, ...] = (0.0, 0.5, 1.0)  # commanded speeds / v_max (+ v_cmd_min)
     turn_levels: tuple[float, ...] = (-1.0, -0.6, -0.25, 0.0, 0.25, 0.6, 1.0)  # commanded turn rates / omega_max
     beam_width: int = 192  # states kept per layer
-    greedy_share: float = 0.5  # of them, the cheapest by f; the rest round robin over squares
+    greedy_share: float = 0.5  # of them, the cheapest by f; the rest round robin over diversity groups
     diversity_cell: float = 0.25  # m, the round robin's squares
     diversity_heading: float = 0.25  # rad, and its heading sectors
     diversity_speed: float = 0.2  # m/s, and its speed bands
@@ -142,18 +142,14 @@ class LatticeParams:
         if not (self.model_dt > 0 and self.dt > 0 and self.xy_res > 0 and self.heading_res > 0
                 and self.diversity_cell > 0 and self.diversity_heading > 0 and self.diversity_speed > 0 and self.diversity_turn > 0
                 and 0.0 <= self.greedy_share <= 1.0):
-            raise ValueError("LatticeParams: model_dt, dt, xy_res, heading_res, diversity_cell > 0, greedy_share in [0, 1]")
+            raise ValueError("LatticeParams: model_dt, dt, xy_res, heading_res and the diversity_* sizes > 0, "
+                             "greedy_share in [0, 1]")
         if self.beyond_horizon not in ("extrapolate", "hold"):
             raise ValueError(f"LatticeParams: beyond_horizon must be 'extrapolate' or 'hold', got {self.beyond_horizon!r}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> LatticeParams:
         return from_kwargs(cls, **kwargs)
-
-    @property
-    def reach(self) -> float:
-        """m, the farthest the search can drive (v_max over the horizon)."""
-        return self.v_max * self.n_steps * self.model_dt
 
     def maps_params(self) -> MPPIParams:
         """The same maps and critics as MPPI's (the fields both dataclasses share)."""
@@ -173,7 +169,6 @@ class LatticeResult:
     cost: float  # s, its f (time so far + penalties + cost to go)
     n_expanded: int = 0  # states expanded this cycle
     layers_beyond: int = 0  # layers costed past the forecast horizon
-    terms: dict[str, float] = field(default_factory=dict)
 
     @property
     def best_trajectory(self) -> np.ndarray:
@@ -442,8 +437,7 @@ class LatticePlanner:
 
     def __init__(self, params: LatticeParams | None = None) -> None:
         self.params = params or LatticeParams()
-        self._mp = self.params.maps_params()
-        self._maps = MPPIPlanner(self._mp)
+        self._maps = MPPIPlanner(self.params.maps_params())  # its cost_maps: MPPI's maps for this search
 
     def reset(self) -> None:
         pass
@@ -505,8 +499,9 @@ class LatticePlanner:
                     at = live & (np.hypot(Y[:, j, 0] - maps.goal[0], Y[:, j, 1] - maps.goal[1]) <= p.goal_tolerance)
                     arrived_at[at] = j
                     live &= ~at
-            f_hit &= (np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None])
-            s_hit &= (np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None])
+            until = np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None]  # steps up to arrival
+            f_hit &= until
+            s_hit &= until
             done = arrived_at >= 0
             if done.any():
                 i = int(np.flatnonzero(done)[np.argmin(gy[done])])

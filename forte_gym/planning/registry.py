@@ -216,45 +216,43 @@ class TEBWithFallback:
         return LocalCommand(dwa.v, dwa.omega, band)
 
 
-class MPPILocal:
-    """MPPI on the guidance path (``forte_gym.planning.mppi``), costed against the local planner's
-    forecast layer by layer; ``seed(s)`` restarts its sampler (the FORTE policy seeds it per
-    episode). ``risk_speed_span`` is accepted and not used: MPPI times its speed on the forecast."""
+class _SpaceTimeLocal:
+    """A local planner that costs its plans against the local planner's forecast layer by layer
+    and reads the goal (MPPI, the lattice search): ``planner.plan(o_t, forecast, path, v, omega,
+    local_map=, forecast_grid=, goal=)``. ``risk_speed_span`` is accepted and not used: these
+    planners time their speed on the forecast."""
 
-    def __init__(self, params: MPPIParams, risk_speed_span: float | None = None) -> None:
-        self.planner = MPPIPlanner(params)
-        self.local_grid = params.local_grid
+    def __init__(self, planner: Any, local_grid: Any) -> None:
+        self.planner = planner
+        self.local_grid = local_grid
 
     def reset(self) -> None:
         self.planner.reset()
+
+    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
+        forecast, forecast_grid = ctx.local_planner_forecast()
+        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
+                                forecast_grid=forecast_grid, goal=ctx.goal)
+        return LocalCommand(res.v, res.omega, res)
+
+
+class MPPILocal(_SpaceTimeLocal):
+    """MPPI on the guidance path (``forte_gym.planning.mppi``); ``seed(s)`` restarts its sampler
+    (the FORTE policy seeds it per episode)."""
+
+    def __init__(self, params: MPPIParams, risk_speed_span: float | None = None) -> None:
+        super().__init__(MPPIPlanner(params), params.local_grid)
 
     def seed(self, seed: int) -> None:
         self.planner.seed(seed)
 
-    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
-        forecast, forecast_grid = ctx.local_planner_forecast()
-        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
-                                forecast_grid=forecast_grid, goal=ctx.goal)
-        return LocalCommand(res.v, res.omega, res)
 
-
-class LatticeLocal:
-    """The space-time lattice search on the guidance path (``forte_gym.planning.lattice``),
-    costed against the local planner's forecast layer by layer; deterministic.
-    ``risk_speed_span`` is accepted and not used: the search times its speed on the forecast."""
+class LatticeLocal(_SpaceTimeLocal):
+    """The space-time lattice search on the guidance path (``forte_gym.planning.lattice``);
+    deterministic, so it has no ``seed``."""
 
     def __init__(self, params: LatticeParams, risk_speed_span: float | None = None) -> None:
-        self.planner = LatticePlanner(params)
-        self.local_grid = params.local_grid
-
-    def reset(self) -> None:
-        self.planner.reset()
-
-    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
-        forecast, forecast_grid = ctx.local_planner_forecast()
-        res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
-                                forecast_grid=forecast_grid, goal=ctx.goal)
-        return LocalCommand(res.v, res.omega, res)
+        super().__init__(LatticePlanner(params), params.local_grid)
 
 
 # -- registries --------------------------------------------------------------------------------
