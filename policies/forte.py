@@ -93,7 +93,7 @@ FORTE_SAMPLE_AGGREGATE = "max"
 # sub-block. Only predictors that take the grid (PredictorEntry.consumes "grid") can make it.
 FORECAST_GRIDS: dict[str, GridSpec] = {"forward": DEFAULT_GRID, "wide": WIDE_GRID}
 # ForteConfig.horizon_extension: what the planners read beyond a predictor's own horizon
-HORIZON_EXTENSIONS = ("none", "hold")
+HORIZON_EXTENSIONS = ("none", "hold", "cv-track")
 
 
 def resolve_default_predictor(warn: bool = True) -> str:
@@ -138,8 +138,10 @@ class ForteConfig:
     tau: the planning horizon in control periods: the forecast layers every planner reads, and
         the predictor's horizon for predictors that take it (entry consumes "tau")
     horizon_extension: a predictor with a fixed horizon shorter than ``tau`` (a trained model)
-        is refused at construction ("none", a ``ConfigError``) or its last layer is held up to
-        ``tau`` ("hold"); a longer one is cut to ``tau``
+        is refused at construction ("none", a ``ConfigError``), its last layer is held up to
+        ``tau`` ("hold"), or the layers past its horizon come from cv-track's forecast of the same
+        history on the same grid ("cv-track", ``forte_gym.prediction.extend.HorizonExtended``;
+        our extension); a longer one is cut to ``tau``
     forecast_every: a new forecast every so many control cycles (1: every cycle, the paper's).
         In between, the planners read the last forecast aged by the cycles since it was made
         (:func:`aged_forecast`: its first layers dropped, the last held), as on a robot whose
@@ -199,8 +201,7 @@ class ForteConfig:
         if self.forecast_grid != "forward" and "grid" not in self._consumes():
             takers = sorted(n for n, e in predictors.items() if "grid" in e.consumes)
             raise ConfigError(f"forecast_grid={self.forecast_grid!r} needs a predictor that builds its grids from the "
-                              f"scans ({', '.join(takers)}), not {self.predictor!r}: a trained model forecasts on "
-                              f"the grid it was trained on")
+                              f"scans or takes the grid ({', '.join(takers)}), not {self.predictor!r}")
         handed = sorted(set(self.predictor_kwargs) & set(CONSUMABLE))
         if handed:
             raise ConfigError(f"predictor_kwargs {handed}: the policy hands these to the predictor from its own "
@@ -376,7 +377,12 @@ class FortePolicy:
         if horizon < cfg.tau and cfg.horizon_extension == "none":
             raise ConfigError(f"predictor {self.predictor_name!r} forecasts {horizon} layers but the planners' horizon "
                               f"is tau={cfg.tau}: set tau <= {horizon}, or horizon_extension='hold' to hold its "
-                              f"last layer up to tau")
+                              f"last layer up to tau (or 'cv-track' to continue it with cv-track's forecast)")
+        if horizon < cfg.tau and cfg.horizon_extension == "cv-track":
+            from forte_gym.prediction.extend import HorizonExtended
+
+            track = make_predictor("cv-track", tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid])
+            predictor = HorizonExtended(predictor, track, cfg.tau)
         return predictor
 
     def attach_env(self, env: Any) -> FortePolicy:

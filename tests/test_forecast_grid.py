@@ -80,8 +80,9 @@ def test_forecast_grid_is_validated():
     with pytest.raises(ConfigError, match="forecast_grid"):
         ForteConfig(predictor="oracle", forecast_grid="round")
     with pytest.raises(ConfigError, match="builds its grids from the scans"):
-        ForteConfig(predictor="ldm", forecast_grid="wide")
+        ForteConfig(predictor="vdt", forecast_grid="wide")  # fixed position embedding: its grid only
     assert ForteConfig(predictor="cv-track", forecast_grid="wide").forecast_grid == "wide"
+    assert ForteConfig(predictor="ldm", forecast_grid="wide").forecast_grid == "wide"  # fully convolutional
     assert ForteConfig().forecast_grid == "forward"  # the paper's
 
 
@@ -103,7 +104,7 @@ class _BesideScenario(Scenario):
         return [PedestrianSpec((-0.8, 4.3), ((-0.8, -4.0),), speed=1.0, radius=0.25, depart_time=0.0)]
 
 
-@pytest.mark.parametrize("predictor", ["oracle", "cv-track"])
+@pytest.mark.parametrize("predictor", ["oracle", "cv-track", "ldm"])  # ldm: the shipped weights, run on 96 x 96
 def test_a_walker_beside_the_robot_enters_the_wide_forecast_only(predictor):
     results = {}
     for grid in ("forward", "wide"):

@@ -214,6 +214,22 @@ def test_predictor_forecast_from_history(tmp_path):
     assert 0.0 <= fc.probs.min() and fc.probs.max() <= 1.0
 
 
+def test_predictor_runs_on_another_grid_fully_convolutionally(tmp_path):
+    from forte_gym.data.synthetic import synthetic_episode
+    from forte_gym.mapping.grid import WIDE_GRID, GridSpec
+    from forte_gym.prediction.base import History
+
+    path = save_model(LatentDiffusionOGM(TINY).eval(), tmp_path / "w.safetensors")
+    scans, poses, vels = synthetic_episode(np.random.default_rng(0), n_frames=10)
+    fc = LDMPredictor(weights=path, grid=WIDE_GRID).forecast(History(scans, poses, vels), n_samples=2)
+    assert fc.probs.shape == (10, 96, 96) and 0.0 <= fc.probs.min() and fc.probs.max() <= 1.0
+    with pytest.raises(ValueError, match="multiples of 8"):
+        LDMPredictor(weights=path, grid=GridSpec(size=60, x_min=0.0, y_min=-3.0))
+    vdt = LatentDiffusionOGM(LDMConfig(**{**TINY.__dict__, "denoiser": "vdt"}))
+    with pytest.raises(ValueError, match="only its 64 x 64 grid"):
+        vdt.latent_shape_for(96, 96)
+
+
 def test_registry_builds_ldm(tmp_path):
     from forte_gym.prediction.base import make_predictor
 

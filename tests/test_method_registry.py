@@ -134,9 +134,9 @@ def test_a_registered_planner_is_configured_through_its_own_namespace(hold_plann
 def test_the_policy_hands_each_predictor_only_what_it_consumes():
     entries = available_predictors()
     assert set(entries["cv-track"].consumes) == {"tau", "grid"}
-    assert entries["ldm"].consumes == ("aggregate",) and entries["scope"].consumes == ("tau",)
+    assert entries["ldm"].consumes == ("aggregate", "grid") and entries["scope"].consumes == ("tau",)
     assert consumed_kwargs("scope", tau=6, grid="g", aggregate="max") == {"tau": 6}
-    assert consumed_kwargs("vdt", tau=6, grid="g", aggregate="max") == {"aggregate": "max"}
+    assert consumed_kwargs("vdt", tau=6, grid="g", aggregate="max") == {"aggregate": "max"}  # its own grid only
     with pytest.raises(ConfigError, match="hands these to the predictor"):
         make_policy("forte-dwa", predictor="cv-track", predictor_kwargs={"tau": 20})
 

@@ -42,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=int, default=2, help="forecast every this many steps")
     parser.add_argument("--thresholds", default="0.5,0.2", help="comma-separated occupancy thresholds")
     parser.add_argument("--n-samples", type=int, default=8, help="N_s")
+    parser.add_argument("--grid", choices=("forward", "wide"), default="forward",
+                        help="the forecast grid (ForteConfig.forecast_grid): the paper's forward grid, or the wide "
+                             "grid that also covers the sides and rear (every predictor must take it)")
     parser.add_argument("--aggregate", default=None,
                         help="how a sampling predictor's N_s samples become its forecast (mean, max, q<percent>); "
                              "default: what FORTE's planners read (policies.forte.FORTE_SAMPLE_AGGREGATE)")
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from scipy import ndimage
 
     import forte_gym  # noqa: F401  (registers the envs)
-    from forte_gym.mapping.grid import DEFAULT_GRID as g
+    from forte_gym.mapping.grid import DEFAULT_GRID, sub_grid_slices
     from forte_gym.mapping.history import HistoryBuffer
     from forte_gym.mapping.ogm import scans_to_ogm
     from forte_gym.mapping.transform import transform_grids
@@ -74,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.rollout import rollout
     from forte_gym.sim.controllers import GoalSeekingController
     from forte_gym.threads import set_torch_threads
-    from policies.forte import FORTE_SAMPLE_AGGREGATE
+    from policies.forte import FORECAST_GRIDS, FORTE_SAMPLE_AGGREGATE
 
     set_torch_threads(args.torch_threads)
     names = [p.strip() for p in args.predictors.split(",") if p.strip()]
@@ -83,6 +86,10 @@ def run(args: argparse.Namespace) -> int:
 
     pk = json.loads(args.predictor_kwargs)
     tau = 10
+    g = FORECAST_GRIDS[args.grid]
+    if g != DEFAULT_GRID and args.figure:
+        raise SystemExit("--figure draws the forward grid; leave out --grid wide")
+    fwd_rows, fwd_cols = sub_grid_slices(g, DEFAULT_GRID)
     aggregate = args.aggregate or FORTE_SAMPLE_AGGREGATE
     # each predictor gets what its registry entry consumes (as the FORTE policy hands it)
     preds = {n: make_predictor(n, **{**consumed_kwargs(n, tau=tau, grid=g, aggregate=aggregate), **pk.get(n, {})})
@@ -105,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     for env_id in [e.strip() for e in args.envs.split(",") if e.strip()]:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             env = gym.make(env_id)
-            oracle = make_predictor("oracle", tau=tau)
+            oracle = make_predictor("oracle", tau=tau, grid=g)
             oracle.attach_env(env)
             for pr in preds.values():  # an "oracle" among the predictors is scored too (all 1)
                 if hasattr(pr, "attach_env"):
@@ -139,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
                         a[1] += (p | truth).sum((1, 2))
                         a[2] += (p & new).sum((1, 2))
                         a[3] += (p & ~now[None]).sum((1, 2))
-                near = int(new[4, :20, 12:52].sum())  # moved-into cells within 2 m ahead, not far walls coming into view
+                near = int(new[4, fwd_rows, fwd_cols][:20, 12:52].sum())  # moved-into cells within 2 m ahead, not far walls coming into view
                 if args.figure and near > best["new"]:
                     best = {"new": near, "truth": truth, "now": now, "probs": probs_here,
                             "where": f"{env_id} seed {seed} step {step - 1}"}
@@ -148,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
             env.close()
     seeds = f"{args.first_seed}-{args.first_seed + args.seeds - 1}"
     print(f"forte-gym forecast-closed-loop: {n_fc} forecasts, envs {args.envs}, seeds {seeds}, "
-          f"N_s={args.n_samples}, aggregate {aggregate}, torch threads {args.torch_threads}, {platform.machine()} {os.cpu_count()} CPUs")
+          f"N_s={args.n_samples}, aggregate {aggregate}, {args.grid} grid, torch threads {args.torch_threads}, {platform.machine()} {os.cpu_count()} CPUs")
     ks = [0, 4, 9]
     table = {}
     print(f"{'predictor':10s} {'thr':>4s}  {'IoU k=1/5/10':22s} {'new recall k=1/5/10':24s} {'new precision k=1/5/10':24s}")

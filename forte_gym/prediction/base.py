@@ -106,7 +106,7 @@ PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
                               "cell-wise constant-velocity flow of the dynamic cells"),
     "cv-track": PredictorEntry("forte_gym.prediction.track:ConstantVelocityTrackPredictor", _SCAN_GRID,
                                "blob tracking with constant-velocity extrapolation"),
-    "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", ("aggregate",),
+    "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", ("aggregate", "grid"),
                           "FORTE's latent diffusion model (shipped weights)"),
     "vdt": PredictorEntry("forte_gym.prediction.ldm.predictor:make_vdt_predictor", ("aggregate",),
                           "the LDM with VDT's transformer denoiser (shipped weights)"),

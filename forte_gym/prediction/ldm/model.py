@@ -171,6 +171,21 @@ class LatentDiffusionOGM(nn.Module):
         ae = self.cfg.autoencoder
         return (ae.z_channels, ae.latent_size, ae.latent_size)
 
+    def latent_shape_for(self, height: int, width: int) -> tuple[int, int, int]:
+        """The latent shape of a (height, width) OGM. The U-Net and every encoder are fully
+        convolutional, so a model trained on the 64 x 64 grid also samples other grids whose
+        sides are multiples of the conditioner's downsampling (e.g. the 96 x 96 wide grid);
+        the VDT denoiser (fixed position embedding) takes only the trained size."""
+        ae, r = self.cfg.autoencoder, self.cfg.condition.downsample
+        if (height, width) != (ae.grid_size, ae.grid_size):
+            if self.cfg.denoiser == "vdt":
+                raise ValueError(f"the VDT denoiser samples only its {ae.grid_size} x {ae.grid_size} grid, "
+                                 f"got {height} x {width}")
+            if height % r or width % r:
+                raise ValueError(f"grid sides must be multiples of {r} (the conditioner's downsampling), "
+                                 f"got {height} x {width}")
+        return (ae.z_channels, height // ae.downsample, width // ae.downsample)
+
     def encode_latents(self, ogm: torch.Tensor, generator: torch.Generator | None = None, sample: bool = False) -> torch.Tensor:
         """(B, T, 64, 64) -> scaled diffusion latents (B * T, z, 16, 16) (mode, or a posterior sample)."""
         b, t, h, w = ogm.shape
@@ -247,7 +262,8 @@ class LatentDiffusionOGM(nn.Module):
         sampler = DDIMSampler(d.num_train_timesteps, d.cosine_s, d.eta if eta is None else eta)
         sampler.set_timesteps(num_steps or d.sample_steps)
         n = b * n_samples * self.cfg.tau
-        x = torch.randn((n, *self.latent_shape), generator=generator).to(dev)
+        shape = self.latent_shape_for(*past_ogm.shape[-2:])
+        x = torch.randn((n, *shape), generator=generator).to(dev)
         cond = self.condition(past_ogm.to(dt), static_map.to(dt))
         cond_feats = self.denoiser.prepare_condition(cond)
         for t in sampler.timesteps:
@@ -257,8 +273,8 @@ class LatentDiffusionOGM(nn.Module):
         base = cond[2]
         if base is not None:  # (B * tau) -> (B * N_s * tau), samples of one history contiguous
             tau = self.cfg.tau
-            base = base.float().reshape(b, 1, tau, *self.latent_shape).expand(b, n_samples, tau, *self.latent_shape)
-            base = base.reshape(n, *self.latent_shape)
+            base = base.float().reshape(b, 1, tau, *shape).expand(b, n_samples, tau, *shape)
+            base = base.reshape(n, *shape)
         return self.latents_from_target(x, base)
 
     @torch.no_grad()
@@ -275,8 +291,7 @@ class LatentDiffusionOGM(nn.Module):
         b = past_ogm.shape[0]
         z = self.sample_latents(past_ogm, static_map, n_samples, num_steps, generator, eta)
         probs = self.decode_latents(z.to(self.dtype))
-        g = self.cfg.autoencoder.grid_size
-        return probs.float().reshape(b, n_samples, self.cfg.tau, g, g)
+        return probs.float().reshape(b, n_samples, self.cfg.tau, *probs.shape[-2:])
 
     def num_parameters(self) -> dict[str, int]:
         def count(m: nn.Module) -> int:

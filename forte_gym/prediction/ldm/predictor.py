@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
 from forte_gym.prediction.base import Forecast, History
 from forte_gym.threads import predictor_threads, torch_threads
 
@@ -34,6 +35,11 @@ class LDMPredictor:
     threads: torch CPU threads of the network, whatever ``torch.get_num_threads()`` says
         (None: ``forte_gym.threads.predictor_threads()`` at each forecast, 1 unless the program
         called ``forte_gym.threads.set_torch_threads``); see :mod:`forte_gym.threads`
+    grid: the grid the inputs are built on and the forecast is made on (None: the paper's
+        forward ``DEFAULT_GRID``, the one the weights were trained on). The network is fully
+        convolutional, so another grid whose sides are multiples of 8 (``WIDE_GRID``, 96 x 96)
+        runs the same weights on it (our extension; ``ForteConfig.forecast_grid="wide"``); the
+        cost grows with the cells (2.25x for the wide grid)
 
     The weights are loaded and checked (shape, finiteness) here, so bad weights fail at
     construction, never at the first forecast.
@@ -52,6 +58,7 @@ class LDMPredictor:
         model: LatentDiffusionOGM | None = None,
         aggregate: str = "mean",
         threads: int | None = None,
+        grid: GridSpec | None = None,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -70,6 +77,8 @@ class LDMPredictor:
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"threads must be a positive int or None, got {threads!r}")
         self.threads = threads
+        self.grid = DEFAULT_GRID if grid is None else grid
+        self.model.latent_shape_for(self.grid.size, self.grid.size)  # a grid the network cannot take fails here
 
     @property
     def tau(self) -> int:
@@ -89,7 +98,7 @@ class LDMPredictor:
         n_samples: int = 8,
         generator: torch.Generator | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Aligned (tau, 64, 64) past OGMs + (64, 64) static map -> (aggregate (tau, 64, 64), samples)."""
+        """Aligned (tau, H, W) past OGMs + (H, W) static map -> (aggregate (tau, H, W), samples)."""
         with torch_threads(self.threads or predictor_threads()):  # every torch op of the forecast
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
@@ -110,7 +119,7 @@ class LDMPredictor:
         from forte_gym.mapping.pipeline import prepare_forte_inputs
 
         t0 = time.perf_counter()
-        inputs = prepare_forte_inputs(history)
+        inputs = prepare_forte_inputs(history, self.grid)
         t1 = time.perf_counter()
         probs, samples = self.forecast_from_inputs(inputs.past_ogm, inputs.static_prob, n_samples, generator)
         t2 = time.perf_counter()
