@@ -130,6 +130,31 @@ def test_trainer_writes_logs_checkpoints_and_resumes(trained_run):
     assert steps[-1] == 8 and 7 in steps and json.loads((out / "state.json").read_text())["steps"]["ldm"] == 8
 
 
+def test_trainer_fine_tunes_on_wide_grid_windows(tmp_path):
+    """Fully convolutional: 96 x 96 windows train the same network; the weights sample that grid."""
+    cfg = TrainConfig(out=str(tmp_path), ae_minutes=1.0, ldm_minutes=1.0, ae_max_steps=2, ldm_max_steps=2,
+                      ae_batch=8, ldm_batch=2, val_windows=2, progress=False, log_every=1, warmup_steps=1)
+    path = Trainer(cfg, TINY, synthetic_windows(4, size=96, seed=0), synthetic_windows(2, size=96, seed=1)).run()
+    meta = json.loads(path.with_suffix(".json").read_text())["meta"]
+    assert meta["steps"]["ldm"] == 2 and meta["train_grid"] is None  # TensorWindows carry no GridSpec
+    model, _ = load_model(path)
+    out = model.sample(torch.zeros(1, 10, 96, 96), torch.zeros(1, 96, 96), n_samples=2)
+    assert out.shape == (1, 2, 10, 96, 96)
+
+
+def test_train_ldm_command_takes_the_grid():
+    import argparse
+
+    from forte_gym.commands import train_ldm
+
+    p = argparse.ArgumentParser()
+    train_ldm.add_arguments(p)
+    assert p.parse_args(["--data", "d"]).grid == "forward"
+    assert p.parse_args(["--data", "d", "--grid", "wide"]).grid == "wide"
+    with pytest.raises(SystemExit):
+        p.parse_args(["--data", "d", "--grid", "round"])
+
+
 def test_checkpoint_round_trip_gives_identical_forecasts(tmp_path):
     torch.manual_seed(0)
     m = LatentDiffusionOGM(TINY).eval()

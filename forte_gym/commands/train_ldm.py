@@ -71,6 +71,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bf16", action="store_true", help="bfloat16 autocast (CPUs with AMX, or CUDA)")
     p.add_argument("--no-mirror", action="store_true", help="disable left-right mirror augmentation")
     p.add_argument("--window-stride", type=int, default=1, help="stride between training window starts")
+    p.add_argument("--grid", choices=("forward", "wide"), default="forward",
+                   help="the OGM grid of the windows: the paper's forward 64 x 64 grid, or the 96 x 96 wide grid "
+                        "that also covers the sides and rear (ForteConfig.forecast_grid='wide'; the network is fully "
+                        "convolutional, so --resume-from a forward-grid state fine-tunes the same weights on it)")
     p.add_argument("--val-windows", type=int, default=d.val_windows)
     p.add_argument("--val-every", type=float, default=d.val_every_s, help="seconds between validation forecasts")
     p.add_argument("--select-metric", default=d.select_metric,
@@ -115,9 +119,12 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.resume_from:
         copy_train_state(Path(args.resume_from), Path(args.out))
-    print(f"[train-ldm] loading {args.data} (train, val)", flush=True)
-    train_ds = OGMWindowDataset(args.data, "train", stride=args.window_stride, progress=cfg.progress)
-    val_ds = OGMWindowDataset(args.data, "val", progress=cfg.progress)
+    from policies.forte import FORECAST_GRIDS
+
+    grid = FORECAST_GRIDS[args.grid]
+    print(f"[train-ldm] loading {args.data} (train, val) on the {args.grid} grid", flush=True)
+    train_ds = OGMWindowDataset(args.data, "train", stride=args.window_stride, grid=grid, progress=cfg.progress)
+    val_ds = OGMWindowDataset(args.data, "val", grid=grid, progress=cfg.progress)
     print(f"[train-ldm] {len(train_ds)} train windows, {len(val_ds)} val windows; out {cfg.out}", flush=True)
     command = "forte-gym train-ldm " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "forte-gym train-ldm"
     path = Trainer(cfg, model_cfg, train_ds, val_ds, command=command).run()

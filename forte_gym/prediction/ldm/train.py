@@ -507,6 +507,8 @@ class Trainer:
             "selected": self.state.get("selected"),
             "params": model.num_parameters(),
             "latent_shape": list(model.latent_shape),
+            # the grid of the training windows (OGMWindowDataset.grid; None for other window sources)
+            "train_grid": dataclasses.asdict(self.train_ds.grid) if hasattr(self.train_ds, "grid") else None,
             "seed": self.cfg.seed,
         }
 
