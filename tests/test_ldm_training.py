@@ -308,3 +308,18 @@ def test_train_ldm_command_parses():
     train_ldm.add_arguments(p)
     args = p.parse_args(["--data", "d", "--out", "o", "--ldm-minutes", "3", "--bf16"])
     assert args.ldm_minutes == 3.0 and args.bf16 and args.ae_minutes == TrainConfig().ae_minutes
+
+
+def test_concat_windows_serves_each_source_in_index_order():
+    from forte_gym.data.windows import ConcatWindows
+
+    a, b = synthetic_windows(3, seed=0), synthetic_windows(2, seed=1)
+    cat = ConcatWindows([a, b])
+    assert len(cat) == 5
+    got = cat.get_batch([4, 0, 3, 2])
+    ref = {k: torch.stack([b.get_batch([1])[k][0], a.get_batch([0])[k][0], b.get_batch([0])[k][0],
+                           a.get_batch([2])[k][0]]) for k in got}
+    for k in ref:
+        assert torch.equal(got[k], ref[k]), k
+    with pytest.raises(IndexError):
+        cat.get_batch([5])

@@ -32,7 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from forte_gym.prediction.ldm.train import TrainConfig
 
     d = TrainConfig()
-    p.add_argument("--data", required=True, help="dataset root (OGM-Turtlebot2 layout, e.g. from `forte-gym collect`)")
+    p.add_argument("--data", required=True,
+                   help="dataset root (OGM-Turtlebot2 layout, e.g. from `forte-gym collect`), or several, comma-separated "
+                        "(e.g. datasets collected in different crowd settings), trained on as one")
     p.add_argument("--out", default=d.out, help="run folder (logs, checkpoints, final weights); resumes if it has state.json")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--device", default=d.device, help="auto | cpu | cuda | cuda:N")
@@ -94,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from forte_gym.data.dataset import OGMWindowDataset
+    from forte_gym.data.windows import ConcatWindows
     from forte_gym.prediction.ldm.config import LDMConfig, ldm_config_from_dict, with_denoiser
     from forte_gym.prediction.ldm.train import TrainConfig, Trainer
 
@@ -123,8 +126,14 @@ def run(args: argparse.Namespace) -> int:
 
     grid = FORECAST_GRIDS[args.grid]
     print(f"[train-ldm] loading {args.data} (train, val) on the {args.grid} grid", flush=True)
-    train_ds = OGMWindowDataset(args.data, "train", stride=args.window_stride, grid=grid, progress=cfg.progress)
-    val_ds = OGMWindowDataset(args.data, "val", grid=grid, progress=cfg.progress)
+    roots = [r.strip() for r in args.data.split(",") if r.strip()]
+
+    def windows(split: str, **kw):
+        sets = [OGMWindowDataset(r, split, grid=grid, progress=cfg.progress, **kw) for r in roots]
+        return sets[0] if len(sets) == 1 else ConcatWindows(sets)
+
+    train_ds = windows("train", stride=args.window_stride)
+    val_ds = windows("val")
     print(f"[train-ldm] {len(train_ds)} train windows, {len(val_ds)} val windows; out {cfg.out}", flush=True)
     command = "forte-gym train-ldm " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "forte-gym train-ldm"
     path = Trainer(cfg, model_cfg, train_ds, val_ds, command=command).run()

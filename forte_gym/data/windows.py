@@ -47,3 +47,36 @@ def get_batch(ds: Any, indices: np.ndarray) -> dict[str, torch.Tensor]:
         items = [ds[int(i)] for i in indices]
         b = {k: torch.stack([torch.as_tensor(it[k]) for it in items]) for k in KEYS}
     return {k: b[k].float() for k in KEYS}
+
+
+class ConcatWindows:
+    """Several window sources as one (e.g. datasets collected in different crowd settings):
+    index i runs over ``sources[0]``, then ``sources[1]``, ...; a batch keeps the order of its
+    indices. Every source must serve the same grid and horizon."""
+
+    def __init__(self, sources: list[Any]) -> None:
+        if not sources:
+            raise ValueError("ConcatWindows needs at least one source")
+        grids = {getattr(s, "grid", None) for s in sources}
+        if len(grids) > 1:
+            raise ValueError(f"the sources serve different grids: {sorted(map(str, grids))}")
+        self.sources = list(sources)
+        self.grid = grids.pop()
+        self.offsets = np.cumsum([0] + [len(s) for s in self.sources])
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def get_batch(self, indices: Any) -> dict[str, torch.Tensor]:
+        idx = np.asarray(indices, dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(self)):
+            raise IndexError(f"window index out of range [0, {len(self)})")
+        which = np.searchsorted(self.offsets, idx, side="right") - 1
+        parts, where = [], []
+        for k in np.unique(which):
+            sel = np.flatnonzero(which == k)
+            parts.append(get_batch(self.sources[k], idx[sel] - self.offsets[k]))
+            where.append(sel)
+        order = np.argsort(np.concatenate(where)) if where else np.zeros(0, np.int64)
+        return {key: torch.cat([p[key] for p in parts])[torch.as_tensor(order)] if parts else torch.zeros(0)
+                for key in KEYS}

@@ -102,6 +102,11 @@ class TrainConfig:
 # small utilities
 
 
+def _grid_dict(grid: Any) -> dict[str, Any] | None:
+    """A window source's GridSpec as a dict for the weights' meta (None when it has none)."""
+    return dataclasses.asdict(grid) if dataclasses.is_dataclass(grid) else None
+
+
 def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -508,7 +513,7 @@ class Trainer:
             "params": model.num_parameters(),
             "latent_shape": list(model.latent_shape),
             # the grid of the training windows (OGMWindowDataset.grid; None for other window sources)
-            "train_grid": dataclasses.asdict(self.train_ds.grid) if hasattr(self.train_ds, "grid") else None,
+            "train_grid": _grid_dict(getattr(self.train_ds, "grid", None)),
             "seed": self.cfg.seed,
         }
 
