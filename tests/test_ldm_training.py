@@ -130,6 +130,22 @@ def test_trainer_writes_logs_checkpoints_and_resumes(trained_run):
     assert steps[-1] == 8 and 7 in steps and json.loads((out / "state.json").read_text())["steps"]["ldm"] == 8
 
 
+def test_continuing_on_other_data_drops_the_checkpoint_selection(trained_run, tmp_path):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(trained_run, out)
+    state = json.loads((out / "state.json").read_text())
+    state["selected"] = {"metric": "new_f1@0.2_5", "score": 2.0, "step": 3, "iou_6_10": 0.5}  # unbeatable (F1 <= 1)
+    (out / "state.json").write_text(json.dumps(state))
+    cfg = TrainConfig(out=str(out), ae_minutes=1.0, ldm_minutes=1.0, ldm_max_steps=12, ldm_batch=4, val_windows=4,
+                      progress=False, log_every=1, warmup_steps=2, data="other|wide")
+    Trainer(cfg, TINY, synthetic_windows(12, seed=2), synthetic_windows(4, seed=3)).run()
+    st = json.loads((out / "state.json").read_text())
+    assert st["data"] == "other|wide" and st["steps"]["ldm"] == 12
+    assert st["selected"]["step"] == 12  # validated on the new windows only
+
+
 def test_trainer_fine_tunes_on_wide_grid_windows(tmp_path):
     """Fully convolutional: 96 x 96 windows train the same network; the weights sample that grid."""
     cfg = TrainConfig(out=str(tmp_path), ae_minutes=1.0, ldm_minutes=1.0, ae_max_steps=2, ldm_max_steps=2,

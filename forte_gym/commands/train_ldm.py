@@ -119,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         ldm_batch=args.ldm_batch, ae_lr=args.ae_lr, ldm_lr=args.ldm_lr, ema_decay=args.ema_decay, bf16=args.bf16,
         mirror_aug=not args.no_mirror, val_windows=args.val_windows, val_every_s=args.val_every,
         ckpt_every_s=args.ckpt_every, progress=not args.no_progress, select_metric=args.select_metric,
+        data=f"{args.data}|{args.grid}",
     )
     if args.resume_from:
         copy_train_state(Path(args.resume_from), Path(args.out))

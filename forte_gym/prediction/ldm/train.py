@@ -95,6 +95,10 @@ class TrainConfig:
     # this metric of the validation rows (default: new-cell F1 at threshold 0.2, k = 5), or
     # "final" (the last EMA)
     select_metric: str = DEFAULT_SELECT_METRIC
+    # what the windows are (e.g. "data/ogm|forward", as train-ldm writes it): a run continued on
+    # other data (another dataset or grid) drops the checkpoint selection made on the former
+    # validation windows, whose scores are not comparable ("": not recorded, nothing dropped)
+    data: str = ""
 
 
 
@@ -137,8 +141,14 @@ class Trainer:
         if self.state_path.is_file():
             self.state = json.loads(self.state_path.read_text())
             model_cfg = ldm_config_from_dict(self.state["model_config"])
+            if cfg.data and self.state.get("data") != cfg.data:
+                if self.state.pop("selected", None) is not None:
+                    print(f"[train-ldm] {self.out}: continued on other data ({self.state.get('data')} -> {cfg.data}); "
+                          "the checkpoint selection made on the former validation windows is dropped", flush=True)
+                self.state["data"] = cfg.data
         else:
-            self.state = {"stage": "ae", "model_config": model_cfg.to_dict(), "wall_s": {}, "command": self.command}
+            self.state = {"stage": "ae", "model_config": model_cfg.to_dict(), "wall_s": {}, "command": self.command,
+                          "data": cfg.data}
         self.model_cfg = model_cfg
         self.model = LatentDiffusionOGM(model_cfg).to(self.device)
         if self.state["stage"] == "ae" and cfg.init_autoencoder:
