@@ -99,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.data.windows import ConcatWindows
     from forte_gym.prediction.ldm.config import LDMConfig, ldm_config_from_dict, with_denoiser
     from forte_gym.prediction.ldm.train import TrainConfig, Trainer
+    from policies.forte import FORECAST_GRIDS
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -123,8 +124,6 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.resume_from:
         copy_train_state(Path(args.resume_from), Path(args.out))
-    from policies.forte import FORECAST_GRIDS
-
     grid = FORECAST_GRIDS[args.grid]
     print(f"[train-ldm] loading {args.data} (train, val) on the {args.grid} grid", flush=True)
     roots = [r.strip() for r in args.data.split(",") if r.strip()]
