@@ -26,6 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "collect": ("forte_gym.commands.collect", "collect an OGM dataset in the OGM-Turtlebot2 layout"),
     "bench-mapping": ("forte_gym.commands.bench_mapping", "speed of OGM construction, alignment, static map, grid transform, loader"),
     "predict-bench": ("forte_gym.commands.predict_bench", "prediction benchmark: IoU/SSIM/NMI per step and latency"),
+    "bench-ldm": ("forte_gym.commands.bench_ldm",
+                  "LDM forecast latency in several thread layouts, side by side, on inputs from a drive"),
     "train-ldm": ("forte_gym.commands.train_ldm", "train the LDM predictor (autoencoder, then denoiser)"),
     "train-scope": ("forte_gym.commands.train_scope",
                     "train a SCOPE-family predictor (scope, scope++ or so-scope, distilled from a SCOPE teacher)"),

@@ -44,3 +44,54 @@ def test_an_oracle_forecast_that_still_collides_is_seen_and_no_phantom_blocks_it
     assert tr.failure in (None, "seen", "off-grid")
     if tr.outcome == "collision_pedestrian":
         assert any(tr.covered.values())
+
+
+def _episodes_csv(path, rows):
+    import csv
+
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["method", "env", "seed", "success"])
+        w.writeheader()
+        for r in rows:
+            w.writerow(dict(zip(["method", "env", "seed", "success"], r)))
+    return str(path)
+
+
+def test_only_failed_and_solved_in_pick_the_episodes_one_forecast_loses_and_the_other_wins(tmp_path, monkeypatch):
+    import argparse
+
+    from forte_gym.commands import trace_failures as tf
+
+    ldm = _episodes_csv(tmp_path / "ldm.csv", [("forte-dwa", "S1", 0, 0), ("forte-dwa", "S1", 1, 0),
+                                              ("forte-dwa", "S2", 0, 1), ("dwa-plain", "S1", 2, 0)])
+    cv = _episodes_csv(tmp_path / "cv.csv", [("forte-dwa", "S1", 0, 1), ("forte-dwa", "S1", 1, 0),
+                                            ("forte-dwa", "S2", 0, 1)])
+    assert tf.episodes_with(ldm, "forte-dwa", success=False) == [("S1", 0), ("S1", 1)]
+    assert tf.episodes_with(cv, "forte-dwa", success=True) == [("S1", 0), ("S2", 0)]
+    with pytest.raises(SystemExit, match="no episodes of 'forte-teb'"):
+        tf.episodes_with(ldm, "forte-teb", success=False)
+
+    traced = []
+
+    def fake_trace(policy, env, seed, threshold=0.5):
+        traced.append((env.spec.id, seed, env.unwrapped.config.crowd_model))
+        raise StopIteration
+
+    monkeypatch.setattr("forte_gym.metrics.failures.trace_episode", fake_trace)
+    monkeypatch.setattr("forte_gym.commands.nav.protocol.check_envs", lambda envs: None)
+    p = argparse.ArgumentParser()
+    tf.add_arguments(p)
+    # S1 seed 0 only: failed in the LDM rows, solved in the cv-track rows; the env gets the kwargs
+    rows = [("forte-dwa", "ForteScenario1-v0", 0, 0), ("forte-dwa", "ForteScenario1-v0", 1, 0)]
+    ldm_ids = _episodes_csv(tmp_path / "ldm_ids.csv", rows)
+    cv_ids = _episodes_csv(tmp_path / "cv_ids.csv", [("forte-dwa", "ForteScenario1-v0", 0, 1),
+                                                    ("forte-dwa", "ForteScenario1-v0", 1, 0)])
+    args = p.parse_args(["--only-failed", ldm_ids, "--solved-in", cv_ids, "--predictor", "cv-track",
+                         "--env-kwargs", '{"crowd_model": "pedsim"}'])
+    with pytest.raises(StopIteration):
+        tf.run(args)
+    assert traced == [("ForteScenario1-v0", 0, "pedsim")]
+    with pytest.raises(SystemExit, match="no episodes to trace"):
+        tf.run(p.parse_args(["--only-failed", cv_ids, "--solved-in", ldm_ids]))
+    with pytest.raises(SystemExit, match="needs --only-failed"):
+        tf.run(p.parse_args(["--solved-in", cv_ids]))

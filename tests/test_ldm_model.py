@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -180,3 +181,48 @@ def test_config_round_trip_and_strict():
         ldm_config_from_dict(bad)
     with pytest.raises(ConfigError):
         ldm_config_from_dict({**cfg.to_dict(), "typo": 1})
+
+
+@pytest.mark.parametrize("residual", ["none", "cvtrack"])
+def test_parallel_sample_groups_give_the_one_worker_forecast(residual):
+    """workers=n splits the N_s samples into n groups after the shared condition: the same
+    x_T and the same arithmetic per sample, so the forecast is the one-worker forecast, for
+    one history and for a batch of two (each history's samples stay together)."""
+    import dataclasses
+
+    cfg = LDMConfig()
+    cfg = dataclasses.replace(cfg, diffusion=dataclasses.replace(cfg.diffusion, residual=residual))
+    torch.manual_seed(0)
+    m = LatentDiffusionOGM(cfg).eval()
+    for b in (1, 2):
+        past, static = _inputs(b, seed=b)
+        one = m.sample(past, static, 6, 2, torch.Generator().manual_seed(3))
+        for workers in (2, 3):
+            par = m.sample(past, static, 6, 2, torch.Generator().manual_seed(3), workers=workers)
+            assert par.shape == one.shape == (b, 6, cfg.tau, 64, 64)
+            assert torch.allclose(par, one, atol=1e-5)
+    # 5 samples over 2 groups (3 + 2), and more groups than samples
+    past, static = _inputs(1)
+    one = m.sample(past, static, 5, 2, torch.Generator().manual_seed(4))
+    for workers in (2, 9):
+        assert torch.allclose(m.sample(past, static, 5, 2, torch.Generator().manual_seed(4), workers=workers),
+                              one, atol=1e-5)
+    # eta > 0 draws step noise from the generator in order: such calls run on one worker
+    d = m.sample(past, static, 4, 2, torch.Generator().manual_seed(7), eta=1.0)
+    e = m.sample(past, static, 4, 2, torch.Generator().manual_seed(7), eta=1.0, workers=2)
+    assert torch.equal(d, e)
+
+
+def test_parallel_sample_groups_leave_the_caller_thread_count():
+    from forte_gym.prediction.ldm.predictor import LDMPredictor
+
+    torch.manual_seed(0)
+    m = LatentDiffusionOGM(LDMConfig()).eval()
+    before = torch.get_num_threads()
+    past, static = _inputs(1)
+    a = LDMPredictor(model=m, threads=2, sample_parallel=True)
+    b = LDMPredictor(model=m, threads=2, sample_parallel=False)
+    pa, _ = a.forecast_from_inputs(past[0].numpy(), static[0].numpy(), 4, torch.Generator().manual_seed(1))
+    pb, _ = b.forecast_from_inputs(past[0].numpy(), static[0].numpy(), 4, torch.Generator().manual_seed(1))
+    assert np.allclose(pa, pb, atol=1e-5)
+    assert torch.get_num_threads() == before

@@ -8,6 +8,13 @@ Example (the failures of one predictor beside another's, on the same episodes)::
 
     forte-gym trace-failures --method forte-mppi --predictor ldm --episodes 3 --first-episode 40 --out runs/trace_ldm.csv
     forte-gym trace-failures --method forte-mppi --predictor ldm --only-failed runs/eval_nav/ldm/episodes.csv --out ...
+
+The episodes one forecast loses and another wins (failed with the LDM, solved with cv-track, same
+seeds), in the paper's crowd setting::
+
+    forte-gym trace-failures --method forte-dwa --predictor ldm --only-failed runs/eval_nav/paper20_ldm/episodes.csv \
+        --solved-in runs/eval_nav/paper20_cv/episodes.csv \
+        --env-kwargs '{"crowd_model": "pedsim", "robot_interaction": "visible"}' --out runs/trace_paper_ldm.csv
 """
 from __future__ import annotations
 
@@ -26,6 +33,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only-failed", default=None,
                    help="an eval-nav episodes.csv: trace only the episodes of --method (or --only-failed-method) that failed there")
     p.add_argument("--only-failed-method", default=None, help="the method column to read in --only-failed")
+    p.add_argument("--solved-in", default=None,
+                   help="with --only-failed: keep only the episodes that succeeded in this eval-nav episodes.csv "
+                        "(e.g. the same method with another forecast)")
+    p.add_argument("--solved-in-method", default=None, help="the method column to read in --solved-in")
+    p.add_argument("--env-kwargs", default="{}",
+                   help="JSON dict of env config overrides, as eval-nav's (e.g. the crowd setting)")
     p.add_argument("--threshold", type=float, default=0.5, help="occupancy threshold of the forecast")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write one row per episode to this CSV")
@@ -48,20 +61,27 @@ def run(args: argparse.Namespace) -> int:
     set_torch_threads(args.torch_threads)
     envs = [e.strip() for e in args.envs.split(",") if e.strip()]
     check_envs(envs)
+    if args.solved_in and not args.only_failed:
+        raise SystemExit("--solved-in needs --only-failed")
     if args.only_failed:
-        col = args.only_failed_method or args.method
-        rows = list(csv.DictReader(open(args.only_failed)))
-        tasks = [(r["env"], int(r["seed"])) for r in rows if r["method"] == col and r["success"] == "0"]
+        tasks = episodes_with(args.only_failed, args.only_failed_method or args.method, success=False)
+        if args.solved_in:
+            solved = set(episodes_with(args.solved_in, args.solved_in_method or args.method, success=True))
+            tasks = [t for t in tasks if t in solved]
         if not tasks:
-            raise SystemExit(f"no failed episodes of {col!r} in {args.only_failed}")
+            raise SystemExit(f"no episodes to trace: none failed in {args.only_failed}"
+                             + (f" and succeeded in {args.solved_in}" if args.solved_in else ""))
     else:
         tasks = [(e, s) for e in envs for s in protocol_seeds(e, args.episodes, args.first_episode)]
     options = json.loads(args.overrides)
+    env_kwargs = json.loads(args.env_kwargs)
+    if not isinstance(env_kwargs, dict):
+        raise SystemExit(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     if args.predictor:
         options["predictor"] = args.predictor
     traces = []
     for env_id, seed in tasks:
-        env = gym.make(env_id)
+        env = gym.make(env_id, **env_kwargs)
         tr = trace_episode(make_policy(args.method, **options), env, seed, threshold=args.threshold)
         env.close()
         traces.append(tr)
@@ -78,3 +98,16 @@ def run(args: argparse.Namespace) -> int:
             for t in traces:
                 w.writerow(t.row())
     return 0
+
+
+def episodes_with(csv_path: str, method: str, success: bool) -> list[tuple[str, int]]:
+    """(env, seed) of ``method``'s episodes in an eval-nav ``episodes.csv`` that succeeded
+    (``success=True``) or failed, in the file's order."""
+    import csv
+
+    with open(csv_path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["method"] == method]
+    if not rows:
+        raise SystemExit(f"no episodes of {method!r} in {csv_path}")
+    want = "1" if success else "0"
+    return [(r["env"], int(r["seed"])) for r in rows if r["success"] == want]

@@ -15,10 +15,15 @@ aligned past OGM; "prior": the latent of the motion prior's deterministic foreca
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from forte_gym.threads import torch_threads
 
 from .autoencoder import OGMAutoencoder
 from .conditioning import Conditioner
@@ -105,11 +110,15 @@ class LatentDiffusionOGM(nn.Module):
         return c.latent_frames + int(c.latent_static)
 
     def condition(
-        self, past_ogm: torch.Tensor, static_map: torch.Tensor
+        self, past_ogm: torch.Tensor, static_map: torch.Tensor, workers: int = 1
     ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
         """c_t = [h_t, m_t] (B, Cc, 8, 8); the E latents of the last past OGMs and of m_t
         (B, z * n, 16, 16) (None when the config asks for none); and the residual base b_k
-        (B * tau, z, 16, 16) (None unless ``diffusion.residual`` names one)."""
+        (B * tau, z, 16, 16) (None unless ``diffusion.residual`` names one). ``workers`` > 1
+        computes b_k in a parallel thread beside the rest (each op on one torch thread)."""
+        pending = None
+        if workers > 1 and self.cfg.diffusion.residual != "none":
+            pending = _sample_pool(workers).submit(_one_thread, self.residual_base, past_ogm, static_map)
         feats = self.conditioner(past_ogm, static_map)
         c = self.cfg.condition
         imgs = []
@@ -117,7 +126,7 @@ class LatentDiffusionOGM(nn.Module):
             imgs.append(past_ogm[:, -c.latent_frames :])
         if c.latent_static:
             imgs.append(static_map[:, None])
-        base = self.residual_base(past_ogm, static_map)
+        base = pending.result() if pending is not None else self.residual_base(past_ogm, static_map)
         if not imgs:
             return feats, None, base
         x = torch.cat(imgs, 1)
@@ -256,26 +265,21 @@ class LatentDiffusionOGM(nn.Module):
         in the module's dtype (float32, or bfloat16 after ``.to(torch.bfloat16)``); the sampler
         arithmetic is always float32.
         """
+        run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta)
+        return run.latents(run.x_T, generator)
+
+    def _sampling_run(self, past_ogm, static_map, n_samples, num_steps, generator, eta, workers=1) -> _SamplingRun:
+        """What every sample of one call shares: the sampler, x_T (B * N_s * tau, z, h, w), the
+        prepared condition and the residual base."""
         d = self.cfg.diffusion
-        dev, dt = past_ogm.device, self.dtype
-        b = past_ogm.shape[0]
         sampler = DDIMSampler(d.num_train_timesteps, d.cosine_s, d.eta if eta is None else eta)
         sampler.set_timesteps(num_steps or d.sample_steps)
-        n = b * n_samples * self.cfg.tau
+        b = past_ogm.shape[0]
         shape = self.latent_shape_for(*past_ogm.shape[-2:])
-        x = torch.randn((n, *shape), generator=generator).to(dev)
-        cond = self.condition(past_ogm.to(dt), static_map.to(dt))
-        cond_feats = self.denoiser.prepare_condition(cond)
-        for t in sampler.timesteps:
-            tb = torch.full((b * n_samples,), float(t), device=dev)
-            v = self.denoiser(x.to(dt), tb, cond_feats)
-            x = sampler.step(v.float(), t, x, generator=generator).prev_sample
-        base = cond[2]
-        if base is not None:  # (B * tau) -> (B * N_s * tau), samples of one history contiguous
-            tau = self.cfg.tau
-            base = base.float().reshape(b, 1, tau, *shape).expand(b, n_samples, tau, *shape)
-            base = base.reshape(n, *shape)
-        return self.latents_from_target(x, base)
+        x = torch.randn((b * n_samples * self.cfg.tau, *shape), generator=generator).to(past_ogm.device)
+        dt = self.dtype
+        cond = self.condition(past_ogm.to(dt), static_map.to(dt), workers)
+        return _SamplingRun(self, sampler, x, self.denoiser.prepare_condition(cond), cond[2], b, n_samples)
 
     @torch.no_grad()
     def sample(
@@ -286,12 +290,38 @@ class LatentDiffusionOGM(nn.Module):
         num_steps: int | None = None,
         generator: torch.Generator | None = None,
         eta: float | None = None,
+        workers: int = 1,
     ) -> torch.Tensor:
-        """Sampled occupancy probabilities (B, N_s, tau, 64, 64); all B*N_s*tau decoded in one batch."""
+        """Sampled occupancy probabilities (B, N_s, tau, 64, 64); all B*N_s*tau decoded in one batch.
+
+        ``workers`` > 1 splits the N_s samples into that many groups after the shared condition
+        is computed, and denoises and decodes the groups in parallel threads (each op on one
+        torch thread: on a small CPU, whole groups in parallel use the cores better than
+        splitting every small convolution). The result is the same as with one worker (the
+        same x_T, the same arithmetic per sample; bit for bit with groups of two or more samples,
+        to float32 rounding with single-sample groups, whose convolutions block differently); with DDIM eta > 0 the steps draw fresh noise
+        from ``generator``, so such calls run on one worker.
+        """
         b = past_ogm.shape[0]
-        z = self.sample_latents(past_ogm, static_map, n_samples, num_steps, generator, eta)
-        probs = self.decode_latents(z.to(self.dtype))
-        return probs.float().reshape(b, n_samples, self.cfg.tau, *probs.shape[-2:])
+        groups = min(int(workers), n_samples)
+        if groups > 1:
+            with torch_threads(1):
+                run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, groups)
+        else:
+            run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta)
+        if groups <= 1 or run.sampler.eta > 0:
+            probs = self.decode_latents(run.latents(run.x_T, generator).to(self.dtype))
+            return probs.float().reshape(b, n_samples, self.cfg.tau, *probs.shape[-2:])
+        x = run.x_T.reshape(b, n_samples, -1, *run.x_T.shape[1:])
+        chunks = [c.reshape(-1, *x.shape[3:]) for c in x.tensor_split(groups, dim=1)]
+
+        def group(x_T: torch.Tensor) -> torch.Tensor:
+            probs = self.decode_latents(run.latents(x_T, None).to(self.dtype)).float()
+            return probs.reshape(b, -1, self.cfg.tau, *probs.shape[-2:])
+
+        with torch_threads(1):
+            out = list(_sample_pool(groups).map(_one_thread, [group] * len(chunks), chunks))
+        return torch.cat(out, dim=1)
 
     def num_parameters(self) -> dict[str, int]:
         def count(m: nn.Module) -> int:
@@ -305,3 +335,45 @@ class LatentDiffusionOGM(nn.Module):
             self.cfg.denoiser: count(self.denoiser),
             "total": count(self),
         }
+
+
+class _SamplingRun:
+    """One ``sample`` call's shared state; :meth:`latents` denoises any group of its samples."""
+
+    def __init__(self, model: LatentDiffusionOGM, sampler: DDIMSampler, x_T: torch.Tensor, cond_feats: Any,
+                 base: torch.Tensor | None, b: int, n_samples: int) -> None:
+        self.model, self.sampler, self.x_T, self.cond_feats = model, sampler, x_T, cond_feats
+        self.base, self.b = base, b
+
+    def latents(self, x: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+        """x_T of a group of samples (B * n * tau, z, h, w; every history's n samples
+        contiguous) -> their latents z_{t+k}."""
+        m, tau = self.model, self.model.cfg.tau
+        n = x.shape[0] // (self.b * tau)
+        dt, dev = m.dtype, x.device
+        for t in self.sampler.timesteps:
+            tb = torch.full((self.b * n,), float(t), device=dev)
+            v = m.denoiser(x.to(dt), tb, self.cond_feats)
+            x = self.sampler.step(v.float(), t, x, generator=generator).prev_sample
+        base = self.base
+        if base is not None:  # (B * tau) -> (B * n * tau), samples of one history contiguous
+            shape = x.shape[1:]
+            base = base.float().reshape(self.b, 1, tau, *shape).expand(self.b, n, tau, *shape).reshape(x.shape)
+        return m.latents_from_target(x, base)
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _one_thread(fn, *args):
+    """``fn(*args)`` in a pool thread, every torch op on this one thread (the thread's own
+    OpenMP count, whatever it started with)."""
+    torch.set_num_threads(1)
+    return fn(*args)
+
+
+def _sample_pool(workers: int) -> ThreadPoolExecutor:
+    """A process-wide pool of ``workers`` threads for :meth:`LatentDiffusionOGM.sample`."""
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="ldm-sample")
+    return _POOLS[workers]

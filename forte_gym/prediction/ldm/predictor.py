@@ -21,6 +21,8 @@ from forte_gym.threads import predictor_threads, torch_threads
 from .checkpoint import ASSETS_DIR, DEFAULT_WEIGHTS, LDMWeightsError, load_model, read_config
 from .model import LatentDiffusionOGM
 
+SAMPLE_PARALLEL = False  # LDMPredictor(sample_parallel=) default (docs/timings.md: measured choice)
+
 
 class LDMPredictor:
     """FORTE's LDM predictor (Sec. IV-B). Loads ``forte_gym/assets/ldm_ogm.safetensors`` by default.
@@ -35,6 +37,10 @@ class LDMPredictor:
     threads: torch CPU threads of the network, whatever ``torch.get_num_threads()`` says
         (None: ``forte_gym.threads.predictor_threads()`` at each forecast, 1 unless the program
         called ``forte_gym.threads.set_torch_threads``); see :mod:`forte_gym.threads`
+    sample_parallel: how the network uses its ``threads`` (n > 1): True splits the N_s samples
+        into n groups denoised and decoded in parallel, each op on one thread (the shared
+        condition still runs on n threads); False splits every op over n threads (torch's
+        intra-op parallelism). The forecast is the same either way (``LatentDiffusionOGM.sample``)
     grid: the grid the inputs are built on and the forecast is made on (None: the paper's
         forward ``DEFAULT_GRID``, the one the weights were trained on). The network is fully
         convolutional, so another grid whose sides are multiples of 8 (``WIDE_GRID``, 96 x 96)
@@ -59,6 +65,7 @@ class LDMPredictor:
         aggregate: str = "mean",
         threads: int | None = None,
         grid: GridSpec | None = None,
+        sample_parallel: bool = SAMPLE_PARALLEL,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -77,6 +84,7 @@ class LDMPredictor:
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"threads must be a positive int or None, got {threads!r}")
         self.threads = threads
+        self.sample_parallel = bool(sample_parallel)
         self.grid = DEFAULT_GRID if grid is None else grid
         self.model.latent_shape_for(self.grid.size, self.grid.size)  # a grid the network cannot take fails here
 
@@ -99,10 +107,12 @@ class LDMPredictor:
         generator: torch.Generator | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Aligned (tau, H, W) past OGMs + (H, W) static map -> (aggregate (tau, H, W), samples)."""
-        with torch_threads(self.threads or predictor_threads()):  # every torch op of the forecast
+        threads = self.threads or predictor_threads()
+        workers = threads if self.sample_parallel and self.device.type == "cpu" else 1
+        with torch_threads(threads):  # every torch op of the forecast
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
-            samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta)[0]
+            samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers)[0]
             return self._aggregate(samples).cpu().numpy(), samples.cpu().numpy()
 
     def _aggregate(self, samples: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,26 @@
+"""forte-gym bench-ldm: layouts parse, and the command prints one row per layout."""
+from __future__ import annotations
+
+import pytest
+
+from forte_gym.commands.bench_ldm import parse_layout
+
+
+def test_layouts_parse_to_threads_and_mode():
+    assert parse_layout("1") == (1, False)
+    assert parse_layout(" 2 ") == (2, False)
+    assert parse_layout("2p") == (2, True)
+    assert parse_layout("4P") == (4, True)
+    for bad in ("0", "p", "-1p", "two"):
+        with pytest.raises(SystemExit, match="layout"):
+            parse_layout(bad)
+
+
+def test_bench_ldm_prints_a_row_per_layout(capsys):
+    from forte_gym.cli import main
+
+    assert main(["bench-ldm", "--layouts", "1,2p", "--calls", "1", "--warmup", "0", "--inputs", "1",
+                 "--samples", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "N_s = 2" in out
+    assert "| 1 intra-op thread |" in out and "| 2 sample groups x 1 thread |" in out
