@@ -106,6 +106,21 @@ def test_registry_and_unknown_name():
         make_predictor("no-such-predictor")
 
 
+def test_predict_bench_without_latency_calls_scores_only(tmp_path):
+    """--latency-calls 0: the scores without the timed calls (latency None, not a crash)."""
+    from forte_gym.cli import main
+
+    rng = np.random.default_rng(3)
+    w = DatasetWriter(tmp_path / "data", overwrite=True)
+    w.add_episode("test", *synthetic_episode(rng, 30), scenario="synthetic")
+    w.close()
+    out = tmp_path / "run"
+    assert main(["predict-bench", "--data", str(tmp_path / "data"), "--methods", "copy-last",
+                 "--out", str(out), "--latency-calls", "0", "--max-windows", "4"]) == 0
+    cl = json.loads((out / "results.json").read_text())["results"]["copy-last"]
+    assert cl["latency_ms"] is None and len(cl["iou"]["mean"]) == 10
+
+
 def test_predict_bench_writes_tables_and_figure(tmp_path):
     from forte_gym.cli import main
 

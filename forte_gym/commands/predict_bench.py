@@ -182,7 +182,7 @@ def evaluate(ds: Any, methods: list[str], windows: np.ndarray, args: argparse.Na
         for name in methods:
             pred = _predictor(name, pk.get(name, {}))
             lat: list[float] = []
-            if pred is not None:
+            if pred is not None and args.latency_calls > 0:
                 lat_windows = windows[np.linspace(0, len(windows) - 1, args.latency_calls).round().astype(int)]
                 _forecast(pred, ds, int(lat_windows[0]), args.n_samples, args.seed)  # warm-up, not timed
                 for i in tqdm(lat_windows, desc=f"{name} latency", unit="call", leave=False):
