@@ -106,16 +106,21 @@ def test_registry_and_unknown_name():
         make_predictor("no-such-predictor")
 
 
+def _synthetic_dataset(root, seed: int, frames: int):
+    """A dataset with one synthetic test episode of ``frames`` frames; returns its root."""
+    w = DatasetWriter(root, overwrite=True)
+    w.add_episode("test", *synthetic_episode(np.random.default_rng(seed), frames), scenario="synthetic")
+    w.close()
+    return root
+
+
 def test_predict_bench_without_latency_calls_scores_only(tmp_path):
     """--latency-calls 0: the scores without the timed calls (latency None, not a crash)."""
     from forte_gym.cli import main
 
-    rng = np.random.default_rng(3)
-    w = DatasetWriter(tmp_path / "data", overwrite=True)
-    w.add_episode("test", *synthetic_episode(rng, 30), scenario="synthetic")
-    w.close()
+    data = _synthetic_dataset(tmp_path / "data", seed=3, frames=30)
     out = tmp_path / "run"
-    assert main(["predict-bench", "--data", str(tmp_path / "data"), "--methods", "copy-last",
+    assert main(["predict-bench", "--data", str(data), "--methods", "copy-last",
                  "--out", str(out), "--latency-calls", "0", "--max-windows", "4"]) == 0
     cl = json.loads((out / "results.json").read_text())["results"]["copy-last"]
     assert cl["latency_ms"] is None and len(cl["iou"]["mean"]) == 10
@@ -124,12 +129,9 @@ def test_predict_bench_without_latency_calls_scores_only(tmp_path):
 def test_predict_bench_writes_tables_and_figure(tmp_path):
     from forte_gym.cli import main
 
-    rng = np.random.default_rng(2)
-    w = DatasetWriter(tmp_path / "data", overwrite=True)
-    w.add_episode("test", *synthetic_episode(rng, 45), scenario="synthetic")
-    w.close()
+    data = _synthetic_dataset(tmp_path / "data", seed=2, frames=45)
     out = tmp_path / "run"
-    rc = main(["predict-bench", "--data", str(tmp_path / "data"), "--methods", "copy-last,oracle",
+    rc = main(["predict-bench", "--data", str(data), "--methods", "copy-last,oracle",
                "--out", str(out), "--latency-calls", "100", "--max-windows", "8"])
     assert rc == 0
     res = json.loads((out / "results.json").read_text())

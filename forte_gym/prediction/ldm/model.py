@@ -279,7 +279,7 @@ class LatentDiffusionOGM(nn.Module):
         x = torch.randn((b * n_samples * self.cfg.tau, *shape), generator=generator).to(past_ogm.device)
         dt = self.dtype
         cond = self.condition(past_ogm.to(dt), static_map.to(dt), workers)
-        return _SamplingRun(self, sampler, x, self.denoiser.prepare_condition(cond), cond[2], b, n_samples)
+        return _SamplingRun(self, sampler, x, self.denoiser.prepare_condition(cond), cond[2], b)
 
     @torch.no_grad()
     def sample(
@@ -292,15 +292,17 @@ class LatentDiffusionOGM(nn.Module):
         eta: float | None = None,
         workers: int = 1,
     ) -> torch.Tensor:
-        """Sampled occupancy probabilities (B, N_s, tau, 64, 64); all B*N_s*tau decoded in one batch.
+        """Sampled occupancy probabilities (B, N_s, tau, 64, 64); with one worker all B*N_s*tau
+        are denoised and decoded in one batch.
 
         ``workers`` > 1 splits the N_s samples into that many groups after the shared condition
-        is computed, and denoises and decodes the groups in parallel threads (each op on one
-        torch thread: on a small CPU, whole groups in parallel use the cores better than
-        splitting every small convolution). The result is the same as with one worker (the
-        same x_T, the same arithmetic per sample; bit for bit with groups of two or more samples,
-        to float32 rounding with single-sample groups, whose convolutions block differently); with DDIM eta > 0 the steps draw fresh noise
-        from ``generator``, so such calls run on one worker.
+        is computed, and denoises and decodes the groups in parallel threads, each op on one
+        torch thread (on a busy small CPU whole groups in parallel wait less than every small
+        convolution split over threads; docs/timings.md). The result is the one-worker result
+        (the same x_T, the same arithmetic per sample; bit for bit with groups of two or more
+        samples, to float32 rounding with single-sample groups, whose convolutions block
+        differently). With DDIM eta > 0 the steps draw fresh noise from ``generator`` in order,
+        so such calls run on one worker.
         """
         b = past_ogm.shape[0]
         groups = min(int(workers), n_samples)
@@ -341,7 +343,7 @@ class _SamplingRun:
     """One ``sample`` call's shared state; :meth:`latents` denoises any group of its samples."""
 
     def __init__(self, model: LatentDiffusionOGM, sampler: DDIMSampler, x_T: torch.Tensor, cond_feats: Any,
-                 base: torch.Tensor | None, b: int, n_samples: int) -> None:
+                 base: torch.Tensor | None, b: int) -> None:
         self.model, self.sampler, self.x_T, self.cond_feats = model, sampler, x_T, cond_feats
         self.base, self.b = base, b
 
