@@ -23,4 +23,15 @@ def test_bench_ldm_prints_a_row_per_layout(capsys):
                  "--samples", "2"]) == 0
     out = capsys.readouterr().out
     assert "N_s = 2" in out
-    assert "| 1 intra-op thread |" in out and "| 2 sample groups x 1 thread |" in out
+    assert "| shipped (2) | 1 intra-op thread |" in out and "| shipped (2) | 2 sample groups x 1 thread |" in out
+
+
+def test_bench_ldm_times_every_weights_file_in_every_layout(capsys):
+    from forte_gym.cli import main
+    from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS
+
+    w = str(DEFAULT_WEIGHTS)
+    assert main(["bench-ldm", "--layouts", "1,2", "--weights", f"{w},{w}", "--calls", "1", "--warmup", "0",
+                 "--inputs", "1", "--samples", "2"]) == 0
+    rows = [r for r in capsys.readouterr().out.splitlines() if r.startswith(f"| {w} (2) |")]
+    assert len(rows) == 4

@@ -339,3 +339,62 @@ def test_concat_windows_serves_each_source_in_index_order():
         assert torch.equal(got[k], ref[k]), k
     with pytest.raises(IndexError):
         cat.get_batch([5])
+
+
+def test_distilling_finished_weights_halves_the_steps_and_brings_one_step_to_the_teacher(trained_run, tmp_path):
+    """``TrainConfig.distill_from``: a new run starts at the distillation stage with the finished
+    weights as teacher (their own 2 DDIM steps), ships a 1-step student whose meta counts the
+    teacher's training time, and the student's one step lands nearer the teacher's two steps (on
+    the same initial noise) than the teacher's own one step does."""
+    teacher_path = trained_run / "ldm_ogm.safetensors"
+    teacher, teacher_meta = load_model(teacher_path)
+    assert teacher.cfg.diffusion.sample_steps == 2
+    data = synthetic_windows(12, seed=0)
+    past, static = data.past_ogm[:4], data.static_map[:4]
+
+    def latents(model, steps):
+        with torch.no_grad():
+            return model.eval().sample_latents(past, static, n_samples=2, num_steps=steps,
+                                               generator=torch.Generator().manual_seed(7))
+
+    target = latents(teacher, 2)
+    gap_before = float(((latents(teacher, 1) - target) ** 2).mean())
+    cfg = TrainConfig(out=str(tmp_path / "distil"), distill_from=str(teacher_path), teacher_steps=0, distill_rounds=1,
+                      distill_minutes=5.0, distill_max_steps=150, distill_lr=3e-3, ldm_batch=4, val_windows=4,
+                      progress=False, log_every=5, warmup_steps=2, ema_decay=0.0)
+    path = Trainer(cfg, TINY, data, synthetic_windows(4, seed=1)).run()
+    student, meta = load_model(path)
+    state = json.loads((tmp_path / "distil" / "state.json").read_text())
+    assert state["stage"] == "done" and state["steps"]["distill0"] == 150
+    assert student.cfg.diffusion.sample_steps == 1
+    assert meta["distilled_from"]["teacher_steps"] == 2
+    assert meta["total_train_s"] >= teacher_meta["total_train_s"] + meta["wall_s"]["distill0"] - 1e-6
+    gap_after = float(((latents(student, 1) - target) ** 2).mean())
+    assert gap_after < 0.5 * gap_before
+
+
+def test_the_shipped_one_step_weights_are_the_distilled_two_step_model():
+    """"ldm-1step" loads its shipped weights: the same network as the shipped LDM, sampled in one
+    DDIM step, distilled from the two-step weights, its training time counting theirs."""
+    from forte_gym.prediction.base import make_predictor
+    from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS
+    from forte_gym.prediction.ldm.predictor import ONE_STEP_WEIGHTS, make_ldm_1step_predictor
+
+    pred = make_predictor("ldm-1step", aggregate="max")
+    base, base_meta = load_model(DEFAULT_WEIGHTS)
+    assert pred.weights == ONE_STEP_WEIGHTS and pred.model.cfg.diffusion.sample_steps == 1
+    assert base.cfg.diffusion.sample_steps == 2
+    assert dataclasses_equal_but_steps(pred.model.cfg, base.cfg)
+    assert set(pred.model.state_dict()) == set(base.state_dict())
+    meta = pred.meta
+    assert meta["distilled_from"]["teacher_steps"] == 2
+    assert meta["total_train_s"] > base_meta["total_train_s"]
+    with pytest.raises(LDMWeightsError, match="distil"):
+        make_ldm_1step_predictor(weights="no/such/file.safetensors")
+
+
+def dataclasses_equal_but_steps(a: LDMConfig, b: LDMConfig) -> bool:
+    import dataclasses
+
+    return dataclasses.replace(a, diffusion=dataclasses.replace(a.diffusion, sample_steps=0)) == \
+        dataclasses.replace(b, diffusion=dataclasses.replace(b.diffusion, sample_steps=0))

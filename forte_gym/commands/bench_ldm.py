@@ -24,7 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warmup", type=int, default=3, help="untimed forecasts per layout first")
     p.add_argument("--samples", type=int, default=8, help="N_s")
     p.add_argument("--grid", choices=("forward", "wide"), default="forward", help="the forecast grid")
-    p.add_argument("--weights", default=None, help="LDM weights (default: the shipped ones)")
+    p.add_argument("--weights", default=None,
+                   help="LDM weights, or several comma-separated (e.g. the shipped two-step and the one-step "
+                        "weights), each timed in every layout, all interleaved (default: the shipped ones)")
     p.add_argument("--env-id", default="ForteCorridor-v0", help="the env the inputs are driven in")
     p.add_argument("--every", type=int, default=5, help="take the inputs of every n-th cycle of the drive")
     p.add_argument("--inputs", type=int, default=8, help="distinct forecast inputs")
@@ -95,9 +97,10 @@ def run(args: argparse.Namespace) -> int:
     grid = FORECAST_GRIDS[args.grid]
     prep: list[float] = []
     inputs = drive_inputs(args.env_id, args.inputs, args.every, args.seed, grid, prep)
-    preds = [LDMPredictor(weights=args.weights, aggregate="max", threads=n, sample_parallel=par, grid=grid)
-             for n, par in layouts]
-    times: list[list[float]] = [[] for _ in layouts]
+    weights = [w.strip() for w in args.weights.split(",") if w.strip()] if args.weights else [None]
+    rows = [(w, n, par) for w in weights for n, par in layouts]
+    preds = [LDMPredictor(weights=w, aggregate="max", threads=n, sample_parallel=par, grid=grid) for w, n, par in rows]
+    times: list[list[float]] = [[] for _ in rows]
     for i in range(args.warmup + args.calls):
         past, static = inputs[i % len(inputs)]
         for j, p in enumerate(preds):
@@ -110,13 +113,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"bench-ldm: {m['cpu']}, {m['cores']} logical CPUs, torch {m['torch']}, "
           f"load average {m['load_avg'][0]:.2f} at the end; N_s = {args.samples}, {args.grid} grid, {args.calls} calls per layout, "
           f"inputs from {args.env_id}")
-    print("| layout | median ms | p90 ms | median vs first |")
-    print("|---|---:|---:|---:|")
+    print("| weights (DDIM steps) | layout | median ms | p90 ms | median vs first |")
+    print("|---|---|---:|---:|---:|")
     first = float(np.median(times[0]))
-    for (n, par), t in zip(layouts, times):
+    for (w, n, par), p, t in zip(rows, preds, times):
         name = f"{n} sample groups x 1 thread" if par else f"{n} intra-op thread{'s' if n > 1 else ''}"
         med = float(np.median(t))
-        print(f"| {name} | {med:.1f} | {np.percentile(t, 90):.1f} | {med / first:.2f} |")
+        steps = p.model.cfg.diffusion.sample_steps
+        print(f"| {w or 'shipped'} ({steps}) | {name} | {med:.1f} | {np.percentile(t, 90):.1f} | {med / first:.2f} |")
     print(f"(the inputs, prepare_forte_inputs, {len(prep)} calls while driving: median {np.median(prep):.1f} ms; "
           "FORTE's prediction stage is the inputs plus the forecast)")
     return 0

@@ -61,7 +61,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--distill-minutes", type=float, default=d.distill_minutes,
                    help="total budget of progressive distillation (0 = skip)")
     p.add_argument("--distill-rounds", type=int, default=d.distill_rounds, help="each round halves the DDIM steps")
-    p.add_argument("--teacher-steps", type=int, default=d.teacher_steps, help="DDIM steps of the first distillation teacher")
+    p.add_argument("--teacher-steps", type=int, default=None,
+                   help=f"DDIM steps of the first distillation teacher (default {d.teacher_steps}; with --distill-from "
+                        "the weights' own sample_steps)")
+    p.add_argument("--distill-from", default="",
+                   help="a new run that only distils these finished LDM weights (e.g. forte_gym/assets/ldm_ogm.safetensors) "
+                        "with --distill-minutes and --distill-rounds: each round trains a student that matches two DDIM "
+                        "steps of its teacher in one; the result is the student")
     p.add_argument("--ae-max-steps", type=int, default=0)
     p.add_argument("--prior-max-steps", type=int, default=0)
     p.add_argument("--ldm-max-steps", type=int, default=0)
@@ -115,7 +121,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         out=args.out, seed=args.seed, device=args.device, ae_minutes=args.ae_minutes, ldm_minutes=args.ldm_minutes,
         session_minutes=args.session_minutes, prior_minutes=args.prior_minutes, prior_max_steps=args.prior_max_steps, init_autoencoder=args.init_autoencoder,
-        distill_minutes=args.distill_minutes, distill_rounds=args.distill_rounds, teacher_steps=args.teacher_steps,
+        distill_minutes=args.distill_minutes, distill_rounds=args.distill_rounds,
+        teacher_steps=args.teacher_steps if args.teacher_steps is not None else (0 if args.distill_from else TrainConfig.teacher_steps),
+        distill_from=args.distill_from,
         ae_max_steps=args.ae_max_steps, ldm_max_steps=args.ldm_max_steps, ae_batch=args.ae_batch,
         ldm_batch=args.ldm_batch, ae_lr=args.ae_lr, ldm_lr=args.ldm_lr, ema_decay=args.ema_decay, bf16=args.bf16,
         mirror_aug=not args.no_mirror, val_windows=args.val_windows, val_every_s=args.val_every,

@@ -108,6 +108,8 @@ PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
                                "blob tracking with constant-velocity extrapolation"),
     "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", ("aggregate", "grid"),
                           "FORTE's latent diffusion model (shipped weights)"),
+    "ldm-1step": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_1step_predictor", ("aggregate", "grid"),
+                                "the LDM with its 2 DDIM steps distilled into one (shipped weights)"),
     "vdt": PredictorEntry("forte_gym.prediction.ldm.predictor:make_vdt_predictor", ("aggregate",),
                           "the LDM with VDT's transformer denoiser (shipped weights)"),
 }

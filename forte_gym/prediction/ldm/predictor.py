@@ -168,6 +168,24 @@ def make_ldm_predictor(**kwargs) -> LDMPredictor:
     return LDMPredictor(**kwargs)
 
 
+ONE_STEP_WEIGHTS = ASSETS_DIR / "ldm_ogm_1step.safetensors"
+ONE_STEP_HINT = (
+    "distil them from the shipped two-step weights with `forte-gym train-ldm --data data/ogm_pedsim_visible "
+    "--distill-from forte_gym/assets/ldm_ogm.safetensors --distill-rounds 1 --distill-minutes 60 --out runs/ldm/distill1` "
+    f"and copy runs/ldm/distill1/ldm_ogm.safetensors and its .json to {ONE_STEP_WEIGHTS}"
+)
+
+
+def make_ldm_1step_predictor(weights: str | Path | None = None, **kwargs) -> LDMPredictor:
+    """Registry factory of "ldm-1step": the shipped LDM with its two DDIM steps distilled into
+    one (progressive distillation, ``distill.py``; docs/timings.md has its cost and what it
+    forecasts). Every argument is ``LDMPredictor``'s."""
+    path = Path(weights) if weights is not None else ONE_STEP_WEIGHTS
+    if kwargs.get("model") is None and not path.is_file():
+        raise LDMWeightsError(f"one-step LDM weights not found: {path}; {ONE_STEP_HINT}")
+    return LDMPredictor(weights=path, **kwargs)
+
+
 VDT_WEIGHTS = ASSETS_DIR / "vdt_ogm.safetensors"
 VDT_TRAIN_HINT = (
     "train them with `forte-gym train-ldm --denoiser vdt --init-autoencoder forte_gym/assets/ldm_ogm.safetensors "

@@ -86,6 +86,10 @@ class TrainConfig:
     bf16: bool = False  # bfloat16 autocast for the networks (CPU with AMX, or CUDA)
     teacher_steps: int = 8  # distillation: DDIM steps of the first teacher
     distill_rounds: int = 2  # distillation: each round halves the sampler steps
+    # a new run that only distils these finished LDM weights (the teacher, at teacher_steps
+    # DDIM steps, or at the weights' own sample_steps when teacher_steps is 0): it starts at the distillation stage,
+    # carries the weights' training wall clock into its meta, and ships the student
+    distill_from: str = ""
     val_windows: int = 256
     val_every_s: float = 120.0
     ckpt_every_s: float = 120.0
@@ -146,6 +150,8 @@ class Trainer:
                     print(f"[train-ldm] {self.out}: continued on other data ({self.state.get('data')} -> {cfg.data}); "
                           "the checkpoint selection made on the former validation windows is dropped", flush=True)
                 self.state["data"] = cfg.data
+        elif cfg.distill_from:
+            model_cfg = self._start_from_teacher(Path(cfg.distill_from))
         else:
             self.state = {"stage": "ae", "model_config": model_cfg.to_dict(), "wall_s": {}, "command": self.command,
                           "data": cfg.data}
@@ -163,6 +169,30 @@ class Trainer:
             grad_clip=cfg.grad_clip, log_every=cfg.log_every, val_every_s=cfg.val_every_s,
             ckpt_every_s=cfg.ckpt_every_s, progress=cfg.progress, session_minutes=cfg.session_minutes,
             session_max_steps=cfg.session_max_steps))
+
+    def _start_from_teacher(self, path: Path) -> LDMConfig:
+        """The state of a run that distils the finished weights at ``path``: the stage is
+        "distill", the teacher is a copy of the weights in the run folder, and the wall clock and
+        steps that made them carry over (the student's meta then counts every stage)."""
+        src_cfg, src_meta = read_config(path)
+        teacher_steps = self.cfg.teacher_steps if self.cfg.teacher_steps > 0 else src_cfg.diffusion.sample_steps
+        self.state = {
+            "stage": "distill", "model_config": src_cfg.to_dict(), "command": self.command, "data": self.cfg.data,
+            "wall_s": {k: float(v) for k, v in (src_meta.get("wall_s") or {}).items()},
+            "steps": dict(src_meta.get("steps") or {}), "ae_from": src_meta.get("ae_from"),
+            "ae_val_reconstruction_iou": src_meta.get("ae_val_reconstruction_iou"),
+            "ldm_val_iou_6_10": src_meta.get("ldm_val_iou_6_10"),
+            "distill": {"round": 0, "teacher_steps": int(teacher_steps)},
+            "distilled_from": {"weights": str(path), "teacher_steps": int(teacher_steps), "command": src_meta.get("command"),
+                               "data": src_meta.get("data")},
+        }
+        teacher = LatentDiffusionOGM(src_cfg)
+        teacher.load_state_dict(load_tensors(path))
+        save_model(teacher, self.out / "ldm_teacher.safetensors", {**src_meta, "copied_from": str(path)})
+        write_json({**self.state, "model_config": src_cfg.to_dict()}, self.state_path)
+        print(f"[distill] teacher {path} ({teacher_steps} DDIM steps); {self.cfg.distill_rounds} round(s) "
+              f"of {self.cfg.distill_minutes / max(self.cfg.distill_rounds, 1):.0f} min", flush=True)
+        return src_cfg
 
     # -- bookkeeping -----------------------------------------------------------------------
     def _save_state(self) -> None:
@@ -484,8 +514,12 @@ class Trainer:
                     return distillation_loss(teacher, student, b["past_ogm"], b["static_map"], z0, n_teacher, gen), {}
 
             self.model = student
+
+            def val_student(net, step, elapsed, n=n_teacher // 2):
+                return on_val(net, step, elapsed, n)
+
             ema = self._train_loop(stage, params, student, loss_fn, budget, cfg.distill_max_steps, cfg.distill_lr,
-                                   ["loss", "grad_norm"], extra_info={"teacher_steps": n_teacher})
+                                   ["loss", "grad_norm"], on_val=val_student, extra_info={"teacher_steps": n_teacher})
             if self.paused:
                 self.model = teacher
                 return
@@ -525,5 +559,6 @@ class Trainer:
             # the grid of the training windows (OGMWindowDataset.grid; None for other window sources)
             "train_grid": _grid_dict(getattr(self.train_ds, "grid", None)),
             "seed": self.cfg.seed,
+            "distilled_from": self.state.get("distilled_from"),
         }
 
