@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .checkpoint import load_tensors, read_config, save_model, write_json
+from .checkpoint import load_model, load_tensors, read_config, save_model, write_json
 from .config import LDMConfig, ldm_config_from_dict
 from .data import get_batch, mirror_batch
 from .distill import distillation_loss
@@ -186,10 +186,9 @@ class Trainer:
             "distilled_from": {"weights": str(path), "teacher_steps": int(teacher_steps), "command": src_meta.get("command"),
                                "data": src_meta.get("data")},
         }
-        teacher = LatentDiffusionOGM(src_cfg)
-        teacher.load_state_dict(load_tensors(path))
+        teacher, _ = load_model(path)
         save_model(teacher, self.out / "ldm_teacher.safetensors", {**src_meta, "copied_from": str(path)})
-        write_json({**self.state, "model_config": src_cfg.to_dict()}, self.state_path)
+        write_json(self.state, self.state_path)
         print(f"[distill] teacher {path} ({teacher_steps} DDIM steps); {self.cfg.distill_rounds} round(s) "
               f"of {self.cfg.distill_minutes / max(self.cfg.distill_rounds, 1):.0f} min", flush=True)
         return src_cfg
