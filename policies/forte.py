@@ -85,6 +85,10 @@ DEFAULT_RISK_SPEED_SPAN = 10.0
 # max marks a cell that any sample puts a walker in, so DWA's 0.5 threshold sees the motion
 # that the mean spreads thin (docs/navigation.md has the comparison).
 FORTE_SAMPLE_AGGREGATE = "max"
+# Whether the residual base joins the samples (ForteConfig.sample_base; our extension, off: the
+# samples alone). Along drives the shipped LDM's max of 8 leaves out walkers that its base,
+# cv-track, shows where the robot meets them (docs/forecast_calibration.md, "conflict coverage").
+FORTE_SAMPLE_BASE = False
 
 # The grid the forecast is made on (ForteConfig.forecast_grid). "forward" is the paper's (and
 # OGM-Turtlebot2's) 6.4 m x 6.4 m grid ahead of the robot; "wide" (our extension) also covers
@@ -123,6 +127,11 @@ class ForteConfig:
     sample_aggregate: how a sampling predictor's N_s samples become the planners' forecast
         (it reaches the predictors whose entry consumes "aggregate"): "max" (default, see
         FORTE_SAMPLE_AGGREGATE), "mean" (the paper) or "q<percent>"
+    sample_base: a residual LDM's base forecast (cv-track's, for the shipped weights) joins its
+        N_s samples in the aggregate as the sample of a zero residual (it reaches the
+        predictors whose entry consumes "with_base"; ``LDMPredictor(with_base=)``): with "max"
+        the samples can add walkers' possible positions to the base's but not erase the base's
+        own. See FORTE_SAMPLE_BASE
     risk_speed_span: with DWA, the guidance path's J_risk above eta scales DWA's preference
         for slow rollouts by r = clip((J_risk - eta) / span, 0, 1)
         (``DWAPlanner.plan(risk_speed=r)``); None: off (the paper's pipeline). Our extension,
@@ -160,7 +169,7 @@ class ForteConfig:
         ``make_policy`` merges given namespaces into the variant's (and accepts a planner
         name as a keyword: ``dwa={"n_steps": 30}``)
     predictor_kwargs: extra kwargs of the predictor factory (not the settings above that the
-        policy hands it: ``tau``, ``grid``, ``aggregate``)
+        policy hands it: ``tau``, ``grid``, ``aggregate``, ``with_base``)
     seed: seed of the per-index torch generators (forecast sampling)
     """
 
@@ -169,6 +178,7 @@ class ForteConfig:
     local_planner: str = "dwa"
     n_samples: int = 8
     sample_aggregate: str = FORTE_SAMPLE_AGGREGATE
+    sample_base: bool = FORTE_SAMPLE_BASE
     local_costmap: bool = True
     teb_fallback: bool = False
     teb_risk_speed: bool = False
@@ -205,7 +215,7 @@ class ForteConfig:
         handed = sorted(set(self.predictor_kwargs) & set(CONSUMABLE))
         if handed:
             raise ConfigError(f"predictor_kwargs {handed}: the policy hands these to the predictor from its own "
-                              f"settings (tau, forecast_grid, sample_aggregate); set those instead")
+                              f"settings (tau, forecast_grid, sample_aggregate, sample_base); set those instead")
         from forte_gym.prediction.ldm.predictor import parse_aggregate
 
         try:
@@ -362,7 +372,7 @@ class FortePolicy:
 
     # -- setup ---------------------------------------------------------------------------
     def _new_predictor(self):
-        """The predictor with the settings its registry entry consumes (tau, grid, aggregate),
+        """The predictor with the settings its registry entry consumes (tau, grid, aggregate, with_base),
         its horizon reconciled with ``tau`` (``ConfigError`` when it is shorter and
         ``horizon_extension`` is "none")."""
         if self.predictor_name == "none":
@@ -371,7 +381,7 @@ class FortePolicy:
 
         cfg = self.config
         kw = consumed_kwargs(self.predictor_name, tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid],
-                             aggregate=cfg.sample_aggregate)
+                             aggregate=cfg.sample_aggregate, with_base=cfg.sample_base)
         predictor = make_predictor(self.predictor_name, **cfg.predictor_kwargs, **kw)
         horizon = int(predictor.tau)
         if horizon < cfg.tau and cfg.horizon_extension == "none":

@@ -287,3 +287,31 @@ def test_cvtrack_base_is_the_cv_track_forecast():
     base = cvtrack_forecast(past, static, 10)
     assert torch.equal(base[0], torch.as_tensor(track_forecast(past[0].numpy(), static[0].numpy() > 0.5, 10)))
     assert float(base[0, 4, 24:26, 30:32].sum()) == 4 and float(base[0, 4].sum()) == 4
+
+
+def test_with_base_adds_the_zero_residual_sample_to_the_aggregate():
+    """Known answer: with_base pools the N_s samples with the residual base's forecast (for
+    residual "cvtrack", cv-track's forecast of the same inputs): the max is max(samples, base)
+    cell by cell, so a blob the base moves on is never erased; the mean is (N_s mean + base) /
+    (N_s + 1). The samples returned are the drawn ones only; weights without a base refuse it."""
+    from forte_gym.prediction.ldm import LDMPredictor
+    from forte_gym.prediction.track import track_forecast
+
+    torch.manual_seed(0)
+    m = LatentDiffusionOGM(_with_residual(TINY, "cvtrack")).eval()
+    past = np.zeros((10, 64, 64), np.float32)
+    for k in range(10):
+        past[k, 10 + k : 12 + k, 30:32] = 1.0
+    static = np.zeros((64, 64), np.float32)
+    base = track_forecast(past, static > 0.5, 10)
+    assert base[4, 24:26, 30:32].sum() == 4  # the blob moved on at k = 5
+    for agg in ("max", "mean"):
+        plain, s0 = LDMPredictor(model=m, aggregate=agg).forecast_from_inputs(past, static, 4, torch.Generator().manual_seed(1))
+        pooled, s1 = LDMPredictor(model=m, aggregate=agg, with_base=True).forecast_from_inputs(
+            past, static, 4, torch.Generator().manual_seed(1))
+        assert np.array_equal(s0, s1) and s1.shape[0] == 4
+        want = np.maximum(plain, base) if agg == "max" else (4 * plain + base) / 5
+        assert np.allclose(pooled, want, atol=1e-6)
+    assert np.all(pooled[4, 24:26, 30:32] >= 0.2)
+    with pytest.raises(ValueError, match="residual base"):
+        LDMPredictor(model=LatentDiffusionOGM(TINY).eval(), with_base=True)

@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     from forte_gym.rollout import rollout
     from forte_gym.sim.controllers import GoalSeekingController
     from forte_gym.threads import set_torch_threads
-    from policies.forte import FORECAST_GRIDS, FORTE_SAMPLE_AGGREGATE
+    from policies.forte import FORECAST_GRIDS, FORTE_SAMPLE_AGGREGATE, FORTE_SAMPLE_BASE
 
     set_torch_threads(args.torch_threads)
     names = [p.strip() for p in args.predictors.split(",") if p.strip()]
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     fwd_rows, fwd_cols = sub_grid_slices(g, DEFAULT_GRID)
     aggregate = args.aggregate or FORTE_SAMPLE_AGGREGATE
     # each predictor gets what its registry entry consumes (as the FORTE policy hands it)
-    preds = {n: make_predictor(n, **{**consumed_kwargs(n, tau=tau, grid=g, aggregate=aggregate), **pk.get(n, {})})
+    preds = {n: make_predictor(n, **{**consumed_kwargs(n, tau=tau, grid=g, aggregate=aggregate, with_base=FORTE_SAMPLE_BASE), **pk.get(n, {})})
              for n in names}
     short = [n for n, pr in preds.items() if pr.tau < tau]
     if short:

@@ -61,7 +61,7 @@ class Predictor(Protocol):
 #   "tau"       -- the planners' horizon, as ``tau=`` (predictors that forecast any horizon)
 #   "grid"      -- the forecast grid, as ``grid=`` (predictors that build their grids from the scans)
 #   "aggregate" -- how N_s samples become the forecast, as ``aggregate=`` (sampling predictors)
-CONSUMABLE = ("tau", "grid", "aggregate")
+CONSUMABLE = ("tau", "grid", "aggregate", "with_base")
 ENTRY_POINT_GROUP = "forte_gym.predictors"
 
 
@@ -106,9 +106,9 @@ PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
                               "cell-wise constant-velocity flow of the dynamic cells"),
     "cv-track": PredictorEntry("forte_gym.prediction.track:ConstantVelocityTrackPredictor", _SCAN_GRID,
                                "blob tracking with constant-velocity extrapolation"),
-    "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", ("aggregate", "grid"),
+    "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", ("aggregate", "grid", "with_base"),
                           "FORTE's latent diffusion model (shipped weights)"),
-    "ldm-1step": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_1step_predictor", ("aggregate", "grid"),
+    "ldm-1step": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_1step_predictor", ("aggregate", "grid", "with_base"),
                                 "the LDM with its 2 DDIM steps distilled into one (shipped weights)"),
     "vdt": PredictorEntry("forte_gym.prediction.ldm.predictor:make_vdt_predictor", ("aggregate",),
                           "the LDM with VDT's transformer denoiser (shipped weights)"),

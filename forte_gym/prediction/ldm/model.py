@@ -146,21 +146,30 @@ class LatentDiffusionOGM(nn.Module):
         return torch.sigmoid(self.prior(past_ogm, static_map).float())
 
     @torch.no_grad()
-    def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
-        """b_k (B * tau, z, 16, 16) in scaled latent units: E of the last aligned past OGM
-        (``"last"``), of the prior's forecast (``"prior"``), of cv-flow's (``"cvflow"``) or of
-        cv-track's (``"cvtrack"``);
-        None for ``"none"``."""
+    def residual_base_probs(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
+        """The forecast (B, tau, 64, 64) in [0, 1] whose latents are the residual base b_k: the last
+        aligned past OGM held (``"last"``), the prior's forecast (``"prior"``), cv-flow's
+        (``"cvflow"``) or cv-track's (``"cvtrack"``); None for ``"none"``. A sample whose generated
+        residual is zero decodes to (about) this forecast."""
         residual, tau = self.cfg.diffusion.residual, self.cfg.tau
         if residual == "none":
             return None
         if residual == "last":
-            z = self.encode_latents(past_ogm[:, -1:])
-            return z.repeat_interleave(tau, dim=0)
+            return past_ogm[:, -1:].expand(-1, tau, -1, -1)
         if residual in NO_LEARNING_BASES:
-            base = NO_LEARNING_BASES[residual](past_ogm, static_map, tau)
-            return self.encode_latents(base.to(past_ogm.device, past_ogm.dtype))
-        return self.encode_latents(self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype))
+            return NO_LEARNING_BASES[residual](past_ogm, static_map, tau).to(past_ogm.device, past_ogm.dtype)
+        return self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype)
+
+    @torch.no_grad()
+    def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
+        """b_k (B * tau, z, 16, 16) in scaled latent units: E of :meth:`residual_base_probs`'s
+        forecast (for ``"last"``, E of the last OGM repeated over the tau steps); None for ``"none"``."""
+        residual, tau = self.cfg.diffusion.residual, self.cfg.tau
+        if residual == "none":
+            return None
+        if residual == "last":
+            return self.encode_latents(past_ogm[:, -1:]).repeat_interleave(tau, dim=0)
+        return self.encode_latents(self.residual_base_probs(past_ogm, static_map))
 
     def diffusion_target(self, z_future: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
         """x0 of the diffusion: the future latents, or (z_{t+k} - b_k) * residual_scale."""

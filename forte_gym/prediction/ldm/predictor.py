@@ -46,6 +46,12 @@ class LDMPredictor:
         convolutional, so another grid whose sides are multiples of 8 (``WIDE_GRID``, 96 x 96)
         runs the same weights on it (our extension; ``ForteConfig.forecast_grid="wide"``); the
         cost grows with the cells (2.25x for the wide grid)
+    with_base: the aggregate also takes the residual base as one more sample: the forecast whose
+        latents the denoiser's residual is added to (``LatentDiffusionOGM.residual_base_probs``;
+        cv-track's forecast for the shipped weights), i.e. the sample of a zero residual. With
+        the "max" aggregate every cell is then at least the base's probability: the samples can
+        add hypotheses to the base but not erase its own (our extension, off: the samples
+        alone; docs/forecast_calibration.md measures it). Weights without a residual base refuse it
 
     The weights are loaded and checked (shape, finiteness) here, so bad weights fail at
     construction, never at the first forecast.
@@ -66,6 +72,7 @@ class LDMPredictor:
         threads: int | None = None,
         grid: GridSpec | None = None,
         sample_parallel: bool = SAMPLE_PARALLEL,
+        with_base: bool = False,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -87,6 +94,10 @@ class LDMPredictor:
         self.sample_parallel = bool(sample_parallel)
         self.grid = DEFAULT_GRID if grid is None else grid
         self.model.latent_shape_for(self.grid.size, self.grid.size)  # a grid the network cannot take fails here
+        if with_base and self.model.cfg.diffusion.residual == "none":
+            raise ValueError(f"with_base: the weights {self.weights} generate the future latents themselves "
+                             "(diffusion.residual = 'none'); there is no residual base to add")
+        self.with_base = bool(with_base)
 
     @property
     def tau(self) -> int:
@@ -113,7 +124,11 @@ class LDMPredictor:
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
             samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers)[0]
-            return self._aggregate(samples).cpu().numpy(), samples.cpu().numpy()
+            pool = samples
+            if self.with_base:  # the zero-residual sample, beside the N_s drawn ones
+                base = self.model.residual_base_probs(past.to(self.model.dtype), static.to(self.model.dtype))
+                pool = torch.cat([samples, base.float().to(samples.device)], 0)
+            return self._aggregate(pool).cpu().numpy(), samples.cpu().numpy()
 
     def _aggregate(self, samples: torch.Tensor) -> torch.Tensor:
         """(N_s, tau, H, W) sample forecasts -> (tau, H, W) per ``aggregate`` (mean, max or quantile)."""
