@@ -7,7 +7,13 @@ import pytest
 
 import forte_gym  # noqa: F401
 from forte_gym.mapping.grid import DEFAULT_GRID
-from forte_gym.metrics.failures import _footprint_max, classify_collision, trace_episode
+from forte_gym.metrics.failures import (
+    _footprint_max,
+    classify_collision,
+    conflicts_of_drive,
+    coverage_summary,
+    trace_episode,
+)
 
 
 def test_collision_classes_on_hand_made_coverage():
@@ -46,6 +52,61 @@ def test_an_oracle_forecast_that_still_collides_is_seen_and_no_phantom_blocks_it
         assert any(tr.covered.values())
 
 
+def _head_on_drive():
+    """The robot drives +x at 1 m/s (0.1 m per step) from the origin and a walker (r = 0.2 m)
+    comes head-on from x = 3 m at 1 m/s, on a 15-step drive. Forecasts made at every step t:
+    "truth" draws the walker where it is at t + k in layer k, "copy" where it is at t."""
+    g, r, n = DEFAULT_GRID, 0.2, 14
+    robot_xy = np.array([[0.1 * s, 0.0] for s in range(n + 1)])
+    humans = [np.array([[3.0 - 0.1 * s, 0.0, -1.0, 0.0, r]]) for s in range(1, n + 1)]  # after step s
+    c = g.cell_centers()
+
+    def disc(x):
+        return ((c[..., 0] - x) ** 2 + c[..., 1] ** 2 <= r ** 2).astype(np.float32)
+
+    drive = []
+    for t in range(n):
+        pose = np.array([0.1 * t, 0.0, 0.0])
+        truth = np.stack([disc(3.0 - 0.1 * (t + k) - 0.1 * t) for k in range(1, 11)])
+        copy = np.stack([disc(3.0 - 0.2 * t)] * 10)
+        drive.append((pose, {"truth": truth, "copy": copy}))
+    return drive, robot_xy, humans, g
+
+
+def test_conflict_coverage_of_a_head_on_walker():
+    """Known answer: the footprints first come within 0.3 m at time 12 (gap 3.0 - 0.2 s - 0.4 <
+    0.3 for s >= 12), so the close passes are the (t, k) with t + k in 12 .. 14, 10 each: 30.
+    The true future covers all of them; the walker held where it was covers only the first
+    layers (it is 0.1 k m off by layer k) and none at k >= 6; the per-cell max of the two covers
+    all."""
+    drive, robot_xy, humans, g = _head_on_drive()
+    conflicts = conflicts_of_drive(drive, robot_xy, humans, robot_radius=0.2, grid=g, margin=0.3)
+    assert len(conflicts) == 30 and {c.t + c.k for c in conflicts} == {12, 13, 14}
+    s = coverage_summary(conflicts, 0.5, unions={"copy | truth": ("copy", "truth")})
+    assert s["truth"]["all"] == 1.0 and s["copy | truth"]["all"] == 1.0
+    assert s["copy"]["k>5"] == 0.0 and 0.0 < s["copy"]["k<=5"] < 1.0
+    assert all(c.p["copy"] >= 0.5 for c in conflicts if c.k == 1)
+    # a wider margin finds the walker earlier, a drive without forecasts at some steps skips them
+    assert len(conflicts_of_drive(drive, robot_xy, humans, 0.2, g, margin=0.6)) > 30
+    holes = [None if t % 2 else d for t, d in enumerate(drive)]
+    assert {c.t % 2 for c in conflicts_of_drive(holes, robot_xy, humans, 0.2, g)} == {0}
+
+
+def test_trace_measures_the_conflict_coverage_of_compared_forecasts():
+    """On a real drive with the oracle as the planners' forecast, the oracle covers (almost)
+    every close pass, and copy-last, compared on the same history, covers fewer of them."""
+    from forte_gym.prediction.base import make_predictor
+    from policies import make_policy
+
+    env = gym.make("ForteScenario2-v0")
+    tr = trace_episode(make_policy("forte-dwa", predictor="oracle"), env, seed=0,
+                       compare={"copy-last": make_predictor("copy-last", tau=10, grid=DEFAULT_GRID)})
+    env.close()
+    assert tr.conflicts and set(tr.conflicts[0].p) == {"oracle", "copy-last"}
+    s = coverage_summary(tr.conflicts)
+    assert s["oracle"]["all"] >= 0.95 and s["copy-last"]["k>5"] < s["oracle"]["k>5"]
+
+
 def _episodes_csv(path, rows):
     import csv
 
@@ -73,7 +134,7 @@ def test_only_failed_and_solved_in_pick_the_episodes_one_forecast_loses_and_the_
 
     traced = []
 
-    def fake_trace(policy, env, seed, threshold=0.5):
+    def fake_trace(policy, env, seed, threshold=0.5, **kw):
         traced.append((env.spec.id, seed, env.unwrapped.config.crowd_model))
         raise StopIteration
 

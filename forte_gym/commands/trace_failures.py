@@ -15,6 +15,13 @@ seeds), in the paper's crowd setting::
     forte-gym trace-failures --method forte-dwa --predictor ldm --only-failed runs/eval_nav/paper20_ldm/episodes.csv \
         --solved-in runs/eval_nav/paper20_cv/episodes.csv \
         --env-kwargs '{"crowd_model": "pedsim", "robot_interaction": "visible"}' --out runs/trace_paper_ldm.csv
+
+Conflict coverage (``--compare``): along the same drives, which forecast showed the walkers the
+robot came within 0.3 m of, at each lead k; the planners' forecast beside cv-track and the
+oracle on the same history, and the per-cell max of the planners' with each compared one::
+
+    forte-gym trace-failures --method forte-dwa --predictor ldm --envs ForteScenario4-v0 --episodes 20 \
+        --compare cv-track,oracle --coverage-out runs/coverage_s4.csv
 """
 from __future__ import annotations
 
@@ -40,6 +47,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env-kwargs", default="{}",
                    help="JSON dict of env config overrides, as eval-nav's (e.g. the crowd setting)")
     p.add_argument("--threshold", type=float, default=0.5, help="occupancy threshold of the forecast")
+    p.add_argument("--compare", default="",
+                   help="comma-separated predictors whose conflict coverage is measured beside the planners' "
+                        "forecast on the same drives (e.g. cv-track,oracle)")
+    p.add_argument("--conflict-margin", type=float, default=0.3,
+                   help="m: a walker this close to the robot's footprint (where the robot was) is a close pass")
+    p.add_argument("--coverage-out", default=None, help="with --compare: one row per close pass to this CSV")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write one row per episode to this CSV")
 
@@ -54,9 +67,11 @@ def run(args: argparse.Namespace) -> int:
 
     import forte_gym  # noqa: F401  (registers the envs)
     from forte_gym.commands.nav.protocol import check_envs, protocol_seeds
-    from forte_gym.metrics.failures import trace_episode
+    from forte_gym.metrics.failures import coverage_summary, trace_episode
+    from forte_gym.prediction.base import consumed_kwargs, make_predictor, predictor_entry
     from forte_gym.threads import set_torch_threads
     from policies import make_policy
+    from policies.forte import FORECAST_GRIDS
 
     set_torch_threads(args.torch_threads)
     envs = [e.strip() for e in args.envs.split(",") if e.strip()]
@@ -79,10 +94,22 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     if args.predictor:
         options["predictor"] = args.predictor
+    compare = [c.strip() for c in args.compare.split(",") if c.strip()]
+    if args.coverage_out and not compare:
+        raise SystemExit("--coverage-out needs --compare")
     traces = []
     for env_id, seed in tasks:
         env = gym.make(env_id, **env_kwargs)
-        tr = trace_episode(make_policy(args.method, **options), env, seed, threshold=args.threshold)
+        policy = make_policy(args.method, **options)
+        cfg = policy.config
+        if policy.predictor_name in compare:
+            raise SystemExit(f"--compare {policy.predictor_name}: that is the planners' own forecast, measured already")
+        # each compared predictor as the FORTE policy would build it (its consumed settings)
+        side = {c: make_predictor(c, **consumed_kwargs(c, tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid],
+                                                       aggregate=cfg.sample_aggregate, with_base=cfg.sample_base))
+                for c in compare}
+        tr = trace_episode(policy, env, seed, threshold=args.threshold, compare=side,
+                           conflict_margin=args.conflict_margin)
         env.close()
         traces.append(tr)
         print(" ".join(f"{k}={v}" for k, v in tr.row().items()), flush=True)
@@ -90,6 +117,26 @@ def run(args: argparse.Namespace) -> int:
     print(f"forte-gym trace-failures: {args.method}, predictor {args.predictor or 'default'}, {len(traces)} episodes: "
           + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     print(f"phantom-blocked s per episode: {sum(t.phantom_blocked_s for t in traces) / max(len(traces), 1):.2f}")
+    if compare:
+        conflicts = [c for t in traces for c in t.conflicts]
+        own = traces[0].conflicts[0].p if conflicts else {}
+        driver = next((n for n in own if n not in compare), None)
+        unions = {f"{driver} | {c}": (driver, c) for c in compare if driver and not predictor_entry(c).privileged}
+        summary = coverage_summary(conflicts, args.threshold, unions)
+        print(f"conflict coverage (p >= {args.threshold} over the walker's footprint; close passes within "
+              f"{args.conflict_margin} m of the robot, {len(conflicts)} in {len(traces)} episodes):")
+        print("| forecast | all k | k = 1-5 | k = 6-10 |\n|---|---:|---:|---:|")
+        for name, row in summary.items():
+            print(f"| {name} | {row['all']:.3f} | {row['k<=5']:.3f} | {row['k>5']:.3f} |")
+        if args.coverage_out:
+            Path(args.coverage_out).parent.mkdir(parents=True, exist_ok=True)
+            by_episode = [(t, c) for t in traces for c in t.conflicts]
+            with open(args.coverage_out, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(["env", "seed", "outcome", "t", "k", "walker", "steps_to_end", *own])
+                for t, c in by_episode:
+                    w.writerow([t.env_id, t.seed, t.outcome, c.t, c.k, c.walker, c.steps_to_end,
+                                *(round(c.p[n], 4) for n in own)])
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         with open(args.out, "w", newline="") as f:

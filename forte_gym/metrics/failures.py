@@ -19,6 +19,14 @@ names the failure:
   cell) and the truth had nothing in that corridor; a timeout with at least
   ``phantom_timeout_s`` of it is classed ``"phantom"``.
 
+* with ``compare`` predictors, **conflict coverage**: for every instant t + k (k = 1 .. tau) at
+  which a walker comes within ``conflict_margin`` (0.3 m) of the robot's footprint at the
+  position the robot actually had then, the probability that each forecast made at t gave that
+  walker's true footprint in its layer k (the max over the footprint; the planners' forecast
+  and each compared predictor's, all on the same history and grid). A collision's class reads
+  one spot; this reads every close pass of a drive, so it says which forecast showed the walkers
+  the robot actually had to get out of the way of, and how far ahead (``coverage_summary``).
+
 The class names are what issue 25 asks to count (false negative, false positive of the
 per-cell max, late forecast). ``classify_collision`` is the pure rule, tested on hand-made
 coverage.
@@ -32,7 +40,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["EpisodeTrace", "classify_collision", "trace_episode", "COLLISION_CLASSES"]
+__all__ = ["EpisodeTrace", "Conflict", "classify_collision", "conflicts_of_drive", "coverage_summary", "trace_episode",
+           "COLLISION_CLASSES"]
 
 COLLISION_CLASSES = ("seen", "late", "missed", "off-grid")
 
@@ -54,6 +63,74 @@ def classify_collision(covered: Mapping[int, bool | None], lead_min: int = 3) ->
     return "missed"
 
 
+@dataclass(frozen=True)
+class Conflict:
+    """One close pass: at step ``t + k`` walker ``walker`` was within the margin of the robot;
+    ``p[name]`` is forecast ``name``'s probability (made at step t, layer k) over that walker's
+    true footprint; ``steps_to_end`` = steps from t to the end of the episode."""
+
+    t: int
+    k: int
+    walker: int
+    steps_to_end: int
+    p: dict[str, float]
+
+
+def conflicts_of_drive(forecasts: list[tuple[np.ndarray, dict[str, np.ndarray]] | None], robot_xy: np.ndarray,
+                       humans: list[np.ndarray], robot_radius: float, grid: Any,
+                       margin: float = 0.3) -> list[Conflict]:
+    """The close passes of one drive. ``forecasts[t]`` = (pose at step t (3,), {name: (tau, H, W)
+    forecast in the robot frame of step t}, None for a step without a forecast); ``robot_xy[t]`` the robot's position at step t
+    (``Rollout.xy``: index 0 before the first step); ``humans[t]`` the walkers (x, y, vx, vy, r)
+    after step t + 1 (``Rollout.humans``). Walkers whose footprint is off the grid of the
+    forecast are left out (a forward grid cannot show them)."""
+    from forte_gym.geometry import inverse_transform_points
+
+    out: list[Conflict] = []
+    n = len(forecasts)
+    for t, entry in enumerate(forecasts):
+        if entry is None:
+            continue
+        pose, fcs = entry
+        tau = min(len(f) for f in fcs.values())
+        for k in range(1, tau + 1):
+            if t + k > min(n, len(humans)) or t + k >= len(robot_xy):
+                break
+            hum = np.asarray(humans[t + k - 1])
+            if not len(hum):
+                continue
+            gap = np.linalg.norm(hum[:, :2] - robot_xy[t + k], axis=1) - hum[:, 4] - robot_radius
+            for j in np.nonzero(gap < margin)[0]:
+                xy = inverse_transform_points(pose, hum[j, :2][None])[0]
+                ps = {name: _footprint_max(np.asarray(f[k - 1], dtype=np.float32), grid, xy,
+                                           float(hum[j, 4]) + 0.5 * grid.resolution) for name, f in fcs.items()}
+                if any(v is None for v in ps.values()):
+                    continue
+                out.append(Conflict(t, k, int(j), n - t, {name: float(v) for name, v in ps.items()}))
+    return out
+
+
+def coverage_summary(conflicts: list[Conflict], threshold: float = 0.5,
+                     unions: Mapping[str, tuple[str, ...]] | None = None) -> dict[str, dict[str, float]]:
+    """{forecast: {"all", "k<=5", "k>5": fraction of the close passes it covered (p >= threshold),
+    "n": close passes}}; ``unions`` adds rows for the per-cell max of several forecasts
+    (e.g. {"ldm+cv-track": ("ldm", "cv-track")}: the max over a footprint of a per-cell max is
+    the max of the footprint maxima)."""
+    if not conflicts:
+        return {}
+    names = list(conflicts[0].p)
+    rows = {name: [c.p[name] for c in conflicts] for name in names}
+    for label, parts in (unions or {}).items():
+        rows[label] = [max(c.p[x] for x in parts) for c in conflicts]
+    near = np.array([c.k <= 5 for c in conflicts])
+    out = {}
+    for name, ps in rows.items():
+        hit = np.asarray(ps) >= threshold
+        out[name] = {"all": float(hit.mean()), "k<=5": float(hit[near].mean()) if near.any() else float("nan"),
+                     "k>5": float(hit[~near].mean()) if (~near).any() else float("nan"), "n": float(len(ps))}
+    return out
+
+
 @dataclass
 class EpisodeTrace:
     """One traced episode: its outcome, the failure class (None for a success), the coverage of
@@ -67,6 +144,7 @@ class EpisodeTrace:
     phantom_blocked_s: float = 0.0
     standing_s: float = 0.0
     steps: int = 0
+    conflicts: list[Conflict] = field(default_factory=list)  # with ``compare`` predictors only
 
     def row(self) -> dict[str, Any]:
         leads = ";".join(f"{k}:{'-' if v is None else int(v)}" for k, v in sorted(self.covered.items()))
@@ -92,9 +170,13 @@ def _footprint_max(prob: np.ndarray, grid: Any, xy_robot: np.ndarray, radius: fl
 
 
 def trace_episode(policy: Any, env: Any, seed: int, threshold: float = 0.5, lead_min: int = 3,
-                  reach: float = 1.0, phantom_timeout_s: float = 3.0) -> EpisodeTrace:
+                  reach: float = 1.0, phantom_timeout_s: float = 3.0, compare: Mapping[str, Any] | None = None,
+                  conflict_margin: float = 0.3) -> EpisodeTrace:
     """Run ``policy`` (a ``FortePolicy``) on ``env`` from ``env.reset(seed=seed)`` and trace it
-    (module docstring). The oracle runs beside it on the same history and grid."""
+    (module docstring). The oracle runs beside it on the same history and grid. ``compare``
+    (name -> predictor on the policy's forecast grid, attached to nothing yet) adds the conflict
+    coverage of the planners' forecast (named after the policy's predictor) and of each of them."""
+    import torch
     from scipy import ndimage
 
     from forte_gym.geometry import inverse_transform_points
@@ -109,6 +191,12 @@ def trace_episode(policy: Any, env: Any, seed: int, threshold: float = 0.5, lead
     oracle = make_predictor("oracle", tau=cfg.tau, grid=grid)
     policy.attach_env(env)
     oracle.attach_env(env)
+    compare = dict(compare or {})
+    for pred in compare.values():
+        if hasattr(pred, "attach_env"):
+            pred.attach_env(env)
+    generator = torch.Generator().manual_seed(int(seed))
+    drive: list[tuple[np.ndarray, dict[str, np.ndarray]] | None] = []  # with compare: every forecast of the drive
     dt = float(policy.dt)
     robot_r = float(policy.robot.radius)
     ahead = _corridor(grid, reach, robot_r + 0.1)
@@ -122,14 +210,22 @@ def trace_episode(policy: Any, env: Any, seed: int, threshold: float = 0.5, lead
         now["pose"] = pose = np.asarray(obs["pose"], dtype=np.float64)
         tf = fit_horizon(oracle.forecast(hist.as_history(), n_samples=1), cfg.tau)
         now["truth"] = transform_grids(tf.probs, tf.frames, pose, grid) >= 0.5
+        now["side"] = {}
+        for name, pred in compare.items():
+            f = fit_horizon(pred.forecast(hist.as_history(), n_samples=cfg.n_samples, generator=generator), cfg.tau)
+            now["side"][name] = transform_grids(f.probs, f.frames, pose, grid).astype(np.float16)
 
     def after(obs, action, reward, info) -> None:  # the forecast the planners read at time t
         st = policy._state(0)
         if st.forecast is None:
+            if compare:
+                drive.append(None)
             return
         probs, frames = aged_forecast(st.forecast, st.forecast_age - 1)
         fc = transform_grids(probs, frames, now["pose"], grid)
         recent.append((now["pose"], fc))
+        if compare:
+            drive.append((now["pose"], {policy.predictor_name: fc.astype(np.float16), **now["side"]}))
         truth = now["truth"]
         free = ~ndimage.binary_dilation(truth, structure=np.ones((1, 3, 3), bool))
         phantom = bool(((fc[:5] >= threshold) & free[:5] & ahead[None]).any())
@@ -157,5 +253,7 @@ def trace_episode(policy: Any, env: Any, seed: int, threshold: float = 0.5, lead
         failure = "phantom" if stats["phantom"] * dt >= phantom_timeout_s else "timeout"
     elif ro.outcome != "success":
         failure = ro.outcome
+    conflicts = (conflicts_of_drive(drive, np.asarray(ro.xy), ro.humans, robot_r, grid, conflict_margin)
+                 if compare else [])
     return EpisodeTrace(str(getattr(env.spec, "id", "")), int(seed), ro.outcome, failure, covered,
-                        stats["phantom"] * dt, stats["standing"] * dt, ro.steps)
+                        stats["phantom"] * dt, stats["standing"] * dt, ro.steps, conflicts)
