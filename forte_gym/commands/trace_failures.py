@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
         conflicts = [c for t in traces for c in t.conflicts]
         own = traces[0].conflicts[0].p if conflicts else {}
         driver = next((n for n in own if n not in compare), None)
-        unions = {f"{driver} | {c}": (driver, c) for c in compare if driver and not predictor_entry(c).privileged}
+        unions = {f"max({driver}, {c})": (driver, c) for c in compare if driver and not predictor_entry(c).privileged}
         summary = coverage_summary(conflicts, args.threshold, unions)
         print(f"conflict coverage (p >= {args.threshold} over the walker's footprint; close passes within "
               f"{args.conflict_margin} m of the robot, {len(conflicts)} in {len(traces)} episodes):")
