@@ -80,9 +80,9 @@ def conflicts_of_drive(forecasts: list[tuple[np.ndarray, dict[str, np.ndarray]] 
                        humans: list[np.ndarray], robot_radius: float, grid: Any,
                        margin: float = 0.3) -> list[Conflict]:
     """The close passes of one drive. ``forecasts[t]`` = (pose at step t (3,), {name: (tau, H, W)
-    forecast in the robot frame of step t}, None for a step without a forecast); ``robot_xy[t]`` the robot's position at step t
-    (``Rollout.xy``: index 0 before the first step); ``humans[t]`` the walkers (x, y, vx, vy, r)
-    after step t + 1 (``Rollout.humans``). Walkers whose footprint is off the grid of the
+    forecast in the robot frame of step t}), or None for a step without a forecast;
+    ``robot_xy[t]`` the robot's position at step t (``Rollout.xy``: index 0 before the first
+    step); ``humans[t]`` the walkers (x, y, vx, vy, r) after step t + 1 (``Rollout.humans``). Walkers whose footprint is off the grid of the
     forecast are left out (a forward grid cannot show them)."""
     from forte_gym.geometry import inverse_transform_points
 
