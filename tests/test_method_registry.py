@@ -85,6 +85,15 @@ def test_demo_runs_a_baseline_by_name(capsys):
     assert "height" in out and "success rate:" in out
 
 
+def test_demo_hands_its_overrides_to_the_method():
+    from forte_gym.cli import main
+
+    with pytest.raises(ConfigError, match="sample_bse"):  # strict ForteConfig keys, as eval-nav's
+        main(["demo", "--predictor", "copy-last", "--overrides", '{"sample_bse": true}', "--episodes", "1", "--gif", ""])
+    with pytest.raises(SystemExit, match="JSON object"):
+        main(["demo", "--overrides", "[1]", "--episodes", "1", "--gif", ""])
+
+
 # -- plugins own their parameters -------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)

@@ -20,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictor", default="default",
                         help="for methods that use one: default (LDM if its weights ship, else copy-last) | ldm | "
                              "cv-track | copy-last | oracle | ...")
+    parser.add_argument("--overrides", default="{}",
+                        help='JSON dict of the method\'s config overrides, as eval-nav\'s (e.g. \'{"sample_base": true}\')')
     parser.add_argument("--episodes", type=int, default=3, help="number of episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed+1, ...)")
     parser.add_argument("--gif", default="runs/demo/demo.gif", help="GIF of the first episode ('' to skip)")
@@ -41,7 +43,12 @@ def run(args: argparse.Namespace) -> int:
     from policies import get_method
 
     method = get_method(args.policy)
-    policy = method.make(**method.options(None if args.predictor == "default" else args.predictor, {}))
+    import json
+
+    overrides = json.loads(args.overrides)
+    if not isinstance(overrides, dict):
+        raise SystemExit(f"--overrides must be a JSON object, got {args.overrides!r}")
+    policy = method.make(**method.options(None if args.predictor == "default" else args.predictor, overrides))
     if hasattr(policy, "attach_env"):
         policy.attach_env(env)
     predictor = getattr(policy, "predictor_name", None)
