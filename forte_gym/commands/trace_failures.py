@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"phantom-blocked s per episode: {sum(t.phantom_blocked_s for t in traces) / max(len(traces), 1):.2f}")
     if compare:
         conflicts = [c for t in traces for c in t.conflicts]
-        own = traces[0].conflicts[0].p if conflicts else {}
+        own = conflicts[0].p if conflicts else {}
         driver = next((n for n in own if n not in compare), None)
         unions = {f"max({driver}, {c})": (driver, c) for c in compare if driver and not predictor_entry(c).privileged}
         summary = coverage_summary(conflicts, args.threshold, unions)

@@ -110,15 +110,17 @@ class LatentDiffusionOGM(nn.Module):
         return c.latent_frames + int(c.latent_static)
 
     def condition(
-        self, past_ogm: torch.Tensor, static_map: torch.Tensor, workers: int = 1
+        self, past_ogm: torch.Tensor, static_map: torch.Tensor, workers: int = 1,
+        base_probs: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
         """c_t = [h_t, m_t] (B, Cc, 8, 8); the E latents of the last past OGMs and of m_t
         (B, z * n, 16, 16) (None when the config asks for none); and the residual base b_k
         (B * tau, z, 16, 16) (None unless ``diffusion.residual`` names one). ``workers`` > 1
-        computes b_k in a parallel thread beside the rest (each op on one torch thread)."""
+        computes b_k in a parallel thread beside the rest (each op on one torch thread);
+        ``base_probs``: :meth:`residual_base_probs` of these inputs when the caller has it already."""
         pending = None
         if workers > 1 and self.cfg.diffusion.residual != "none":
-            pending = _sample_pool(workers).submit(_one_thread, self.residual_base, past_ogm, static_map)
+            pending = _sample_pool(workers).submit(_one_thread, self.residual_base, past_ogm, static_map, base_probs)
         feats = self.conditioner(past_ogm, static_map)
         c = self.cfg.condition
         imgs = []
@@ -126,7 +128,7 @@ class LatentDiffusionOGM(nn.Module):
             imgs.append(past_ogm[:, -c.latent_frames :])
         if c.latent_static:
             imgs.append(static_map[:, None])
-        base = pending.result() if pending is not None else self.residual_base(past_ogm, static_map)
+        base = pending.result() if pending is not None else self.residual_base(past_ogm, static_map, base_probs)
         if not imgs:
             return feats, None, base
         x = torch.cat(imgs, 1)
@@ -161,15 +163,17 @@ class LatentDiffusionOGM(nn.Module):
         return self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype)
 
     @torch.no_grad()
-    def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
+    def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor,
+                      probs: torch.Tensor | None = None) -> torch.Tensor | None:
         """b_k (B * tau, z, 16, 16) in scaled latent units: E of :meth:`residual_base_probs`'s
-        forecast (for ``"last"``, E of the last OGM repeated over the tau steps); None for ``"none"``."""
+        forecast (``probs`` when given, computed once by the caller; for ``"last"``, E of the last
+        OGM repeated over the tau steps); None for ``"none"``."""
         residual, tau = self.cfg.diffusion.residual, self.cfg.tau
         if residual == "none":
             return None
         if residual == "last":
             return self.encode_latents(past_ogm[:, -1:]).repeat_interleave(tau, dim=0)
-        return self.encode_latents(self.residual_base_probs(past_ogm, static_map))
+        return self.encode_latents(self.residual_base_probs(past_ogm, static_map) if probs is None else probs)
 
     def diffusion_target(self, z_future: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
         """x0 of the diffusion: the future latents, or (z_{t+k} - b_k) * residual_scale."""
@@ -277,7 +281,8 @@ class LatentDiffusionOGM(nn.Module):
         run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta)
         return run.latents(run.x_T, generator)
 
-    def _sampling_run(self, past_ogm, static_map, n_samples, num_steps, generator, eta, workers=1) -> _SamplingRun:
+    def _sampling_run(self, past_ogm, static_map, n_samples, num_steps, generator, eta, workers=1,
+                      base_probs=None) -> _SamplingRun:
         """What every sample of one call shares: the sampler, x_T (B * N_s * tau, z, h, w), the
         prepared condition and the residual base."""
         d = self.cfg.diffusion
@@ -287,7 +292,7 @@ class LatentDiffusionOGM(nn.Module):
         shape = self.latent_shape_for(*past_ogm.shape[-2:])
         x = torch.randn((b * n_samples * self.cfg.tau, *shape), generator=generator).to(past_ogm.device)
         dt = self.dtype
-        cond = self.condition(past_ogm.to(dt), static_map.to(dt), workers)
+        cond = self.condition(past_ogm.to(dt), static_map.to(dt), workers, base_probs)
         return _SamplingRun(self, sampler, x, self.denoiser.prepare_condition(cond), cond[2], b)
 
     @torch.no_grad()
@@ -300,6 +305,7 @@ class LatentDiffusionOGM(nn.Module):
         generator: torch.Generator | None = None,
         eta: float | None = None,
         workers: int = 1,
+        base_probs: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Sampled occupancy probabilities (B, N_s, tau, 64, 64); with one worker all B*N_s*tau
         are denoised and decoded in one batch.
@@ -317,9 +323,9 @@ class LatentDiffusionOGM(nn.Module):
         groups = min(int(workers), n_samples)
         if groups > 1:
             with torch_threads(1):
-                run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, groups)
+                run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, groups, base_probs)
         else:
-            run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta)
+            run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, 1, base_probs)
         if groups <= 1 or run.sampler.eta > 0:
             probs = self.decode_latents(run.latents(run.x_T, generator).to(self.dtype))
             return probs.float().reshape(b, n_samples, self.cfg.tau, *probs.shape[-2:])

@@ -123,11 +123,13 @@ class LDMPredictor:
         with torch_threads(threads):  # every torch op of the forecast
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
-            samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers)[0]
-            pool = samples
-            if self.with_base:  # the zero-residual sample, beside the N_s drawn ones
-                base = self.model.residual_base_probs(past.to(self.model.dtype), static.to(self.model.dtype))
-                pool = torch.cat([samples, base.float().to(samples.device)], 0)
+            # with_base: the zero-residual sample joins the N_s drawn ones; its forecast is computed
+            # once here and handed to the sampler, which encodes it as the residual base
+            base = (self.model.residual_base_probs(past.to(self.model.dtype), static.to(self.model.dtype))
+                    if self.with_base else None)
+            samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers,
+                                        base_probs=base)[0]
+            pool = samples if base is None else torch.cat([samples, base.float().to(samples.device)], 0)
             return self._aggregate(pool).cpu().numpy(), samples.cpu().numpy()
 
     def _aggregate(self, samples: torch.Tensor) -> torch.Tensor:
