@@ -76,6 +76,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ae-lr", type=float, default=d.ae_lr)
     p.add_argument("--ldm-lr", type=float, default=d.ldm_lr)
     p.add_argument("--ema-decay", type=float, default=d.ema_decay)
+    p.add_argument("--occupancy-weight", type=float, default=d.occupancy_weight,
+                   help="weight of the decoded-x0 occupancy term beside the v-MSE (OccupancyLoss; 0 = off, the "
+                        "paper's recipe); training-only, so it also applies to a run continued with --resume-from")
+    p.add_argument("--occupancy-new-weight", type=float, default=d.occupancy_new_weight,
+                   help="in that term, the BCE weight of cells that become occupied")
+    p.add_argument("--occupancy-frames", type=int, default=d.occupancy_frames,
+                   help="future steps decoded per window for that term")
     p.add_argument("--bf16", action="store_true", help="bfloat16 autocast (CPUs with AMX, or CUDA)")
     p.add_argument("--no-mirror", action="store_true", help="disable left-right mirror augmentation")
     p.add_argument("--window-stride", type=int, default=1, help="stride between training window starts")
@@ -126,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
         distill_from=args.distill_from,
         ae_max_steps=args.ae_max_steps, ldm_max_steps=args.ldm_max_steps, ae_batch=args.ae_batch,
         ldm_batch=args.ldm_batch, ae_lr=args.ae_lr, ldm_lr=args.ldm_lr, ema_decay=args.ema_decay, bf16=args.bf16,
+        occupancy_weight=args.occupancy_weight, occupancy_new_weight=args.occupancy_new_weight,
+        occupancy_frames=args.occupancy_frames,
         mirror_aug=not args.no_mirror, val_windows=args.val_windows, val_every_s=args.val_every,
         ckpt_every_s=args.ckpt_every, progress=not args.no_progress, select_metric=args.select_metric,
         data=f"{args.data}|{args.grid}",

@@ -110,6 +110,8 @@ PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
                           "FORTE's latent diffusion model (shipped weights)"),
     "ldm-1step": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_1step_predictor", ("aggregate", "grid", "with_base"),
                                 "the LDM with its 2 DDIM steps distilled into one (shipped weights)"),
+    "ldm-occ": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_occ_predictor", ("aggregate", "grid", "with_base"),
+                              "the LDM fine-tuned with the decoded-x0 occupancy term on the paper's crowd setting (shipped weights)"),
     "vdt": PredictorEntry("forte_gym.prediction.ldm.predictor:make_vdt_predictor", ("aggregate",),
                           "the LDM with VDT's transformer denoiser (shipped weights)"),
 }

@@ -6,7 +6,7 @@ data/ogm_pedsim_visible (made by `forte-gym collect --out data/ogm_pedsim_visibl
 dilated by a cell) it counts those the autoencoder's round trip of cv-track's forecast keeps, those the
 LDM's max and mean of 8 samples keep, and how many of the kept and erased ones are truly occupied.
 
-    python docs/results/ldm_vs_cvtrack/erasure_check.py [DDIM steps, default the weights' own]
+    python docs/results/ldm_vs_cvtrack/erasure_check.py [DDIM steps, 0 = the weights' own] [LDM weights]
 """
 import sys
 
@@ -21,7 +21,9 @@ from forte_gym.prediction.ldm.model import cvtrack_forecast
 
 torch.set_num_threads(1)
 ds = OGMWindowDataset("data/ogm_pedsim_visible", "val")
-ldm = make_predictor("ldm", aggregate="max", num_steps=int(sys.argv[1]) if len(sys.argv) > 1 else None)
+steps = int(sys.argv[1]) if len(sys.argv) > 1 else 0
+weights = {"weights": sys.argv[2]} if len(sys.argv) > 2 else {}
+ldm = make_predictor("ldm", aggregate="max", num_steps=steps or None, **weights)
 m = ldm.model
 tot = dict.fromkeys(["cv", "ae", "ldm", "ldm_mean", "kept", "kept_true", "erased", "erased_true"], 0)
 for i in np.linspace(0, len(ds) - 1, 150).astype(int):

@@ -91,6 +91,24 @@ DENOISERS = ("unet", "vdt")
 
 
 @dataclass(frozen=True)
+class OccupancyLoss:
+    """A training-only term beside the v-MSE (off in the paper's recipe, ``weight`` 0): the
+    weighted BCE of the decoded x0 estimate D(z^_0(x_t, v^)) against the true future OGMs.
+
+    Why: the v-MSE in latent space hardly sees a walker (a few cells of a 64 x 64 grid), and a
+    residual denoiser trained on it alone erases about a third of the cells cv-track moves walkers
+    into (docs/forecast_calibration.md, "What erases them"). The term asks every denoising step's
+    x0 estimate to keep them: cells that become occupied count ``new_weight`` (as the motion
+    prior's loss does), and ``frames`` random future steps per window are decoded (the decoder at
+    64 x 64 is the expensive part).
+    """
+
+    weight: float = 0.0
+    new_weight: float = 5.0
+    frames: int = 2
+
+
+@dataclass(frozen=True)
 class DiffusionConfig:
     """Variance-preserving cosine schedule (Nichol & Dhariwal 2021), v-prediction (Salimans & Ho 2022)."""
 

@@ -27,10 +27,10 @@ from forte_gym.threads import torch_threads
 
 from .autoencoder import OGMAutoencoder
 from .conditioning import Conditioner
-from .config import LDMConfig
-from .prior import MotionPrior
+from .config import LDMConfig, OccupancyLoss
+from .prior import MotionPrior, prior_loss_weight
 from .sampler import DDIMSampler
-from .schedule import alpha_sigma, q_sample, v_target
+from .schedule import alpha_sigma, q_sample, v_target, x0_from_v
 
 
 def _no_learning_forecast(predictor, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor:
@@ -229,8 +229,11 @@ class LatentDiffusionOGM(nn.Module):
         future_ogm: torch.Tensor | None = None,
         generator: torch.Generator | None = None,
         z0: torch.Tensor | None = None,
+        occupancy: OccupancyLoss | None = None,
     ) -> torch.Tensor:
-        """v-prediction MSE at t ~ U(0, T), one t per sequence (shared by its tau steps).
+        """v-prediction MSE at t ~ U(0, T), one t per sequence (shared by its tau steps), plus,
+        with ``occupancy`` (weight > 0; off in the paper's recipe), ``occupancy.weight`` times the
+        weighted BCE of the decoded x0 estimate (:meth:`occupancy_loss`).
 
         ``z0``: the future latents ``encode_latents(future_ogm)`` when already computed; with a
         residual base the diffusion target is their residual over it (:meth:`diffusion_target`).
@@ -250,7 +253,30 @@ class LatentDiffusionOGM(nn.Module):
         a, s = a.to(dev).repeat_interleave(tau), s.to(dev).repeat_interleave(tau)
         x_t = q_sample(z0, eps, a, s)
         v_pred = self.denoiser(x_t, t, cond)
-        return F.mse_loss(v_pred.float(), v_target(z0, eps, a, s))
+        loss = F.mse_loss(v_pred.float(), v_target(z0, eps, a, s))
+        if occupancy is None or occupancy.weight <= 0:
+            return loss
+        if future_ogm is None:
+            raise ValueError("the decoded-x0 occupancy term needs future_ogm")
+        x0_hat = self.latents_from_target(x0_from_v(x_t, v_pred, a, s), cond[2])
+        occ = self.occupancy_loss(x0_hat, past_ogm, future_ogm, occupancy, generator)
+        return loss + occupancy.weight * occ
+
+    def occupancy_loss(self, z_hat: torch.Tensor, past_ogm: torch.Tensor, future_ogm: torch.Tensor,
+                       occupancy: OccupancyLoss, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Weighted BCE of the decoded x0 estimate D(z^_0) against the true future OGMs, on
+        ``occupancy.frames`` random future steps per window (decoding all tau costs the most):
+        cells that become occupied (``prior_loss_weight``) count ``occupancy.new_weight``.
+        The frozen decoder passes the gradient to the denoiser. ``z_hat`` (B * tau, z, h, w)."""
+        b, tau, h, w = future_ogm.shape
+        n = min(max(1, occupancy.frames), tau)
+        pick = torch.stack([torch.randperm(tau, generator=generator)[:n] for _ in range(b)]).to(z_hat.device)
+        rows = (torch.arange(b, device=z_hat.device)[:, None] * tau + pick).reshape(-1)
+        d = self.cfg.diffusion
+        logits = self.autoencoder.decode_logits(z_hat[rows] / d.latent_scale + d.latent_shift)[:, 0].float()
+        target = future_ogm.reshape(b * tau, h, w)[rows]
+        weight = prior_loss_weight(past_ogm, future_ogm, occupancy.new_weight).reshape(b * tau, h, w)[rows]
+        return F.binary_cross_entropy_with_logits(logits, target, weight=weight)
 
     # ----- inference -----------------------------------------------------------------------
     @property

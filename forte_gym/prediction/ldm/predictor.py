@@ -203,6 +203,27 @@ def make_ldm_1step_predictor(weights: str | Path | None = None, **kwargs) -> LDM
     return LDMPredictor(weights=path, **kwargs)
 
 
+OCCUPANCY_WEIGHTS = ASSETS_DIR / "ldm_ogm_occ.safetensors"
+OCCUPANCY_HINT = (
+    "fine-tune the shipped denoiser with the decoded-x0 occupancy term: `forte-gym train-ldm --data "
+    "data/ogm_pedsim_visible --out runs/s35/ft_occ --resume-from forte_gym/assets/train_state/ldm_ogm "
+    "--ldm-minutes 90 --occupancy-weight 4 --occupancy-new-weight 5 --occupancy-frames 4 --window-stride 2 "
+    f"--val-every 600 --seed 1` and copy runs/s35/ft_occ/ldm_ogm.safetensors and its .json to {OCCUPANCY_WEIGHTS}"
+)
+
+
+def make_ldm_occ_predictor(weights: str | Path | None = None, **kwargs) -> LDMPredictor:
+    """Registry factory of "ldm-occ": the shipped LDM's denoiser fine-tuned on the paper's crowd
+    setting (pedsim walkers that see the robot, the varied crowds of ``collect``) with the
+    decoded-x0 occupancy term beside the v-MSE (``OccupancyLoss``), so that its samples keep the
+    walkers cv-track moves (docs/prediction.md has the recipe, its control run and what it
+    forecasts). Same network, latent space and sampler; every argument is ``LDMPredictor``'s."""
+    path = Path(weights) if weights is not None else OCCUPANCY_WEIGHTS
+    if kwargs.get("model") is None and not path.is_file():
+        raise LDMWeightsError(f"occupancy-fine-tuned LDM weights not found: {path}; {OCCUPANCY_HINT}")
+    return LDMPredictor(weights=path, **kwargs)
+
+
 VDT_WEIGHTS = ASSETS_DIR / "vdt_ogm.safetensors"
 VDT_TRAIN_HINT = (
     "train them with `forte-gym train-ldm --denoiser vdt --init-autoencoder forte_gym/assets/ldm_ogm.safetensors "

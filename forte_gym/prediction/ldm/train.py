@@ -30,7 +30,7 @@ import torch
 from torch import nn
 
 from .checkpoint import load_model, load_tensors, read_config, save_model, write_json
-from .config import LDMConfig, ldm_config_from_dict
+from .config import LDMConfig, OccupancyLoss, ldm_config_from_dict
 from .data import get_batch, mirror_batch
 from .distill import distillation_loss
 from .ema import EMA
@@ -103,6 +103,12 @@ class TrainConfig:
     # other data (another dataset or grid) drops the checkpoint selection made on the former
     # validation windows, whose scores are not comparable ("": not recorded, nothing dropped)
     data: str = ""
+    # the decoded-x0 occupancy term of the denoiser stage (``OccupancyLoss``; 0 = off, the
+    # paper's v-MSE alone). Training-only, so it may change when a run is continued
+    # (``--resume-from``): e.g. fine-tuning the shipped denoiser with it.
+    occupancy_weight: float = 0.0
+    occupancy_new_weight: float = 5.0
+    occupancy_frames: int = 2
 
 
 
@@ -150,6 +156,9 @@ class Trainer:
                     print(f"[train-ldm] {self.out}: continued on other data ({self.state.get('data')} -> {cfg.data}); "
                           "the checkpoint selection made on the former validation windows is dropped", flush=True)
                 self.state["data"] = cfg.data
+            if self.command != self.state.get("command") and self.command not in self.state.get("continued_by", []):
+                # a continued run (e.g. a fine-tune from --resume-from) keeps the commands that made it
+                self.state.setdefault("continued_by", []).append(self.command)
         elif cfg.distill_from:
             model_cfg = self._start_from_teacher(Path(cfg.distill_from))
         else:
@@ -434,12 +443,19 @@ class Trainer:
             model.prior.eval()
         params = list(model.conditioner.parameters()) + list(model.denoiser.parameters())
 
+        occupancy = OccupancyLoss(cfg.occupancy_weight, cfg.occupancy_new_weight, cfg.occupancy_frames)
+        if occupancy.weight > 0:  # which denoiser steps trained with it (from .. to, filled in at the end)
+            self.state.setdefault("occupancy_loss", []).append(
+                {**dataclasses.asdict(occupancy), "from_step": int(self.state.get("steps", {}).get("ldm", 0))})
+            self._save_state()
+
         def loss_fn(np_rng, gen):
             b = self._batch(np_rng, cfg.ldm_batch, gen)
             with torch.no_grad():
                 z0 = model.encode_latents(b["future_ogm"])
             with autocast(self.device, cfg.bf16):
-                loss = model.diffusion_loss(b["past_ogm"], b["static_map"], generator=gen, z0=z0)
+                loss = model.diffusion_loss(b["past_ogm"], b["static_map"], b["future_ogm"], generator=gen, z0=z0,
+                                            occupancy=occupancy)
             return loss, {}
 
         on_val = self._val_callback("ldm")
@@ -559,5 +575,7 @@ class Trainer:
             "train_grid": _grid_dict(getattr(self.train_ds, "grid", None)),
             "seed": self.cfg.seed,
             "distilled_from": self.state.get("distilled_from"),
+            "continued_by": self.state.get("continued_by"),
+            "occupancy_loss": self.state.get("occupancy_loss"),
         }
 
