@@ -93,3 +93,25 @@ def test_a_continued_run_records_the_term_and_its_command(tmp_path):
     assert state["occupancy_loss"] == [{"weight": 2.0, "new_weight": 5.0, "frames": 2, "from_step": 6}]
     _, meta = load_model(path)
     assert meta["occupancy_loss"][0]["from_step"] == 6 and state["steps"]["ldm"] == 9
+
+
+def test_the_shipped_occupancy_weights_are_the_fine_tuned_shipped_model():
+    """"ldm-occ" loads its shipped weights: the shipped LDM's network, autoencoder and latent
+    statistics unchanged, its denoiser continued with the occupancy term, which the meta records."""
+    from forte_gym.prediction.base import make_predictor
+    from forte_gym.prediction.ldm import LDMWeightsError
+    from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS, load_tensors
+    from forte_gym.prediction.ldm.predictor import OCCUPANCY_WEIGHTS, make_ldm_occ_predictor
+
+    pred = make_predictor("ldm-occ", aggregate="max")
+    base, base_meta = load_model(DEFAULT_WEIGHTS)
+    assert pred.weights == OCCUPANCY_WEIGHTS and pred.model.cfg == base.cfg
+    a, b = load_tensors(OCCUPANCY_WEIGHTS), load_tensors(DEFAULT_WEIGHTS)
+    assert all(torch.equal(a[k], b[k]) for k in a if k.startswith("autoencoder."))
+    assert any(not torch.equal(a[k], b[k]) for k in a if k.startswith("unet."))
+    meta = pred.meta
+    assert meta["occupancy_loss"][0]["weight"] > 0 and meta["occupancy_loss"][0]["from_step"] == base_meta["steps"]["ldm"]
+    assert meta["selected"]["step"] > base_meta["steps"]["ldm"]
+    assert meta["total_train_s"] > base_meta["total_train_s"]
+    with pytest.raises(LDMWeightsError, match="occupancy"):
+        make_ldm_occ_predictor(weights="no/such/file.safetensors")
