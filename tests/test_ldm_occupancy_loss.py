@@ -14,7 +14,6 @@ from forte_gym.prediction.ldm import LatentDiffusionOGM, OccupancyLoss, load_mod
 from forte_gym.prediction.ldm.data import synthetic_windows
 from forte_gym.prediction.ldm.prior import prior_loss_weight
 from forte_gym.prediction.ldm.train import Trainer
-
 from tests.test_ldm_residual import TINY, _train_cfg, _with_residual
 
 
