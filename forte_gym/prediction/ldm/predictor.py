@@ -206,9 +206,9 @@ def make_ldm_1step_predictor(weights: str | Path | None = None, **kwargs) -> LDM
 OCCUPANCY_WEIGHTS = ASSETS_DIR / "ldm_ogm_occ.safetensors"
 OCCUPANCY_HINT = (
     "fine-tune the shipped denoiser with the decoded-x0 occupancy term: `forte-gym train-ldm --data "
-    "data/ogm_pedsim_visible --out runs/s35/ft_occ --resume-from forte_gym/assets/train_state/ldm_ogm "
+    "data/ogm_pedsim_visible --out runs/ldm/occ --resume-from forte_gym/assets/train_state/ldm_ogm "
     "--ldm-minutes 90 --occupancy-weight 4 --occupancy-new-weight 5 --occupancy-frames 4 --window-stride 2 "
-    f"--val-every 600 --seed 1` and copy runs/s35/ft_occ/ldm_ogm.safetensors and its .json to {OCCUPANCY_WEIGHTS}"
+    f"--val-every 600 --seed 1` and copy runs/ldm/occ/ldm_ogm.safetensors and its .json to {OCCUPANCY_WEIGHTS}"
 )
 
 
