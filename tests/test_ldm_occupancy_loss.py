@@ -114,3 +114,16 @@ def test_the_shipped_occupancy_weights_are_the_fine_tuned_shipped_model():
     assert meta["total_train_s"] > base_meta["total_train_s"]
     with pytest.raises(LDMWeightsError, match="occupancy"):
         make_ldm_occ_predictor(weights="no/such/file.safetensors")
+
+
+def test_a_paused_fine_tune_records_its_term_once(tmp_path):
+    """Paused by the session limit and run again, the fine-tune is one record, not one per invocation."""
+    cfg = _with_residual(TINY, "last")
+    data, val = synthetic_windows(12, seed=0), synthetic_windows(4, seed=1)
+    Trainer(_train_cfg(tmp_path), cfg, data, val, command="first").run()
+    kw = dict(ldm_max_steps=12, occupancy_weight=2.0)
+    assert Trainer(_train_cfg(tmp_path, session_max_steps=2, **kw), cfg, data, val, command="fine-tune").run() is None
+    assert Trainer(_train_cfg(tmp_path, **kw), cfg, data, val, command="fine-tune").run() is not None
+    state = json.loads((tmp_path / "state.json").read_text())
+    assert state["steps"]["ldm"] == 12 and state["continued_by"] == ["fine-tune"]
+    assert [r["from_step"] for r in state["occupancy_loss"]] == [6]

@@ -193,14 +193,20 @@ ONE_STEP_HINT = (
 )
 
 
+def _shipped_variant(weights: str | Path | None, default: Path, what: str, hint: str, **kwargs) -> LDMPredictor:
+    """An ``LDMPredictor`` on ``weights`` (default: the shipped file ``default``); a missing file
+    raises ``LDMWeightsError`` naming ``what`` and how to make it (``hint``)."""
+    path = Path(weights) if weights is not None else default
+    if kwargs.get("model") is None and not path.is_file():
+        raise LDMWeightsError(f"{what} weights not found: {path}; {hint}")
+    return LDMPredictor(weights=path, **kwargs)
+
+
 def make_ldm_1step_predictor(weights: str | Path | None = None, **kwargs) -> LDMPredictor:
     """Registry factory of "ldm-1step": the shipped LDM with its two DDIM steps distilled into
     one (progressive distillation, ``distill.py``; docs/timings.md has its cost and what it
     forecasts). Every argument is ``LDMPredictor``'s."""
-    path = Path(weights) if weights is not None else ONE_STEP_WEIGHTS
-    if kwargs.get("model") is None and not path.is_file():
-        raise LDMWeightsError(f"one-step LDM weights not found: {path}; {ONE_STEP_HINT}")
-    return LDMPredictor(weights=path, **kwargs)
+    return _shipped_variant(weights, ONE_STEP_WEIGHTS, "one-step LDM", ONE_STEP_HINT, **kwargs)
 
 
 OCCUPANCY_WEIGHTS = ASSETS_DIR / "ldm_ogm_occ.safetensors"
@@ -208,7 +214,8 @@ OCCUPANCY_HINT = (
     "fine-tune the shipped denoiser with the decoded-x0 occupancy term: `forte-gym train-ldm --data "
     "data/ogm_pedsim_visible --out runs/ldm/occ --resume-from forte_gym/assets/train_state/ldm_ogm "
     "--ldm-minutes 90 --occupancy-weight 4 --occupancy-new-weight 5 --occupancy-frames 4 --window-stride 2 "
-    f"--val-every 600 --seed 1` and copy runs/ldm/occ/ldm_ogm.safetensors and its .json to {OCCUPANCY_WEIGHTS}"
+    f"--val-every 600 --seed 1`, copy runs/ldm/occ/ldm_ogm.safetensors and its .json to {OCCUPANCY_WEIGHTS} and "
+    "set config.diffusion.sample_steps to 2 in that .json (the continued state carries 4; the shipped LDM samples in 2)"
 )
 
 
@@ -218,10 +225,7 @@ def make_ldm_occ_predictor(weights: str | Path | None = None, **kwargs) -> LDMPr
     decoded-x0 occupancy term beside the v-MSE (``OccupancyLoss``), so that its samples keep the
     walkers cv-track moves (docs/prediction.md has the recipe, its control run and what it
     forecasts). Same network, latent space and sampler; every argument is ``LDMPredictor``'s."""
-    path = Path(weights) if weights is not None else OCCUPANCY_WEIGHTS
-    if kwargs.get("model") is None and not path.is_file():
-        raise LDMWeightsError(f"occupancy-fine-tuned LDM weights not found: {path}; {OCCUPANCY_HINT}")
-    return LDMPredictor(weights=path, **kwargs)
+    return _shipped_variant(weights, OCCUPANCY_WEIGHTS, "occupancy-fine-tuned LDM", OCCUPANCY_HINT, **kwargs)
 
 
 VDT_WEIGHTS = ASSETS_DIR / "vdt_ogm.safetensors"

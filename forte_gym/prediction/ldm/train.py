@@ -106,9 +106,9 @@ class TrainConfig:
     # the decoded-x0 occupancy term of the denoiser stage (``OccupancyLoss``; 0 = off, the
     # paper's v-MSE alone). Training-only, so it may change when a run is continued
     # (``--resume-from``): e.g. fine-tuning the shipped denoiser with it.
-    occupancy_weight: float = 0.0
-    occupancy_new_weight: float = 5.0
-    occupancy_frames: int = 2
+    occupancy_weight: float = OccupancyLoss.weight
+    occupancy_new_weight: float = OccupancyLoss.new_weight
+    occupancy_frames: int = OccupancyLoss.frames
 
 
 
@@ -444,10 +444,12 @@ class Trainer:
         params = list(model.conditioner.parameters()) + list(model.denoiser.parameters())
 
         occupancy = OccupancyLoss(cfg.occupancy_weight, cfg.occupancy_new_weight, cfg.occupancy_frames)
-        if occupancy.weight > 0:  # which denoiser steps trained with it (from .. to, filled in at the end)
-            self.state.setdefault("occupancy_loss", []).append(
-                {**dataclasses.asdict(occupancy), "from_step": int(self.state.get("steps", {}).get("ldm", 0))})
-            self._save_state()
+        if occupancy.weight > 0:  # from which denoiser step on it trained (once per setting, not per resumption)
+            entry = {**dataclasses.asdict(occupancy), "from_step": int(self.state.get("steps", {}).get("ldm", 0))}
+            records = self.state.setdefault("occupancy_loss", [])
+            if not records or records[-1] != entry:
+                records.append(entry)
+                self._save_state()
 
         def loss_fn(np_rng, gen):
             b = self._batch(np_rng, cfg.ldm_batch, gen)
