@@ -35,3 +35,18 @@ def test_bench_ldm_times_every_weights_file_in_every_layout(capsys):
                  "--inputs", "1", "--samples", "2"]) == 0
     rows = [r for r in capsys.readouterr().out.splitlines() if r.startswith(f"| {w} (2) |")]
     assert len(rows) == 4
+
+
+@pytest.mark.slow  # compiles the shipped networks (half a minute to a minute on 2 cores)
+def test_bench_ldm_compile_adds_a_compiled_row_per_intra_op_layout(capsys):
+    """--compile times each intra-op layout compiled beside its eager row (the sample-group
+    layout has none) and prints the compiling first call apart, never among the timed calls."""
+    from forte_gym.cli import main
+
+    assert main(["bench-ldm", "--layouts", "1,2p", "--compile", "--calls", "1", "--warmup", "0", "--inputs", "1",
+                 "--samples", "2"]) == 0
+    out = capsys.readouterr().out
+    rows = [r for r in out.splitlines() if r.startswith("| shipped (2) |")]
+    assert [r.split("|")[2].strip() for r in rows] == ["1 intra-op thread", "1 intra-op thread, compiled",
+                                                       "2 sample groups x 1 thread"]
+    assert "(compiled, 1 thread: the first call, which compiles, took" in out

@@ -226,3 +226,33 @@ def test_parallel_sample_groups_leave_the_caller_thread_count():
     pb, _ = b.forecast_from_inputs(past[0].numpy(), static[0].numpy(), 4, torch.Generator().manual_seed(1))
     assert np.allclose(pa, pb, atol=1e-5)
     assert torch.get_num_threads() == before
+
+
+def test_compile_refuses_the_sample_parallel_layout():
+    from forte_gym.prediction.ldm.predictor import LDMPredictor
+
+    with pytest.raises(ValueError, match="intra-op layout only"):
+        LDMPredictor(model=LatentDiffusionOGM(LDMConfig()).eval(), threads=2, sample_parallel=True, compile=True)
+
+
+def test_compiled_networks_give_the_eager_forecast():
+    """compile=True torch.compile's the denoiser, autoencoder and conditioner in place: same
+    parameters and state-dict keys (the weights still save and load), and the forecast is the
+    eager one to float32 rounding. The first forecast compiles (tens of seconds on 2 cores)."""
+    import copy
+
+    from forte_gym.prediction.ldm.predictor import LDMPredictor
+
+    torch.manual_seed(0)
+    m = LatentDiffusionOGM(LDMConfig()).eval()
+    eager = LDMPredictor(model=copy.deepcopy(m), threads=1, aggregate="max")
+    keys = list(m.state_dict())
+    comp = LDMPredictor(model=m, threads=1, aggregate="max", compile=True)
+    assert comp.compiled and list(comp.model.state_dict()) == keys
+    assert all(net._compiled_call_impl is not None
+               for net in (m.denoiser, m.autoencoder.encoder, m.autoencoder.decoder, m.conditioner))
+    past, static = _inputs(1, seed=5)
+    for seed in (1, 2):  # the second call runs the compiled kernels without recompiling
+        a, sa = eager.forecast_from_inputs(past[0].numpy(), static[0].numpy(), 2, torch.Generator().manual_seed(seed))
+        b, sb = comp.forecast_from_inputs(past[0].numpy(), static[0].numpy(), 2, torch.Generator().manual_seed(seed))
+        assert np.abs(a - b).max() < 1e-4 and np.abs(sa - sb).max() < 1e-4

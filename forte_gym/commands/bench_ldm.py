@@ -11,6 +11,7 @@ every op (intra-op); ``Np`` is N groups of samples in parallel, each op on one t
 N_s = 8 within 80 ms with 2 threads)::
 
     forte-gym bench-ldm --layouts 1,2,2p --calls 40
+    forte-gym bench-ldm --layouts 2 --compile --calls 40   # eager vs torch.compile'd, 2 threads
 """
 from __future__ import annotations
 
@@ -31,6 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--every", type=int, default=5, help="take the inputs of every n-th cycle of the drive")
     p.add_argument("--inputs", type=int, default=8, help="distinct forecast inputs")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--compile", action="store_true",
+                   help="also time each intra-op layout with the networks torch.compile'd (LDMPredictor(compile=True)), "
+                        "interleaved with the eager rows; the compile time (first call) is printed apart")
 
 
 def parse_layout(text: str) -> tuple[int, bool]:
@@ -98,17 +102,24 @@ def run(args: argparse.Namespace) -> int:
     prep: list[float] = []
     inputs = drive_inputs(args.env_id, args.inputs, args.every, args.seed, grid, prep)
     weights = [w.strip() for w in args.weights.split(",") if w.strip()] if args.weights else [None]
-    rows = [(w, n, par) for w in weights for n, par in layouts]
-    preds = [LDMPredictor(weights=w, aggregate="max", threads=n, sample_parallel=par, grid=grid) for w, n, par in rows]
+    modes = (False, True) if args.compile else (False,)
+    rows = [(w, n, par, c) for w in weights for n, par in layouts for c in modes if not (c and par)]
+    preds = [LDMPredictor(weights=w, aggregate="max", threads=n, sample_parallel=par, grid=grid, compile=c)
+             for w, n, par, c in rows]
     times: list[list[float]] = [[] for _ in rows]
-    for i in range(args.warmup + args.calls):
+    first_call: dict[int, float] = {}
+    warmup = max(1, args.warmup) if args.compile else args.warmup  # the compiling call is never timed
+    for i in range(warmup + args.calls):
         past, static = inputs[i % len(inputs)]
         for j, p in enumerate(preds):
             g = torch.Generator().manual_seed(args.seed + i)
             t0 = time.perf_counter()
             p.forecast_from_inputs(past, static, args.samples, g)
-            if i >= args.warmup:
-                times[j].append(1e3 * (time.perf_counter() - t0))
+            dt = 1e3 * (time.perf_counter() - t0)
+            if i == 0:
+                first_call[j] = dt
+            if i >= warmup:
+                times[j].append(dt)
     m = machine_info()
     print(f"bench-ldm: {m['cpu']}, {m['cores']} logical CPUs, torch {m['torch']}, "
           f"load average {m['load_avg'][0]:.2f} at the end; N_s = {args.samples}, {args.grid} grid, {args.calls} calls per layout, "
@@ -116,11 +127,16 @@ def run(args: argparse.Namespace) -> int:
     print("| weights (DDIM steps) | layout | median ms | p90 ms | median vs first |")
     print("|---|---|---:|---:|---:|")
     first = float(np.median(times[0]))
-    for (w, n, par), p, t in zip(rows, preds, times):
+    for (w, n, par, c), p, t in zip(rows, preds, times):
         name = f"{n} sample groups x 1 thread" if par else f"{n} intra-op thread{'s' if n > 1 else ''}"
+        name += ", compiled" if c else ""
         med = float(np.median(t))
         steps = p.model.cfg.diffusion.sample_steps
         print(f"| {w or 'shipped'} ({steps}) | {name} | {med:.1f} | {np.percentile(t, 90):.1f} | {med / first:.2f} |")
+    for j, (_w, n, _, c) in enumerate(rows):
+        if c:
+            print(f"(compiled, {n} thread{'s' if n > 1 else ''}: the first call, which compiles, took "
+                  f"{first_call[j] / 1e3:.1f} s)")
     print(f"(the inputs, prepare_forte_inputs, {len(prep)} calls while driving: median {np.median(prep):.1f} ms; "
           "FORTE's prediction stage is the inputs plus the forecast)")
     return 0

@@ -52,6 +52,12 @@ class LDMPredictor:
         the "max" aggregate every cell is then at least the base's probability: the samples can
         add hypotheses to the base but not erase its own (our extension, off: the samples
         alone; docs/forecast_calibration.md measures it). Weights without a residual base refuse it
+    compile: ``torch.compile`` (inductor) the networks the forecast runs (denoiser, autoencoder,
+        conditioner), in place on ``self.model``, so a forecast runs generated C++ kernels
+        instead of eager ops (docs/timings.md measures it). Off by default: the first forecast
+        (and the first of each new batch shape, e.g. another ``n_samples``) compiles, about a
+        minute on a 2-core CPU, and it needs a C++ compiler. The forecast is the eager one to
+        float32 rounding. Only with the intra-op layout (``sample_parallel=False``)
 
     The weights are loaded and checked (shape, finiteness) here, so bad weights fail at
     construction, never at the first forecast.
@@ -73,6 +79,7 @@ class LDMPredictor:
         grid: GridSpec | None = None,
         sample_parallel: bool = SAMPLE_PARALLEL,
         with_base: bool = False,
+        compile: bool = False,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -98,6 +105,11 @@ class LDMPredictor:
             raise ValueError(f"with_base: the weights {self.weights} generate the future latents themselves "
                              "(diffusion.residual = 'none'); there is no residual base to add")
         self.with_base = bool(with_base)
+        if compile and self.sample_parallel:
+            raise ValueError("compile: the compiled networks run in the intra-op layout only (sample_parallel=False)")
+        self.compiled = bool(compile)
+        if self.compiled:
+            compile_networks(self.model)
 
     @property
     def tau(self) -> int:
@@ -162,6 +174,17 @@ class LDMPredictor:
                 "num_steps": self.num_steps or self.model.cfg.diffusion.sample_steps,
             },
         )
+
+
+def compile_networks(model: LatentDiffusionOGM) -> list[str]:
+    """``torch.compile`` (inductor, static shapes) every network a forecast runs, in place
+    (``nn.Module.compile``: parameters and state-dict keys unchanged); returns their names.
+    Compilation happens at each network's first call."""
+    nets = {"denoiser": model.denoiser, "encoder": model.autoencoder.encoder,
+            "decoder": model.autoencoder.decoder, "conditioner": model.conditioner}
+    for net in nets.values():
+        net.compile(dynamic=False)
+    return list(nets)
 
 
 def parse_aggregate(aggregate: str) -> float | None:
