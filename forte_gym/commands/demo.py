@@ -1,7 +1,7 @@
 """``forte-gym demo``: the README's main job.
 
 Runs the FORTE policy (by default FORTE (DWA) with the best predictor available: the shipped
-LDM fine-tuned to keep the walkers (``ldm-occ``), else the paper-loss LDM, else copy-last) on ForteCorridor-v0 for a few episodes, prints each episode's
+LDM weights, else copy-last) on ForteCorridor-v0 for a few episodes, prints each episode's
 outcome, time to goal and per-stage timings, and writes a GIF with the policy's overlays
 (OGM, forecast, TSR candidates and chosen path). ``--policy`` takes any registered method
 (``policies.make_policy``: ``goal-seeking``, ``height``, ``scope-rt``, ...).
@@ -18,13 +18,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a registered method (forte-gym eval-nav --list): forte-dwa, forte-teb, dwa-plain, "
                              "goal-seeking, height, scope-rt, ...")
     parser.add_argument("--predictor", default="default",
-                        help="for methods that use one: default (ldm-occ if its weights ship, else ldm, else copy-last) | ldm | ldm-occ | "
+                        help="for methods that use one: default (LDM if its weights ship, else copy-last) | ldm | ldm-occ | "
                              "cv-track | copy-last | oracle | ...")
     parser.add_argument("--overrides", default="{}",
                         help='JSON dict of the method\'s config overrides, as eval-nav\'s (e.g. \'{"sample_base": true}\')')
     parser.add_argument("--compile", action="store_true",
                         help="torch.compile the LDM's networks (LDMPredictor(compile=True)): the first control "
-                             "step compiles (about a minute), the later ones run faster (docs/timings.md)")
+                             "step compiles (about a minute); on the 2-core AMD EPYC steadier, not reliably faster (docs/timings.md)")
     parser.add_argument("--episodes", type=int, default=3, help="number of episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed+1, ...)")
     parser.add_argument("--gif", default="runs/demo/demo.gif", help="GIF of the first episode ('' to skip)")

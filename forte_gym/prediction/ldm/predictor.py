@@ -176,15 +176,12 @@ class LDMPredictor:
         )
 
 
-def compile_networks(model: LatentDiffusionOGM) -> list[str]:
+def compile_networks(model: LatentDiffusionOGM) -> None:
     """``torch.compile`` (inductor, static shapes) every network a forecast runs, in place
-    (``nn.Module.compile``: parameters and state-dict keys unchanged); returns their names.
-    Compilation happens at each network's first call."""
-    nets = {"denoiser": model.denoiser, "encoder": model.autoencoder.encoder,
-            "decoder": model.autoencoder.decoder, "conditioner": model.conditioner}
-    for net in nets.values():
+    (``nn.Module.compile``: parameters and state-dict keys unchanged). Compilation happens at
+    each network's first call."""
+    for net in (model.denoiser, model.autoencoder.encoder, model.autoencoder.decoder, model.conditioner):
         net.compile(dynamic=False)
-    return list(nets)
 
 
 def parse_aggregate(aggregate: str) -> float | None:
