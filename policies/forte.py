@@ -316,6 +316,14 @@ def fit_horizon(fc: Forecast, tau: int) -> Forecast:
                                samples=None if fc.samples is None else fc.samples[:, idx])
 
 
+def aged_samples(fc: Forecast, age: int) -> np.ndarray | None:
+    """``fc.samples`` (N_s, tau, H, W) aged as :func:`aged_forecast` ages ``fc.probs`` (None without samples)."""
+    if fc.samples is None or age <= 0:
+        return fc.samples
+    tau = fc.samples.shape[1]
+    return fc.samples[:, np.minimum(np.arange(tau) + int(age), tau - 1)]
+
+
 def aged_forecast(fc: Forecast, age: int) -> tuple[np.ndarray, np.ndarray]:
     """The forecast ``fc`` (made ``age`` control cycles ago) as the planners read it now:
     layer k of the current cycle is ``fc``'s layer k + age (the same instant, in that layer's own
@@ -381,7 +389,8 @@ class FortePolicy:
 
         cfg = self.config
         kw = consumed_kwargs(self.predictor_name, tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid],
-                             aggregate=cfg.sample_aggregate, with_base=cfg.sample_base)
+                             aggregate=cfg.sample_aggregate, with_base=cfg.sample_base,
+                             keep_samples=self._local_reads_samples())
         predictor = make_predictor(self.predictor_name, **cfg.predictor_kwargs, **kw)
         horizon = int(predictor.tau)
         if horizon < cfg.tau and cfg.horizon_extension == "none":
@@ -394,6 +403,13 @@ class FortePolicy:
             track = make_predictor("cv-track", tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid])
             predictor = HorizonExtended(predictor, track, cfg.tau)
         return predictor
+
+    def _local_reads_samples(self) -> bool:
+        """Whether the local planner checks the forecast's individual samples (DWA's
+        ``chance_alpha``, also as the TEB-like band's fallback): the predictor then keeps them."""
+        cfg = self.config
+        names = [cfg.local_planner] + (["dwa"] if cfg.teb_fallback and cfg.local_planner == "teb" else [])
+        return any(cfg.planner_overrides(n).get("chance_alpha") is not None for n in names)
 
     def attach_env(self, env: Any) -> FortePolicy:
         """Take the robot, sensor and control period from ``env`` and give the privileged oracle
@@ -483,7 +499,7 @@ class FortePolicy:
         tm = {"index": i}
 
         # prediction (scan alignment to F^_{t+1} happens inside the predictor)
-        fc_probs = fc_frames = None
+        fc_probs = fc_frames = fc_samples = None
         if st.predictor is not None:
             if st.forecast is None or st.forecast_age >= cfg.forecast_every:
                 st.forecast = fit_horizon(st.predictor.forecast(st.history.as_history(), n_samples=cfg.n_samples,
@@ -492,16 +508,20 @@ class FortePolicy:
                     st.forecast = dataclasses.replace(st.forecast, probs=self.calibrator(st.forecast.probs))
                 st.forecast_age = 0
             fc_probs, fc_frames = aged_forecast(st.forecast, st.forecast_age)
+            if getattr(st.local, "reads_samples", False):
+                fc_samples = aged_samples(st.forecast, st.forecast_age)
             st.forecast_age += 1
         t1 = time.perf_counter()
         tm["prediction"] = t1 - t0
 
         # grid transform into the current robot frame F_cur, and o_t from the current scan;
         # a wide forecast goes to the local planner whole, and to TSR as its forward sub-block
-        forecast = local_forecast = None
+        forecast = local_forecast = local_samples = None
         fc_grid = FORECAST_GRIDS[cfg.forecast_grid]
         if fc_probs is not None:
             forecast = transform_grids(fc_probs, fc_frames, pose, fc_grid)
+            if fc_samples is not None:  # the samples the local planner reads, on its grid (one call)
+                local_samples = transform_grids(fc_samples, fc_frames, pose, fc_grid)
             if fc_grid != g:
                 rows, cols = sub_grid_slices(fc_grid, g)
                 local_forecast, forecast = forecast, np.ascontiguousarray(forecast[:, rows, cols])
@@ -519,6 +539,7 @@ class FortePolicy:
             delta_pose=None if st.prev_pose is None else se2_relative(st.prev_pose, pose),
             local_map=local_map, local_forecast=local_forecast,
             local_forecast_grid=None if local_forecast is None else fc_grid,
+            local_forecast_samples=local_samples,
         )
         # guidance path (robot frame)
         guid = st.guidance.plan(ctx)

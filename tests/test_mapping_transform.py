@@ -69,3 +69,18 @@ def test_per_step_frames_equal_shared_when_equal(probs):
     with pytest.raises(ValueError):
         transform_grids(probs, np.zeros((3, 3)), np.zeros(3))
     assert transform_grids(probs[0], f, f).shape == (64, 64)
+
+
+def test_a_stack_of_sample_sequences_is_each_sequence_resampled(rng):
+    """(N, K, H, W) samples sharing K per-step frames: each of the N sequences comes out as the
+    (K, H, W) call gives it, and a one-cell shift moves every sample by one cell."""
+    samples = rng.random((3, 4, 64, 64), dtype=np.float32)
+    frames = np.stack([np.array([0.3 * k, -0.2, 0.1 * k]) for k in range(4)])
+    dst = np.array([0.4, 0.1, -0.3])
+    out = transform_grids(samples, frames, dst)
+    assert out.shape == (3, 4, 64, 64) and out.dtype == np.float32
+    for j in range(3):
+        np.testing.assert_array_equal(out[j], transform_grids(samples[j], frames, dst))
+    b = (samples > 0.7).astype(np.float32)
+    fwd = transform_grids(b, np.zeros(3), np.array([0.1, 0.0, 0.0]))
+    np.testing.assert_array_equal(fwd[:, :, :-1], b[:, :, 1:])

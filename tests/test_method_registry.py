@@ -143,10 +143,12 @@ def test_a_registered_planner_is_configured_through_its_own_namespace(hold_plann
 def test_the_policy_hands_each_predictor_only_what_it_consumes():
     entries = available_predictors()
     assert set(entries["cv-track"].consumes) == {"tau", "grid"}
-    assert entries["ldm"].consumes == ("aggregate", "grid", "with_base") and entries["scope"].consumes == ("tau",)
-    assert consumed_kwargs("scope", tau=6, grid="g", aggregate="max", with_base=True) == {"tau": 6}
+    assert entries["ldm"].consumes == ("aggregate", "grid", "with_base", "keep_samples")
+    assert entries["scope"].consumes == ("tau",)
+    assert consumed_kwargs("scope", tau=6, grid="g", aggregate="max", with_base=True, keep_samples=True) == {"tau": 6}
     # its own grid only, and no residual base (the VDT weights generate the latents themselves)
-    assert consumed_kwargs("vdt", tau=6, grid="g", aggregate="max", with_base=True) == {"aggregate": "max"}
+    assert consumed_kwargs("vdt", tau=6, grid="g", aggregate="max", with_base=True,
+                           keep_samples=False) == {"aggregate": "max", "keep_samples": False}
     assert make_policy("forte-dwa", predictor="ldm", sample_base=True)._state(0).predictor.with_base
     with pytest.raises(ConfigError, match="hands these to the predictor"):
         make_policy("forte-dwa", predictor="cv-track", predictor_kwargs={"tau": 20})

@@ -58,7 +58,10 @@ def transform_grids(
     Returns (K, H, W) float32 probabilities; outside the valid overlap 0. Bilinear weights
     act on logits (``torch.nn.functional.grid_sample``, border-clamped within the source
     grid's area). Probabilities are clipped to [EPS, 1 - EPS] before the logit and snapped
-    back to exactly 0 / 1 after. A single (H, W) grid gives an (H, W) result.
+    back to exactly 0 / 1 after. A single (H, W) grid gives an (H, W) result; a stack
+    (N, K, H, W) of N sequences that share the K frames (a predictor's samples) gives
+    (N, K, H, W), each sequence resampled as a (K, H, W) one is (the N ride as channels of one
+    resampling, so the sample coordinates are computed once per frame).
     """
     with torch_threads(TRANSFORM_THREADS):
         return _transform_grids(probs, src_frames, dst_frame, grid)
@@ -70,7 +73,10 @@ def _transform_grids(probs: np.ndarray, src_frames: np.ndarray, dst_frame: np.nd
     squeeze = probs.ndim == 2
     if squeeze:
         probs = probs[None]
-    k, h, w = probs.shape
+    stacked = probs.ndim == 4  # (N, K, H, W): the N as channels of each of the K resamplings
+    if stacked:
+        probs = probs.transpose(1, 0, 2, 3)
+    k, h, w = probs.shape[0], probs.shape[-2], probs.shape[-1]
     if h != grid.size or w != grid.size:
         raise ValueError(f"grids are {h}x{w}, the GridSpec says {grid.size}x{grid.size}")
     src = np.asarray(src_frames, dtype=np.float64)
@@ -88,10 +94,14 @@ def _transform_grids(probs: np.ndarray, src_frames: np.ndarray, dst_frame: np.nd
     g = torch.stack([(v + 0.5) * (2.0 / w) - 1.0, (u + 0.5) * (2.0 / h) - 1.0], dim=-1)
     if shared:
         g = g.expand(k, h, w, 2)
-    logit = torch.logit(torch.from_numpy(probs), eps=EPS)[:, None]
-    lg = F.grid_sample(logit, g, mode="bilinear", padding_mode="border", align_corners=False)[:, 0]
+    logit = torch.logit(torch.from_numpy(np.ascontiguousarray(probs)), eps=EPS)
+    logit = logit if stacked else logit[:, None]
+    lg = F.grid_sample(logit, g, mode="bilinear", padding_mode="border", align_corners=False)
     out = torch.sigmoid(lg)
     # undo the EPS clip so that certain cells (0 or 1) stay exactly certain
     out = torch.where(lg <= _LOGIT_LO, 0.0, torch.where(lg >= -_LOGIT_LO, 1.0, out))
-    out = torch.where(inside, out, 0.0).numpy()
+    out = torch.where(inside[:, None], out, 0.0).numpy()  # (K, N or 1, H, W)
+    if stacked:
+        return np.ascontiguousarray(out.transpose(1, 0, 2, 3))
+    out = out[:, 0]
     return out[0] if squeeze else out

@@ -28,6 +28,16 @@ see ``policies.forte.FORTE_DWA``):
   ``forecast_extrapolate`` instead continues the last layer's cell-wise motion
   (:func:`forte_gym.mapping.extrapolate.extrapolate_layers`), so a 2 s rollout sees where a crossing occupancy heads.
 
+Forecast samples as hypotheses (``chance_alpha``, off by default; our extension, not in the
+paper): given the predictor's N_s samples beside the aggregate (``plan(forecast_samples=...)``),
+each rollout is checked against every sample on its own and its collision probability is the
+fraction of samples it meets (:mod:`forte_gym.planning.hypotheses`); a rollout is admissible
+when that is at most ``chance_alpha`` (a chance constraint; 0 is the max aggregate's check), and
+it costs ``w_collision_prob`` times it. When no rollout meets the constraint, the
+``static_only`` set is the rollouts free on o_t that meet the fewest samples, ranked by the
+fallback below. The aggregate still gives the forecast-clearance cost; without samples (a
+deterministic predictor) the aggregate's check is the only one, as before.
+
 Besides the constant-(v, omega) lattice, one *braking* rollout per omega sample is checked:
 the command is the window's lowest v and the rollout keeps decelerating at ``acc_v`` to
 ``v_cmd_min`` (what the robot does if it keeps braking), so that "stop and let it pass" is an
@@ -68,11 +78,12 @@ from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
 from forte_gym.planning.forecast import planner_forecast
 from forte_gym.planning.grid_search import obstacle_clearance
+from forte_gym.planning.hypotheses import MAX_HYPOTHESES, hypothesis_hits, inflated_hypotheses
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "ForecastCheck", "dynamic_window", "rollout_arcs",
            "rollout_profile", "rollouts", "braking_rollouts", "static_check", "forecast_occupancy",
-           "forecast_check", "admissible_set", "forecast_clearance_term", "cost_terms", "weighted_cost",
+           "forecast_check", "HypothesisCheck", "hypothesis_check", "admissible_set", "forecast_clearance_term", "cost_terms", "weighted_cost",
            "least_penetration_cost", "recovery_command", "project_on_path", "path_distance", "LOCAL_GRID"]
 
 
@@ -111,6 +122,10 @@ class DWAParams:
     w_risk_speed: float = 1.5  # weight of the risk-scaled speed cost (see ``plan(risk_speed=...)``)
     braking_rollouts: bool = True  # also check decelerate-to-v_cmd_min rollouts (one per omega sample)
     fallback: str = "least_penetration"  # static_only choice: "least_penetration" | "latest_hit"
+    # forecast samples as hypotheses (module docstring): admissible when the fraction of the N_s
+    # samples a rollout meets is at most chance_alpha; None: off (the aggregate's check alone)
+    chance_alpha: float | None = None
+    w_collision_prob: float = 1.0  # weight of that fraction in the cost (with chance_alpha)
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
@@ -119,6 +134,8 @@ class DWAParams:
             raise ValueError("DWAParams: need v_max > v_cmd_min, omega_max, acc_v, acc_omega > 0")
         if self.fallback not in ("least_penetration", "latest_hit"):
             raise ValueError(f"DWAParams: fallback must be 'least_penetration' or 'latest_hit', got {self.fallback!r}")
+        if self.chance_alpha is not None and not 0.0 <= self.chance_alpha < 1.0:
+            raise ValueError(f"DWAParams: chance_alpha must be in [0, 1) or None, got {self.chance_alpha!r}")
         if self.n_v < 1 or self.n_omega < 1 or self.n_steps < 1 or not self.dt > 0 or not self.sim_dt > 0:
             raise ValueError("DWAParams: n_v, n_omega, n_steps >= 1 and dt, sim_dt > 0")
 
@@ -327,15 +344,56 @@ def forecast_check(pts: np.ndarray, forecast: np.ndarray, p: DWAParams, grid: Gr
     )
 
 
-def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback: str) -> tuple[np.ndarray, str]:
+@dataclass(frozen=True)
+class HypothesisCheck:
+    """Rollouts against each of the N_s forecast samples (``chance_alpha``)."""
+
+    hits: np.ndarray  # (S, N) bool, rollout i meets sample j (some pose inside its inflated layer)
+    p_collision: np.ndarray  # (S,) fraction of the samples it meets
+
+    @property
+    def n_hypotheses(self) -> int:
+        return self.hits.shape[1]
+
+
+def hypothesis_check(pts: np.ndarray, samples: np.ndarray, p: DWAParams,
+                     grid: GridSpec | None = None) -> HypothesisCheck:
+    """Rollout poses (S, T, 2) m against each sample (N, tau, H, W) of the forecast, each
+    thresholded, held / extrapolated past its horizon and inflated by r_f as
+    :func:`forecast_check` treats the aggregate (:func:`forecast_occupancy`)."""
+    g = p.grid if grid is None else grid
+    samples = np.asarray(samples)
+    if samples.ndim != 4 or not 1 <= len(samples) <= MAX_HYPOTHESES:
+        raise ValueError(f"forecast samples must be (N, tau, H, W) with 1 <= N <= {MAX_HYPOTHESES}, "
+                         f"got {samples.shape}")
+    occ, layer = zip(*(forecast_occupancy(s, p, g) for s in samples))
+    r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
+    hits = hypothesis_hits(pts, layer[0], inflated_hypotheses(np.stack(occ), r_f, g.resolution), len(samples), g)
+    return HypothesisCheck(hits=hits, p_collision=hits.mean(axis=1))
+
+
+def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback: str,
+                   hypotheses: HypothesisCheck | None = None,
+                   alpha: float | None = None) -> tuple[np.ndarray, str]:
     """``(admissible (S,) bool, status)``: free on o_t and on the forecast (``"ok"``); when no
     rollout is, the forecast check is relaxed (``"static_only"``) to those free on o_t, with
-    ``fallback="latest_hit"`` only those whose first forecast hit comes latest."""
+    ``fallback="latest_hit"`` only those whose first forecast hit comes latest.
+
+    With ``hypotheses`` and ``alpha`` (the chance constraint) "free on the forecast" is "meets at
+    most a fraction alpha of the samples", and the relaxed set is first cut to the rollouts free
+    on o_t that meet the fewest samples."""
     if check is None:
         return ok_static, "ok"
-    ok_dyn = ok_static & ~check.hit
-    if ok_dyn.any():
-        return ok_dyn, "ok"
+    if hypotheses is not None and alpha is not None:
+        p_col = hypotheses.p_collision
+        ok_dyn = ok_static & (p_col <= alpha + 1e-9)
+        if ok_dyn.any() or not ok_static.any():
+            return (ok_dyn, "ok") if ok_dyn.any() else (ok_static, "static_only")
+        ok_static = ok_static & (p_col <= p_col[ok_static].min() + 1e-9)
+    else:
+        ok_dyn = ok_static & ~check.hit
+        if ok_dyn.any():
+            return ok_dyn, "ok"
     if ok_static.any() and fallback == "latest_hit":
         return ok_static & (check.first_hit == check.first_hit[ok_static].max()), "static_only"
     return ok_static, "static_only"
@@ -351,10 +409,12 @@ def forecast_clearance_term(check: ForecastCheck | None, n_samples: int, p: DWAP
 
 
 def cost_terms(traj: np.ndarray, samples: np.ndarray, path: np.ndarray, c_pts: np.ndarray,
-               forecast_clearance: np.ndarray, risk_speed: float, p: DWAParams) -> dict[str, np.ndarray]:
+               forecast_clearance: np.ndarray, risk_speed: float, p: DWAParams,
+               collision_prob: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The unweighted cost terms (S,) of each rollout against the truncated guidance path
     (see the module docstring): path distance (m), heading, progress, clearance, speed,
-    forecast clearance and the risk-scaled speed."""
+    forecast clearance, the risk-scaled speed and the collision probability over the forecast
+    samples (0 without them)."""
     S = len(samples)
     pts = traj[:, 1:, :2]
     length = float(np.hypot(*np.diff(path, axis=0).T).sum())
@@ -368,6 +428,7 @@ def cost_terms(traj: np.ndarray, samples: np.ndarray, path: np.ndarray, c_pts: n
         "speed": (p.v_max - samples[:, 0]) / p.v_max,
         "forecast_clearance": forecast_clearance,
         "risk_speed": float(np.clip(risk_speed, 0.0, 1.0)) * samples[:, 0] / p.v_max,
+        "collision_prob": np.zeros(S) if collision_prob is None else np.asarray(collision_prob, dtype=np.float64),
     }
 
 
@@ -375,7 +436,8 @@ def weighted_cost(terms: dict[str, np.ndarray], p: DWAParams) -> np.ndarray:
     """The usual DWA cost (S,): the terms weighted by ``w_<term>`` and summed in a fixed order."""
     weights = (("path", p.w_path), ("heading", p.w_heading), ("progress", p.w_progress),
                ("clearance", p.w_clearance), ("speed", p.w_speed),
-               ("forecast_clearance", p.w_forecast_clearance), ("risk_speed", p.w_risk_speed))
+               ("forecast_clearance", p.w_forecast_clearance), ("risk_speed", p.w_risk_speed),
+               ("collision_prob", p.w_collision_prob))
     cost = weights[0][1] * terms[weights[0][0]]
     for name, w in weights[1:]:
         cost = cost + w * terms[name]
@@ -417,6 +479,7 @@ class DWAPlanner:
         local_map: np.ndarray | None = None,
         risk_speed: float = 0.0,
         forecast_grid: GridSpec | None = None,
+        forecast_samples: np.ndarray | None = None,
     ) -> DWAResult:
         """One DWA cycle: ``o_t`` (H, W), ``forecast`` (tau, H, W) / None,
         guidance path (n, 2) m in the robot frame, current (v_t m/s, omega_t rad/s), and
@@ -428,21 +491,27 @@ class DWAPlanner:
         when the guidance path is risky (the policy derives it from TSR's J_risk) slower
         rollouts are preferred, so the robot approaches a predicted conflict cautiously or
         waits short of it instead of driving up to it; admissibility is unchanged, so an
-        evasive rollout still wins when slowing would collide."""
+        evasive rollout still wins when slowing would collide.
+
+        ``forecast_samples`` (N, tau, H, W): the N_s samples the aggregate ``forecast`` was made
+        of, on its grid and frame; read only with ``chance_alpha`` (module docstring)."""
         p = self.params
         window = v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
         samples, traj = rollouts(v_t, window, p)
         pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
         c_pts, ok_static = static_check(pts, o_t, local_map, p)
         check = forecast_check(pts, forecast, p, forecast_grid) if p.use_forecast and forecast is not None else None
-        admissible, status = admissible_set(ok_static, check, p.fallback)
+        hyp = (hypothesis_check(pts, forecast_samples, p, forecast_grid)
+               if check is not None and p.chance_alpha is not None and forecast_samples is not None else None)
+        admissible, status = admissible_set(ok_static, check, p.fallback, hyp, p.chance_alpha)
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
         S = len(samples)
         if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
             v_cmd, w_cmd = float(np.clip(0.0, v_lo, v_hi)), float(np.clip(0.0, w_lo, w_hi))
             return DWAResult(v_cmd, w_cmd, "no_path", samples, traj, admissible, np.full(S, np.inf))
         path = _truncate(path, p.path_horizon)
-        terms = cost_terms(traj, samples, path, c_pts, forecast_clearance_term(check, S, p), risk_speed, p)
+        terms = cost_terms(traj, samples, path, c_pts, forecast_clearance_term(check, S, p), risk_speed, p,
+                           None if hyp is None else hyp.p_collision)
         cost = weighted_cost(terms, p)
         if not admissible.any():
             v_cmd, w_cmd = recovery_command(path, window, p)

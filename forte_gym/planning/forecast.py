@@ -3,7 +3,10 @@
 Stochastic samples are aggregated once, at the ``Forecast`` boundary (``Forecast.probs`` is the
 predictor's per-cell aggregate of them, in FORTE by default their per-cell max, see
 ``policies.forte.FORTE_SAMPLE_AGGREGATE``; then ``transform_grids`` brings it into the robot
-frame); planners never see a stack of samples, so none of them aggregates on its own.
+frame); planners never aggregate samples on their own. A local planner that reads the samples
+as hypotheses (DWA's ``chance_alpha``) gets them beside the aggregate, in
+``PlanContext.local_forecast_samples``, and checks a trajectory against each
+(:mod:`forte_gym.planning.hypotheses`); it still reads this one aggregate for everything else.
 """
 from __future__ import annotations
 

@@ -41,6 +41,9 @@ class PlanContext:
         the local planner, or None (the local planner reads ``forecast``); ``forecast`` is then
         its forward sub-block
     local_forecast_grid: the geometry of ``local_forecast``
+    local_forecast_samples: (N_s, tau, H'', W'') the predictor's individual samples that the local
+        planner's forecast aggregates, on its grid and in this frame, or None (a deterministic
+        predictor, or a local planner that does not read them: ``reads_samples``)
     """
 
     o_t: np.ndarray
@@ -53,6 +56,7 @@ class PlanContext:
     local_map: np.ndarray | None = None
     local_forecast: np.ndarray | None = None
     local_forecast_grid: GridSpec | None = None
+    local_forecast_samples: np.ndarray | None = None
 
     def local_planner_forecast(self) -> tuple[np.ndarray | None, GridSpec | None]:
         """(forecast, its grid) the local planner checks: ``local_forecast`` when given, else

@@ -145,6 +145,12 @@ class DWALocal:
     def reset(self) -> None:
         self.planner.reset()
 
+    @property
+    def reads_samples(self) -> bool:
+        """Whether it checks the forecast's individual samples (``DWAParams.chance_alpha``): the
+        policy then hands them over in ``PlanContext.local_forecast_samples``."""
+        return self.planner.params.chance_alpha is not None
+
     def risk_speed(self, guidance: Guidance) -> float:
         """r in [0, 1], the weight of DWA's slow-rollout preference for this guidance."""
         return risk_speed_weight(guidance, self.risk_speed_span)
@@ -152,7 +158,8 @@ class DWALocal:
     def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
         forecast, forecast_grid = ctx.local_planner_forecast()
         res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, local_map=ctx.local_map,
-                                risk_speed=self.risk_speed(guidance), forecast_grid=forecast_grid)
+                                risk_speed=self.risk_speed(guidance), forecast_grid=forecast_grid,
+                                forecast_samples=ctx.local_forecast_samples)
         return LocalCommand(res.v, res.omega, res)
 
 
@@ -196,6 +203,10 @@ class TEBWithFallback:
     def __init__(self, primary: TEBLocal, fallback: DWALocal) -> None:
         self.primary, self.fallback = primary, fallback
         self.local_grid = primary.local_grid
+
+    @property
+    def reads_samples(self) -> bool:
+        return self.fallback.reads_samples
 
     def reset(self) -> None:
         self.primary.reset()

@@ -61,7 +61,10 @@ class Predictor(Protocol):
 #   "tau"       -- the planners' horizon, as ``tau=`` (predictors that forecast any horizon)
 #   "grid"      -- the forecast grid, as ``grid=`` (predictors that build their grids from the scans)
 #   "aggregate" -- how N_s samples become the forecast, as ``aggregate=`` (sampling predictors)
-CONSUMABLE = ("tau", "grid", "aggregate", "with_base")
+#   "with_base" -- a residual LDM's base joins the aggregate, as ``with_base=``
+#   "keep_samples" -- also return the N_s samples (``Forecast.samples``), as ``keep_samples=``:
+#                  the policy asks for them when its local planner reads them (DWA's chance_alpha)
+CONSUMABLE = ("tau", "grid", "aggregate", "with_base", "keep_samples")
 ENTRY_POINT_GROUP = "forte_gym.predictors"
 
 
@@ -97,6 +100,7 @@ class PredictorEntry:
 
 
 _SCAN_GRID = ("tau", "grid")
+_SAMPLING_LDM = ("aggregate", "grid", "with_base", "keep_samples")  # the LDM family (sampling, any grid)
 PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
     "copy-last": PredictorEntry("forte_gym.prediction.simple:CopyLastPredictor", _SCAN_GRID,
                                 "the current OGM held over the horizon"),
@@ -106,13 +110,13 @@ PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
                               "cell-wise constant-velocity flow of the dynamic cells"),
     "cv-track": PredictorEntry("forte_gym.prediction.track:ConstantVelocityTrackPredictor", _SCAN_GRID,
                                "blob tracking with constant-velocity extrapolation"),
-    "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", ("aggregate", "grid", "with_base"),
+    "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", _SAMPLING_LDM,
                           "FORTE's latent diffusion model (shipped weights)"),
-    "ldm-1step": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_1step_predictor", ("aggregate", "grid", "with_base"),
+    "ldm-1step": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_1step_predictor", _SAMPLING_LDM,
                                 "the LDM with its 2 DDIM steps distilled into one (shipped weights)"),
-    "ldm-occ": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_occ_predictor", ("aggregate", "grid", "with_base"),
+    "ldm-occ": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_occ_predictor", _SAMPLING_LDM,
                               "the LDM fine-tuned with the decoded-x0 occupancy term on the paper's crowd setting (shipped weights)"),
-    "vdt": PredictorEntry("forte_gym.prediction.ldm.predictor:make_vdt_predictor", ("aggregate",),
+    "vdt": PredictorEntry("forte_gym.prediction.ldm.predictor:make_vdt_predictor", ("aggregate", "keep_samples"),
                           "the LDM with VDT's transformer denoiser (shipped weights)"),
 }
 _ENTRY_POINTS_LOADED = False
