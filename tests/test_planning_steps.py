@@ -100,9 +100,10 @@ def test_dwa_forecast_hold_checks_steps_past_the_horizon_against_the_last_layer(
 
 def test_dwa_weighted_cost_and_least_penetration_ranking():
     p = DWAParams()
-    names = ("path", "heading", "progress", "clearance", "speed", "forecast_clearance", "risk_speed")
+    names = ("path", "heading", "progress", "clearance", "speed", "forecast_clearance", "risk_speed", "collision_prob")
     terms = {k: np.array([1.0, 0.0]) for k in names}
-    expected = p.w_path + p.w_heading + p.w_progress + p.w_clearance + p.w_speed + p.w_forecast_clearance + p.w_risk_speed
+    expected = (p.w_path + p.w_heading + p.w_progress + p.w_clearance + p.w_speed + p.w_forecast_clearance
+                + p.w_risk_speed + p.w_collision_prob)
     assert weighted_cost(terms, p) == pytest.approx([expected, 0.0])
     # lexicographic: the smaller worst depth wins over a later first hit and a lower cost
     chk = forecast_check(np.zeros((3, 10, 2)), np.zeros((TAU, 64, 64)), p)
