@@ -65,11 +65,19 @@ OBS_KEYS = ("scan", "pose", "velocity", "goal")  # the only keys the policy read
 DEFAULT_D_G = 2.5  # m
 FORTE_TSR: dict[str, Any] = {"d_g": DEFAULT_D_G, "risk_inflation": 0.35, "representative": "min_risk",
                              "shortcut_paths": True}
+# DWA's chance constraint (our extension): with a sampling predictor DWA checks each rollout
+# against each of the N_s samples and admits it when it meets at most this fraction of them
+# (DWAParams.chance_alpha; 2 of 8, set before any run). A predictor without samples (cv-track,
+# the oracle) is unaffected. None: the per-cell aggregate's check alone, as before stop 37
+# (docs/navigation.md, "The samples as hypotheses").
+FORTE_CHANCE_ALPHA = 0.25
 # DWA settings of the FORTE variants: forecast inflated by robot radius + 0.1 m, a
 # time-matched forecast-clearance cost, 2 s rollouts whose steps past the 1 s forecast meet
-# the forecast's own cell-wise motion continued (forecast_hold + forecast_extrapolate).
+# the forecast's own cell-wise motion continued (forecast_hold + forecast_extrapolate), and the
+# samples read as hypotheses (chance_alpha).
 FORTE_DWA: dict[str, Any] = {"forecast_margin": 0.1, "w_forecast_clearance": 0.5, "n_steps": 20,
-                             "forecast_hold": True, "forecast_extrapolate": True}
+                             "forecast_hold": True, "forecast_extrapolate": True,
+                             "chance_alpha": FORTE_CHANCE_ALPHA}
 # The planner namespaces of a default ForteConfig (ForteConfig.planners)
 FORTE_PLANNERS: dict[str, dict[str, Any]] = {"tsr": FORTE_TSR, "dwa": FORTE_DWA}
 
@@ -101,11 +109,16 @@ HORIZON_EXTENSIONS = ("none", "hold", "cv-track")
 
 
 def resolve_default_predictor(warn: bool = True) -> str:
-    """"ldm" when its shipped weights exist, else "copy-last" (warned unless ``warn`` is false)."""
+    """"ldm-occ" (the LDM fine-tuned to keep the walkers) when its shipped weights exist, else
+    "ldm" (the LDM the paper's recipe trains), else "copy-last" (warned unless ``warn`` is false).
+    With FORTE's chance-constrained DWA, ldm-occ is the measured best of the three
+    (docs/navigation.md, "The samples as hypotheses")."""
     from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS
+    from forte_gym.prediction.ldm.predictor import OCCUPANCY_WEIGHTS
 
-    if DEFAULT_WEIGHTS.exists() and DEFAULT_WEIGHTS.with_suffix(".json").exists():
-        return "ldm"
+    for name, weights in (("ldm-occ", OCCUPANCY_WEIGHTS), ("ldm", DEFAULT_WEIGHTS)):
+        if weights.exists() and weights.with_suffix(".json").exists():
+            return name
     if warn:
         warnings.warn("LDM weights not found in forte_gym/assets/; FORTE falls back to the copy-last predictor",
                       stacklevel=3)
@@ -116,7 +129,8 @@ def resolve_default_predictor(warn: bool = True) -> str:
 class ForteConfig:
     """One FORTE configuration (a named variant is one of these; see ``policies.make_policy``).
 
-    predictor: "default" (ldm if its weights exist, else copy-last), "none" (no forecast:
+    predictor: "default" (ldm-occ, else ldm, whichever weights exist first, else copy-last;
+        ``resolve_default_predictor``), "none" (no forecast:
         planners see o_t only) or any registered predictor
         (``forte_gym.prediction.base.available_predictors()``: ldm, vdt, copy-last, oracle,
         cv-flow, cv-track, the SCOPE family, ...)

@@ -162,7 +162,7 @@ def test_a_horizon_longer_than_the_model_fails_at_construction():
     with pytest.raises(ConfigError, match="forecasts 10 layers but the planners' horizon is tau=20"):
         make_policy("forte-dwa", predictor="ldm", tau=20)
     with pytest.raises(ConfigError, match="forecasts 10 layers"):
-        make_policy("forte-dwa", tau=20)  # the default predictor is the shipped LDM
+        make_policy("forte-dwa", tau=20)  # the default predictor is a shipped 10-step LDM (ldm-occ)
 
 
 def test_a_held_horizon_drives_and_the_planners_read_tau_layers():

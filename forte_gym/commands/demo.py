@@ -1,7 +1,8 @@
 """``forte-gym demo``: the README's main job.
 
 Runs the FORTE policy (by default FORTE (DWA) with the best predictor available: the shipped
-LDM weights, else copy-last) on ForteCorridor-v0 for a few episodes, prints each episode's
+``ldm-occ`` weights, else the ``ldm`` ones, else copy-last; DWA reads the LDM's samples as
+hypotheses, ``policies.forte.FORTE_CHANCE_ALPHA``) on ForteCorridor-v0 for a few episodes, prints each episode's
 outcome, time to goal and per-stage timings, and writes a GIF with the policy's overlays
 (OGM, forecast, TSR candidates and chosen path). ``--policy`` takes any registered method
 (``policies.make_policy``: ``goal-seeking``, ``height``, ``scope-rt``, ...).
@@ -18,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a registered method (forte-gym eval-nav --list): forte-dwa, forte-teb, dwa-plain, "
                              "goal-seeking, height, scope-rt, ...")
     parser.add_argument("--predictor", default="default",
-                        help="for methods that use one: default (LDM if its weights ship, else copy-last) | ldm | ldm-occ | "
+                        help="for methods that use one: default (ldm-occ, else ldm, whichever weights ship, else copy-last) | ldm-occ | ldm | "
                              "cv-track | copy-last | oracle | ...")
     parser.add_argument("--overrides", default="{}",
                         help='JSON dict of the method\'s config overrides, as eval-nav\'s (e.g. \'{"sample_base": true}\')')

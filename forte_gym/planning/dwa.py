@@ -28,8 +28,8 @@ see ``policies.forte.FORTE_DWA``):
   ``forecast_extrapolate`` instead continues the last layer's cell-wise motion
   (:func:`forte_gym.mapping.extrapolate.extrapolate_layers`), so a 2 s rollout sees where a crossing occupancy heads.
 
-Forecast samples as hypotheses (``chance_alpha``, off by default; our extension, not in the
-paper): given the predictor's N_s samples beside the aggregate (``plan(forecast_samples=...)``),
+Forecast samples as hypotheses (``chance_alpha``, off by default here; the FORTE variants set
+it, ``policies.forte.FORTE_CHANCE_ALPHA``; our extension, not in the paper): given the predictor's N_s samples beside the aggregate (``plan(forecast_samples=...)``),
 each rollout is checked against every sample on its own and its collision probability is the
 fraction of samples it meets (:mod:`forte_gym.planning.hypotheses`); a rollout is admissible
 when that is at most ``chance_alpha`` (a chance constraint; 0 is the max aggregate's check), and
