@@ -48,6 +48,7 @@ from forte_gym.prediction.base import Forecast
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT, DEFAULT_SENSOR, RobotSpec, SensorSpec
 
 __all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES", "FORTE_PLANNERS",
+           "FORTE_CHANCE_ALPHA",
            "fit_horizon", "aged_forecast"]
 
 STAGES = ("prediction", "transform", "guidance", "local_planner", "total")

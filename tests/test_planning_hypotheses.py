@@ -137,12 +137,15 @@ def test_forte_hands_the_samples_to_a_chance_constrained_dwa():
     import gymnasium as gym
 
     from policies import make_policy
+    from policies.forte import FORTE_CHANCE_ALPHA
 
     env = gym.make("ForteScenario1-v0", max_episode_steps=3)
     chance = {"dwa": {"chance_alpha": 0.25}}
     pol = make_policy("forte-dwa", predictor="ldm", n_samples=2, **chance).attach_env(env)
     assert pol._states[0].predictor.keep_samples and pol._states[0].local.reads_samples
-    assert not make_policy("forte-dwa", predictor="ldm", n_samples=2)._states[0].predictor.keep_samples
+    off = {"dwa": {"chance_alpha": None}}
+    assert not make_policy("forte-dwa", predictor="ldm", n_samples=2, **off)._states[0].predictor.keep_samples
+    assert make_policy("forte-dwa").config.planners["dwa"]["chance_alpha"] == FORTE_CHANCE_ALPHA  # FORTE's default
     obs, _ = env.reset(seed=0)
     seen = []
     orig = DWAPlanner.plan
@@ -159,7 +162,7 @@ def test_forte_hands_the_samples_to_a_chance_constrained_dwa():
         assert seen[-1].shape == (2, TAU, 64, 64)
         assert np.abs(seen[-1].max(axis=0) - rec.forecast).max() < 0.05
         a_cv = make_policy("forte-dwa", predictor="cv-track", **chance).attach_env(env)
-        b_cv = make_policy("forte-dwa", predictor="cv-track").attach_env(env)
+        b_cv = make_policy("forte-dwa", predictor="cv-track", **off).attach_env(env)
         seen.clear()
         for _ in range(3):
             act_a, _ = a_cv.predict(obs)
