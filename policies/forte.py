@@ -287,11 +287,6 @@ class _IndexState:
 
     def __init__(self, policy: FortePolicy) -> None:
         cfg, robot, dt = policy.config, policy.robot, policy.dt
-        self.predictor = policy._new_predictor()
-        # the scans the predictor reads: a trained model declares its own count, others take tau
-        history_length = getattr(self.predictor, "history_length", None) or cfg.tau
-        self.history = HistoryBuffer(int(history_length), dt, policy.sensor)
-        self.generator = torch.Generator().manual_seed(cfg.seed)
         self.guidance = make_guidance(cfg.guidance, cfg.planner_overrides(cfg.guidance), robot, dt, cfg.tau)
         span = cfg.risk_speed_span if cfg.local_planner != "teb" or cfg.teb_risk_speed else None
         self.local = make_local(cfg.local_planner, cfg.planner_overrides(cfg.local_planner), robot, dt, cfg.tau,
@@ -299,6 +294,12 @@ class _IndexState:
         if cfg.teb_fallback and cfg.local_planner == "teb":
             self.local = TEBWithFallback(self.local, make_local("dwa", cfg.planner_overrides("dwa"), robot, dt, cfg.tau,
                                                                 risk_speed_span=cfg.risk_speed_span))
+        # a local planner that checks the individual samples (DWA's chance_alpha) has them kept
+        self.predictor = policy._new_predictor(keep_samples=getattr(self.local, "reads_samples", False))
+        # the scans the predictor reads: a trained model declares its own count, others take tau
+        history_length = getattr(self.predictor, "history_length", None) or cfg.tau
+        self.history = HistoryBuffer(int(history_length), dt, policy.sensor)
+        self.generator = torch.Generator().manual_seed(cfg.seed)
         self.prev_path_world: np.ndarray | None = None  # guidance path in the odometry frame
         self.prev_pose: np.ndarray | None = None
         self.last: StepRecord | None = None
@@ -331,12 +332,16 @@ def fit_horizon(fc: Forecast, tau: int) -> Forecast:
                                samples=None if fc.samples is None else fc.samples[:, idx])
 
 
+def _aged_layers(tau: int, age: int) -> np.ndarray:
+    """Layer k of a forecast made ``age`` cycles ago is its layer k + age, the last one held."""
+    return np.minimum(np.arange(tau) + int(age), tau - 1)
+
+
 def aged_samples(fc: Forecast, age: int) -> np.ndarray | None:
     """``fc.samples`` (N_s, tau, H, W) aged as :func:`aged_forecast` ages ``fc.probs`` (None without samples)."""
     if fc.samples is None or age <= 0:
         return fc.samples
-    tau = fc.samples.shape[1]
-    return fc.samples[:, np.minimum(np.arange(tau) + int(age), tau - 1)]
+    return fc.samples[:, _aged_layers(fc.samples.shape[1], age)]
 
 
 def aged_forecast(fc: Forecast, age: int) -> tuple[np.ndarray, np.ndarray]:
@@ -346,8 +351,7 @@ def aged_forecast(fc: Forecast, age: int) -> tuple[np.ndarray, np.ndarray]:
     Returns (probs (tau, H, W), frames (tau, 3)); age 0 gives ``fc``'s own arrays."""
     if age <= 0:
         return fc.probs, fc.frames
-    tau = len(fc.probs)
-    idx = np.minimum(np.arange(tau) + int(age), tau - 1)
+    idx = _aged_layers(len(fc.probs), age)
     return fc.probs[idx], np.asarray(fc.frames)[idx]
 
 
@@ -394,9 +398,9 @@ class FortePolicy:
         self._state(0)  # build the planners and the predictor now: bad weights fail here
 
     # -- setup ---------------------------------------------------------------------------
-    def _new_predictor(self):
-        """The predictor with the settings its registry entry consumes (tau, grid, aggregate, with_base),
-        its horizon reconciled with ``tau`` (``ConfigError`` when it is shorter and
+    def _new_predictor(self, keep_samples: bool = False):
+        """The predictor with the settings its registry entry consumes (tau, grid, aggregate, with_base,
+        and ``keep_samples``: whether its forecasts carry the individual samples), its horizon reconciled with ``tau`` (``ConfigError`` when it is shorter and
         ``horizon_extension`` is "none")."""
         if self.predictor_name == "none":
             return None
@@ -405,7 +409,7 @@ class FortePolicy:
         cfg = self.config
         kw = consumed_kwargs(self.predictor_name, tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid],
                              aggregate=cfg.sample_aggregate, with_base=cfg.sample_base,
-                             keep_samples=self._local_reads_samples())
+                             keep_samples=keep_samples)
         predictor = make_predictor(self.predictor_name, **cfg.predictor_kwargs, **kw)
         horizon = int(predictor.tau)
         if horizon < cfg.tau and cfg.horizon_extension == "none":
@@ -418,13 +422,6 @@ class FortePolicy:
             track = make_predictor("cv-track", tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid])
             predictor = HorizonExtended(predictor, track, cfg.tau)
         return predictor
-
-    def _local_reads_samples(self) -> bool:
-        """Whether the local planner checks the forecast's individual samples (DWA's
-        ``chance_alpha``, also as the TEB-like band's fallback): the predictor then keeps them."""
-        cfg = self.config
-        names = [cfg.local_planner] + (["dwa"] if cfg.teb_fallback and cfg.local_planner == "teb" else [])
-        return any(cfg.planner_overrides(n).get("chance_alpha") is not None for n in names)
 
     def attach_env(self, env: Any) -> FortePolicy:
         """Take the robot, sensor and control period from ``env`` and give the privileged oracle

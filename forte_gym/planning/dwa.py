@@ -351,10 +351,6 @@ class HypothesisCheck:
     hits: np.ndarray  # (S, N) bool, rollout i meets sample j (some pose inside its inflated layer)
     p_collision: np.ndarray  # (S,) fraction of the samples it meets
 
-    @property
-    def n_hypotheses(self) -> int:
-        return self.hits.shape[1]
-
 
 def hypothesis_check(pts: np.ndarray, samples: np.ndarray, p: DWAParams,
                      grid: GridSpec | None = None) -> HypothesisCheck:
@@ -384,16 +380,13 @@ def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback:
     on o_t that meet the fewest samples."""
     if check is None:
         return ok_static, "ok"
-    if hypotheses is not None and alpha is not None:
-        p_col = hypotheses.p_collision
-        ok_dyn = ok_static & (p_col <= alpha + 1e-9)
-        if ok_dyn.any() or not ok_static.any():
-            return (ok_dyn, "ok") if ok_dyn.any() else (ok_static, "static_only")
+    chance = hypotheses is not None and alpha is not None
+    p_col = hypotheses.p_collision if chance else None
+    ok_dyn = ok_static & (p_col <= alpha + 1e-9 if chance else ~check.hit)
+    if ok_dyn.any():
+        return ok_dyn, "ok"
+    if chance and ok_static.any():
         ok_static = ok_static & (p_col <= p_col[ok_static].min() + 1e-9)
-    else:
-        ok_dyn = ok_static & ~check.hit
-        if ok_dyn.any():
-            return ok_dyn, "ok"
     if ok_static.any() and fallback == "latest_hit":
         return ok_static & (check.first_hit == check.first_hit[ok_static].max()), "static_only"
     return ok_static, "static_only"

@@ -89,6 +89,6 @@ def hypothesis_hits(pts: np.ndarray, layer: np.ndarray, packed: np.ndarray, n_hy
     inb = grid.in_bounds(cells)
     ci = np.clip(cells, 0, grid.size - 1)
     read = np.where(inb, packed[np.asarray(layer)[None, :], ci[..., 0], ci[..., 1]], 0).astype(packed.dtype)
-    union = np.bitwise_or.reduce(read, axis=1) if n else np.zeros(len(read), dtype=packed.dtype)
+    union = np.bitwise_or.reduce(read, axis=1)  # (S,); 0 (no hypothesis) for an empty trajectory
     j = np.arange(n_hypotheses, dtype=packed.dtype)
     return ((union[:, None] >> j[None, :]) & packed.dtype.type(1)).astype(bool)
