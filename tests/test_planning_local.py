@@ -231,6 +231,27 @@ def test_extrapolate_layers_continues_cellwise_motion_and_keeps_static_cells():
     assert extrapolate_layers(early, last, 5, 3, 2.0)[2, 10, 25]
 
 
+def test_extrapolate_layers_on_a_stack_equals_one_call_per_forecast():
+    """N forecasts continued at once (the samples DWA reads as hypotheses) give what N calls
+    give, including an empty early layer (no motion) and an empty last layer (nothing)."""
+    from forte_gym.mapping.extrapolate import extrapolate_layers
+
+    rng = np.random.default_rng(3)
+    early = rng.random((8, 64, 64)) < 0.03
+    last = rng.random((8, 64, 64)) < 0.03
+    early[2] = False
+    last[5] = False
+    stacked = extrapolate_layers(early, last, 5, 10, 9.0)
+    assert stacked.shape == (8, 10, 64, 64)
+    for j in range(8):
+        np.testing.assert_array_equal(stacked[j], extrapolate_layers(early[j], last[j], 5, 10, 9.0))
+    # the cell of sample 0 moves on its own; the same cell in sample 1, static there, stays
+    e, la = np.zeros((2, 64, 64), bool), np.zeros((2, 64, 64), bool)
+    e[0, 10, 20] = la[0, 10, 25] = la[1, 10, 25] = e[1, 10, 25] = True
+    out = extrapolate_layers(e, la, 5, 10, 9.0)
+    assert out[0, 9, 10, 35] and not out[0, 9, 10, 25] and out[1, :, 10, 25].all() and not out[1, 9, 10, 35]
+
+
 def test_dwa_extrapolated_forecast_sees_a_crosser_past_the_horizon():
     """A cell-wise moving occupancy whose path crosses the robot's line only after 1 s is
     caught by a 2 s rollout with extrapolation, but not by the held last layer."""

@@ -21,23 +21,34 @@ def extrapolate_layers(early: np.ndarray, last: np.ndarray, lag: int, n_more: in
     stays). No objects are detected or tracked: this only continues the forecast's own
     cell-wise motion, so that a rollout longer than the forecast sees where a crossing
     occupancy is heading instead of where it last was. Returns (n_more, H, W) bool.
+
+    ``early`` and ``last`` may also be stacks (N, H, W) of N forecasts (the samples of one
+    forecast): each is continued on its own, as N separate calls would, in one pass over
+    their cells; then the result is (N, n_more, H, W).
     """
     last = np.asarray(last, dtype=bool)
-    out = np.zeros((n_more,) + last.shape, dtype=bool)
-    cells = np.argwhere(last)
+    early = np.asarray(early, dtype=bool)
+    if last.ndim == 2:
+        return extrapolate_layers(early[None], last[None], lag, n_more, max_shift_cells)[0]
+    n, h, w = last.shape
+    out = np.zeros((n, n_more, h, w), dtype=bool)
+    cells = np.argwhere(last)  # (M, 3): stack index, row, col
     if len(cells) == 0:
         return out
-    early = np.asarray(early, dtype=bool)
-    if early.any():
-        _, idx = ndimage.distance_transform_edt(~early, return_indices=True)
-        src = np.stack([idx[0][cells[:, 0], cells[:, 1]], idx[1][cells[:, 0], cells[:, 1]]], axis=1)
-        disp = (cells - src).astype(np.float64)
-        disp[np.hypot(disp[:, 0], disp[:, 1]) > max_shift_cells] = 0.0
-    else:
-        disp = np.zeros(cells.shape)
-    h, w = last.shape
-    for m in range(1, n_more + 1):
-        c = np.rint(cells + disp * (m / lag)).astype(np.int64)
-        ok = (c[:, 0] >= 0) & (c[:, 0] < h) & (c[:, 1] >= 0) & (c[:, 1] < w)
-        out[m - 1, c[ok, 0], c[ok, 1]] = True
+    disp = np.zeros((len(cells), 2))
+    for j in np.unique(cells[:, 0]):
+        if not early[j].any():
+            continue
+        sel = cells[:, 0] == j
+        _, idx = ndimage.distance_transform_edt(~early[j], return_indices=True)
+        cj = cells[sel, 1:]
+        d = (cj - np.stack([idx[0][cj[:, 0], cj[:, 1]], idx[1][cj[:, 0], cj[:, 1]]], axis=1)).astype(np.float64)
+        d[np.hypot(d[:, 0], d[:, 1]) > max_shift_cells] = 0.0
+        disp[sel] = d
+    m = np.arange(1, n_more + 1)[:, None, None]
+    c = np.rint(cells[None, :, 1:] + disp[None] * (m / lag)).astype(np.int64)  # (n_more, M, 2)
+    ok = (c[..., 0] >= 0) & (c[..., 0] < h) & (c[..., 1] >= 0) & (c[..., 1] < w)
+    layer = np.broadcast_to(m[:, :, 0] - 1, ok.shape)
+    stack = np.broadcast_to(cells[None, :, 0], ok.shape)
+    out[stack[ok], layer[ok], c[..., 0][ok], c[..., 1][ok]] = True
     return out

@@ -44,6 +44,16 @@ the command is the window's lowest v and the rollout keeps decelerating at ``acc
 admissible choice even when every constant-speed arc would run into the forecast
 (``braking_rollouts``, on by default).
 
+*Ramped* rollouts (``n_ramp_v`` > 0; off by default here, the FORTE variants set them, our
+extension of the paper's DWA after Nav2 DWB's standard trajectory generator): the lattice
+spans only what one control period reaches, so a robot that has stopped sees only arcs of at
+most ``acc_v * dt`` m/s and every one of them may end inside a walker's forecast path, while
+"turn away and speed up" would clear it. These rollouts sample target velocities over the whole
+velocity range (``n_ramp_v`` speeds from ``v_cmd_min`` to ``v_max`` times ``n_ramp_omega`` turn
+rates in [-omega_max, omega_max], those inside the dynamic window left to the lattice) and
+approach them at the acceleration limits, step by step; the command is the first step's
+velocity, which lies in the dynamic window, and the next cycle re-plans from there.
+
 Static layer: by default the o_t checks (collision and clearance) use o_t itself, the
 forward 64 x 64 grid. When the caller passes ``local_map``, a robot-*centred* occupancy grid
 of the same current scan on ``params.local_grid`` (6.4 m x 6.4 m around the robot, like
@@ -82,7 +92,7 @@ from forte_gym.planning.hypotheses import MAX_HYPOTHESES, hypothesis_hits, infla
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["DWAParams", "DWAResult", "DWAPlanner", "ForecastCheck", "dynamic_window", "rollout_arcs",
-           "rollout_profile", "rollouts", "braking_rollouts", "static_check", "forecast_occupancy",
+           "rollout_profile", "rollouts", "braking_rollouts", "ramp_rollouts", "static_check", "forecast_occupancy", "sample_occupancy",
            "forecast_check", "HypothesisCheck", "hypothesis_check", "admissible_set", "forecast_clearance_term", "cost_terms", "weighted_cost",
            "least_penetration_cost", "recovery_command", "project_on_path", "path_distance", "LOCAL_GRID"]
 
@@ -121,6 +131,8 @@ class DWAParams:
     path_horizon: float = 2.0  # m, only this much of the guidance path is followed
     w_risk_speed: float = 1.5  # weight of the risk-scaled speed cost (see ``plan(risk_speed=...)``)
     braking_rollouts: bool = True  # also check decelerate-to-v_cmd_min rollouts (one per omega sample)
+    n_ramp_v: int = 0  # ramped rollouts (module docstring): target speeds over [v_cmd_min, v_max]; 0: off
+    n_ramp_omega: int = 11  # their target turn rates over [-omega_max, omega_max]
     fallback: str = "least_penetration"  # static_only choice: "least_penetration" | "latest_hit"
     # forecast samples as hypotheses (module docstring): admissible when the fraction of the N_s
     # samples a rollout meets is at most chance_alpha; None: off (the aggregate's check alone)
@@ -138,6 +150,8 @@ class DWAParams:
             raise ValueError(f"DWAParams: chance_alpha must be in [0, 1) or None, got {self.chance_alpha!r}")
         if self.n_v < 1 or self.n_omega < 1 or self.n_steps < 1 or not self.dt > 0 or not self.sim_dt > 0:
             raise ValueError("DWAParams: n_v, n_omega, n_steps >= 1 and dt, sim_dt > 0")
+        if self.n_ramp_v < 0 or self.n_ramp_omega < 1:
+            raise ValueError("DWAParams: n_ramp_v >= 0 and n_ramp_omega >= 1")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> DWAParams:
@@ -260,10 +274,12 @@ class ForecastCheck:
     n_checked: int  # n, rollout steps checked
 
 
-def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
+def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams,
+             omega_t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The sampled commands and their rollouts: ``(samples (S, 2) (v m/s, omega rad/s),
     trajectories (S, n_steps + 1, 3))``, the constant-(v, omega) lattice over the dynamic
-    window (omega = 0 added when inside it), then the braking rollouts (:func:`braking_rollouts`)."""
+    window (omega = 0 added when inside it), then the braking rollouts (:func:`braking_rollouts`)
+    and the ramped ones (:func:`ramp_rollouts`, from the current ``(v_t, omega_t)``)."""
     v_lo, v_hi, w_lo, w_hi = window
     vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
     ws = np.linspace(w_lo, w_hi, p.n_omega) if p.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
@@ -276,7 +292,32 @@ def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams
         b_samples, b_traj = braking_rollouts(v_t, ws, v_lo, v_hi, p)
         samples = np.vstack([samples, b_samples])
         traj = np.concatenate([traj, b_traj], axis=0)
+    if p.n_ramp_v > 0:
+        r_samples, r_traj = ramp_rollouts(v_t, omega_t, window, p)
+        samples = np.vstack([samples, r_samples])
+        traj = np.concatenate([traj, r_traj], axis=0)
     return samples, traj
+
+
+def ramp_rollouts(v_t: float, omega_t: float, window: tuple[float, float, float, float],
+                  p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
+    """Rollouts toward target velocities beyond the dynamic window, approached at the
+    acceleration limits (module docstring): ``(samples (R, 2), trajectories (R, n_steps + 1, 3))``,
+    each sample the first step's (v, omega) clipped to the window. The targets are the
+    ``n_ramp_v x n_ramp_omega`` lattice over the velocity limits less those inside the window
+    (the constant lattice has them); R may be 0."""
+    v_lo, v_hi, w_lo, w_hi = window
+    vt = np.linspace(p.v_cmd_min, p.v_max, p.n_ramp_v) if p.n_ramp_v > 1 else np.array([p.v_max])
+    wt = np.linspace(-p.omega_max, p.omega_max, p.n_ramp_omega) if p.n_ramp_omega > 1 else np.array([0.0])
+    vv, ww = (a.ravel() for a in np.meshgrid(vt, wt, indexing="ij"))
+    tol = 1e-9
+    outside = (vv < v_lo - tol) | (vv > v_hi + tol) | (ww < w_lo - tol) | (ww > w_hi + tol)
+    vv, ww = vv[outside], ww[outside]
+    t_end = np.arange(1, p.n_steps + 1)[None, :] * p.sim_dt  # velocity over step k: reached at its end
+    v_prof = float(v_t) + np.clip(vv[:, None] - float(v_t), -p.acc_v * t_end, p.acc_v * t_end)
+    w_prof = float(omega_t) + np.clip(ww[:, None] - float(omega_t), -p.acc_omega * t_end, p.acc_omega * t_end)
+    first = np.stack([np.clip(v_prof[:, 0], v_lo, v_hi), np.clip(w_prof[:, 0], w_lo, w_hi)], axis=1)
+    return first, rollout_profile(v_prof, w_prof, p.sim_dt)
 
 
 def braking_rollouts(v_t: float, ws: np.ndarray, v_lo: float, v_hi: float,
@@ -307,16 +348,24 @@ def forecast_occupancy(forecast: np.ndarray, p: DWAParams, grid: GridSpec | None
     with ``forecast_hold`` the steps past the horizon meet its last layer (TSR's clipping
     k = min(tau, ...)), or with ``forecast_extrapolate`` layers continued by
     :func:`extrapolate_layers`. ``grid``: the forecast's geometry (None: ``p.grid``)."""
+    occ, layer = sample_occupancy(planner_forecast(forecast)[None], p, grid)
+    return occ[0], layer
+
+
+def sample_occupancy(samples: np.ndarray, p: DWAParams, grid: GridSpec | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`forecast_occupancy` of each of N forecasts (N, tau, H, W) at once (the samples
+    read as hypotheses): ``(occupied (N, L, H, W) bool, layer (n,) int)``, each thresholded,
+    held and extrapolated on its own."""
     g = p.grid if grid is None else grid
-    f = planner_forecast(forecast)
-    n_layers = min(p.n_steps, f.shape[0])
+    f = np.asarray(samples)
+    n_layers = min(p.n_steps, f.shape[1])
     n = p.n_steps if p.forecast_hold else n_layers
     layer = np.minimum(np.arange(n), n_layers - 1)
-    occ_f = f[:n_layers] >= p.forecast_threshold
+    occ_f = f[:, :n_layers] >= np.float64(p.forecast_threshold)  # as the float64 aggregate is compared
     if p.forecast_hold and p.forecast_extrapolate and n > n_layers and n_layers > p.extrapolate_lag:
         occ_f = np.concatenate([occ_f, extrapolate_layers(
-            occ_f[-1 - p.extrapolate_lag], occ_f[-1], p.extrapolate_lag, n - n_layers,
-            p.extrapolate_max_shift / g.resolution)])
+            occ_f[:, -1 - p.extrapolate_lag], occ_f[:, -1], p.extrapolate_lag, n - n_layers,
+            p.extrapolate_max_shift / g.resolution)], axis=1)
         layer = np.arange(n)
     return occ_f, layer
 
@@ -362,9 +411,9 @@ def hypothesis_check(pts: np.ndarray, samples: np.ndarray, p: DWAParams,
     if samples.ndim != 4 or not 1 <= len(samples) <= MAX_HYPOTHESES:
         raise ValueError(f"forecast samples must be (N, tau, H, W) with 1 <= N <= {MAX_HYPOTHESES}, "
                          f"got {samples.shape}")
-    occ, layer = zip(*(forecast_occupancy(s, p, g) for s in samples))
+    occ, layer = sample_occupancy(samples, p, g)
     r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
-    hits = hypothesis_hits(pts, layer[0], inflated_hypotheses(np.stack(occ), r_f, g.resolution), len(samples), g)
+    hits = hypothesis_hits(pts, layer, inflated_hypotheses(occ, r_f, g.resolution), len(samples), g)
     return HypothesisCheck(hits=hits, p_collision=hits.mean(axis=1))
 
 
@@ -490,7 +539,7 @@ class DWAPlanner:
         of, on its grid and frame; read only with ``chance_alpha`` (module docstring)."""
         p = self.params
         window = v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
-        samples, traj = rollouts(v_t, window, p)
+        samples, traj = rollouts(v_t, window, p, omega_t)
         pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
         c_pts, ok_static = static_check(pts, o_t, local_map, p)
         check = forecast_check(pts, forecast, p, forecast_grid) if p.use_forecast and forecast is not None else None
