@@ -33,14 +33,30 @@ def test_ramp_rollout_kinematics_from_standstill():
 
 def test_ramp_rollouts_off_by_default_and_validated():
     p = DWAParams()
-    assert p.n_ramp_v == 0
+    assert p.n_ramp_v == 0 and p.ramp_when == "blocked"
     s0, _ = rollouts(0.3, dynamic_window(0.3, 0.0, p), p, 0.0)
+    # "blocked": the candidates of a cycle are the lattice's until it is blocked; "always": joined
     s1, _ = rollouts(0.3, dynamic_window(0.3, 0.0, p), DWAParams(n_ramp_v=6), 0.0)
-    assert len(s1) > len(s0)
-    with pytest.raises(ValueError):
-        DWAParams(n_ramp_v=-1)
-    with pytest.raises(ValueError):
-        DWAParams(n_ramp_omega=0)
+    s2, _ = rollouts(0.3, dynamic_window(0.3, 0.0, p), DWAParams(n_ramp_v=6, ramp_when="always"), 0.0)
+    assert len(s1) == len(s0) < len(s2)
+    for bad in (dict(n_ramp_v=-1), dict(n_ramp_omega=0), dict(ramp_when="sometimes")):
+        with pytest.raises(ValueError):
+            DWAParams(**bad)
+
+
+def test_unblocked_cycle_is_the_lattices_own():
+    """With ramp_when="blocked" a cycle whose lattice has an admissible rollout is unchanged:
+    the same command, the same candidates, no escape."""
+    f = np.zeros((TAU, 64, 64))
+    f[:, 30:34, 40:44] = 1.0  # a walker standing off the path
+    occ = np.zeros((64, 64))
+    path = np.column_stack([np.linspace(0.0, 2.0, 21), np.zeros(21)])
+    base = dict(n_steps=20, forecast_hold=True, forecast_extrapolate=True)
+    plain = DWAPlanner(DWAParams(**base)).plan(occ, f, path, 0.2, 0.1)
+    ramped = DWAPlanner(DWAParams(**base, n_ramp_v=6)).plan(occ, f, path, 0.2, 0.1)
+    assert plain.status == ramped.status == "ok" and not ramped.escape
+    assert (ramped.v, ramped.omega) == (plain.v, plain.omega)
+    np.testing.assert_array_equal(ramped.samples, plain.samples)
 
 
 def test_stopped_robot_escapes_a_head_on_walker_only_with_ramps():
@@ -57,8 +73,9 @@ def test_stopped_robot_escapes_a_head_on_walker_only_with_ramps():
     base = dict(n_steps=20, forecast_hold=True, forecast_extrapolate=True)
     plain = DWAPlanner(DWAParams(**base)).plan(occ, f, path, 0.0, 0.0)
     ramped = DWAPlanner(DWAParams(**base, n_ramp_v=6)).plan(occ, f, path, 0.0, 0.0)
-    assert plain.status == "static_only"
-    assert ramped.status == "ok"
+    assert plain.status == "static_only" and not plain.escape
+    assert ramped.status == "ok" and ramped.escape
+    assert len(ramped.samples) > len(plain.samples)
     traj = ramped.best_trajectory
     k = np.arange(1, 21)
     walker = np.column_stack([2.5 - 0.12 * k, np.zeros(20)])

@@ -44,15 +44,19 @@ the command is the window's lowest v and the rollout keeps decelerating at ``acc
 admissible choice even when every constant-speed arc would run into the forecast
 (``braking_rollouts``, on by default).
 
-*Ramped* rollouts (``n_ramp_v`` > 0; off by default here, the FORTE variants set them, our
-extension of the paper's DWA after Nav2 DWB's standard trajectory generator): the lattice
-spans only what one control period reaches, so a robot that has stopped sees only arcs of at
-most ``acc_v * dt`` m/s and every one of them may end inside a walker's forecast path, while
-"turn away and speed up" would clear it. These rollouts sample target velocities over the whole
-velocity range (``n_ramp_v`` speeds from ``v_cmd_min`` to ``v_max`` times ``n_ramp_omega`` turn
-rates in [-omega_max, omega_max], those inside the dynamic window left to the lattice) and
-approach them at the acceleration limits, step by step; the command is the first step's
-velocity, which lies in the dynamic window, and the next cycle re-plans from there.
+*Ramped* rollouts (``n_ramp_v`` > 0; off by default; our extension of the paper's DWA after
+Nav2 DWB's standard trajectory generator): the lattice spans only what one control period
+reaches, so a robot that has stopped sees only arcs of at most ``acc_v * dt`` m/s, and every one
+of them may end inside a walker's forecast path while "turn away and speed up" would clear it.
+These rollouts sample target velocities over the whole velocity range (``n_ramp_v`` speeds
+from ``v_cmd_min`` to ``v_max`` times ``n_ramp_omega`` turn rates in [-omega_max, omega_max],
+those inside the dynamic window left to the lattice) and approach them at the acceleration
+limits, step by step; the command is the first step's velocity, which lies in the dynamic
+window, and the next cycle re-plans from there. With ``ramp_when="blocked"`` (the default)
+they are rolled out only when no lattice or braking rollout is admissible, and used only when
+one of them is (an escape; ``DWAResult.escape``); otherwise the cycle is the lattice's. With
+``"always"`` they join every cycle's candidates, where they outscore the constant arcs of the
+same command on progress (they travel further), which biases the robot to speed up.
 
 Static layer: by default the o_t checks (collision and clearance) use o_t itself, the
 forward 64 x 64 grid. When the caller passes ``local_map``, a robot-*centred* occupancy grid
@@ -133,6 +137,7 @@ class DWAParams:
     braking_rollouts: bool = True  # also check decelerate-to-v_cmd_min rollouts (one per omega sample)
     n_ramp_v: int = 0  # ramped rollouts (module docstring): target speeds over [v_cmd_min, v_max]; 0: off
     n_ramp_omega: int = 11  # their target turn rates over [-omega_max, omega_max]
+    ramp_when: str = "blocked"  # "blocked": only when no lattice rollout is admissible | "always"
     fallback: str = "least_penetration"  # static_only choice: "least_penetration" | "latest_hit"
     # forecast samples as hypotheses (module docstring): admissible when the fraction of the N_s
     # samples a rollout meets is at most chance_alpha; None: off (the aggregate's check alone)
@@ -152,6 +157,8 @@ class DWAParams:
             raise ValueError("DWAParams: n_v, n_omega, n_steps >= 1 and dt, sim_dt > 0")
         if self.n_ramp_v < 0 or self.n_ramp_omega < 1:
             raise ValueError("DWAParams: n_ramp_v >= 0 and n_ramp_omega >= 1")
+        if self.ramp_when not in ("blocked", "always"):
+            raise ValueError(f"DWAParams: ramp_when must be 'blocked' or 'always', got {self.ramp_when!r}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> DWAParams:
@@ -171,6 +178,7 @@ class DWAResult:
     costs: np.ndarray  # (S,) total cost, inf where not admissible
     cost_terms: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (S,) unweighted
     best_index: int = -1  # index into samples, -1 for recovery / no_path
+    escape: bool = False  # the lattice was blocked and a ramped rollout (ramp_when="blocked") was admissible
 
     @property
     def best_trajectory(self) -> np.ndarray | None:
@@ -279,7 +287,8 @@ def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams
     """The sampled commands and their rollouts: ``(samples (S, 2) (v m/s, omega rad/s),
     trajectories (S, n_steps + 1, 3))``, the constant-(v, omega) lattice over the dynamic
     window (omega = 0 added when inside it), then the braking rollouts (:func:`braking_rollouts`)
-    and the ramped ones (:func:`ramp_rollouts`, from the current ``(v_t, omega_t)``)."""
+    and, with ``ramp_when="always"``, the ramped ones (:func:`ramp_rollouts`, from the current
+    ``(v_t, omega_t)``)."""
     v_lo, v_hi, w_lo, w_hi = window
     vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
     ws = np.linspace(w_lo, w_hi, p.n_omega) if p.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
@@ -292,7 +301,7 @@ def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams
         b_samples, b_traj = braking_rollouts(v_t, ws, v_lo, v_hi, p)
         samples = np.vstack([samples, b_samples])
         traj = np.concatenate([traj, b_traj], axis=0)
-    if p.n_ramp_v > 0:
+    if p.n_ramp_v > 0 and p.ramp_when == "always":
         r_samples, r_traj = ramp_rollouts(v_t, omega_t, window, p)
         samples = np.vstack([samples, r_samples])
         traj = np.concatenate([traj, r_traj], axis=0)
@@ -540,12 +549,24 @@ class DWAPlanner:
         p = self.params
         window = v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
         samples, traj = rollouts(v_t, window, p, omega_t)
-        pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
-        c_pts, ok_static = static_check(pts, o_t, local_map, p)
-        check = forecast_check(pts, forecast, p, forecast_grid) if p.use_forecast and forecast is not None else None
-        hyp = (hypothesis_check(pts, forecast_samples, p, forecast_grid)
-               if check is not None and p.chance_alpha is not None and forecast_samples is not None else None)
-        admissible, status = admissible_set(ok_static, check, p.fallback, hyp, p.chance_alpha)
+
+        def evaluate(traj: np.ndarray):
+            pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
+            c_pts, ok_static = static_check(pts, o_t, local_map, p)
+            check = forecast_check(pts, forecast, p, forecast_grid) if p.use_forecast and forecast is not None else None
+            hyp = (hypothesis_check(pts, forecast_samples, p, forecast_grid)
+                   if check is not None and p.chance_alpha is not None and forecast_samples is not None else None)
+            return (c_pts, check, hyp) + admissible_set(ok_static, check, p.fallback, hyp, p.chance_alpha)
+
+        c_pts, check, hyp, admissible, status = evaluate(traj)
+        escape = False
+        if status != "ok" and p.n_ramp_v > 0 and p.ramp_when == "blocked":
+            r_samples, r_traj = ramp_rollouts(v_t, omega_t, window, p)
+            if len(r_samples):  # an escape: used only when some rollout of the union is admissible
+                both = np.vstack([samples, r_samples]), np.concatenate([traj, r_traj], axis=0)
+                ev = evaluate(both[1])
+                if ev[-1] == "ok":
+                    (samples, traj), (c_pts, check, hyp, admissible, status), escape = both, ev, True
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
         S = len(samples)
         if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
@@ -564,4 +585,4 @@ class DWAPlanner:
         costs = np.where(admissible, cost, np.inf)
         best = int(np.argmin(costs))
         return DWAResult(float(samples[best, 0]), float(samples[best, 1]), status, samples, traj,
-                         admissible, costs, terms, best)
+                         admissible, costs, terms, best, escape)
