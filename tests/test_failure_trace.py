@@ -152,6 +152,15 @@ def test_only_failed_and_solved_in_pick_the_episodes_one_forecast_loses_and_the_
     with pytest.raises(StopIteration):
         tf.run(args)
     assert traced == [("ForteScenario1-v0", 0, "pedsim")]
+    # --envs narrows --only-failed's episodes (S2's failure is left out); without it, all are traced
+    two = _episodes_csv(tmp_path / "two.csv", [("forte-dwa", "ForteScenario1-v0", 0, 0),
+                                              ("forte-dwa", "ForteScenario2-v0", 3, 0)])
+    traced.clear()
+    with pytest.raises(StopIteration):
+        tf.run(p.parse_args(["--only-failed", two, "--envs", "ForteScenario2-v0"]))
+    assert traced == [("ForteScenario2-v0", 3, "social_force")]
+    with pytest.raises(SystemExit, match="among ForteScenario3-v0"):
+        tf.run(p.parse_args(["--only-failed", two, "--envs", "ForteScenario3-v0"]))
     with pytest.raises(SystemExit, match="no episodes to trace"):
         tf.run(p.parse_args(["--only-failed", cv_ids, "--solved-in", ldm_ids]))
     with pytest.raises(SystemExit, match="needs --only-failed"):

@@ -293,7 +293,8 @@ def test_with_base_adds_the_zero_residual_sample_to_the_aggregate():
     """Known answer: with_base pools the N_s samples with the residual base's forecast (for
     residual "cvtrack", cv-track's forecast of the same inputs): the max is max(samples, base)
     cell by cell, so a blob the base moves on is never erased; the mean is (N_s mean + base) /
-    (N_s + 1). The samples returned are the drawn ones only; weights without a base refuse it."""
+    (N_s + 1). The samples returned are the drawn ones and then the base (a hypothesis for the
+    chance-constrained DWA); weights without a base refuse it."""
     from forte_gym.prediction.ldm import LDMPredictor
     from forte_gym.prediction.track import track_forecast
 
@@ -309,7 +310,8 @@ def test_with_base_adds_the_zero_residual_sample_to_the_aggregate():
         plain, s0 = LDMPredictor(model=m, aggregate=agg).forecast_from_inputs(past, static, 4, torch.Generator().manual_seed(1))
         pooled, s1 = LDMPredictor(model=m, aggregate=agg, with_base=True).forecast_from_inputs(
             past, static, 4, torch.Generator().manual_seed(1))
-        assert np.array_equal(s0, s1) and s1.shape[0] == 4
+        assert s0.shape[0] == 4 and s1.shape[0] == 5
+        assert np.array_equal(s0, s1[:4]) and np.allclose(s1[4], base, atol=1e-6)
         want = np.maximum(plain, base) if agg == "max" else (4 * plain + base) / 5
         assert np.allclose(pooled, want, atol=1e-6)
     assert np.all(pooled[4, 24:26, 30:32] >= 0.2)

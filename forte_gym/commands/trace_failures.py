@@ -34,7 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default="forte-dwa", help="a FORTE method (make_policy name)")
     p.add_argument("--predictor", default=None, help="its predictor (default: the method's)")
     p.add_argument("--overrides", default="{}", help="JSON dict of ForteConfig overrides")
-    p.add_argument("--envs", default=",".join(PAPER_SCENARIOS), help="comma-separated env ids")
+    p.add_argument("--envs", default=None,
+                   help=f"comma-separated env ids (default: {','.join(PAPER_SCENARIOS)}; with --only-failed: "
+                        f"only its episodes of these envs, default all of them)")
     p.add_argument("--episodes", type=int, default=2, help="episodes per env from the protocol list")
     p.add_argument("--first-episode", type=int, default=0, help="position of the first in the protocol list")
     p.add_argument("--only-failed", default=None,
@@ -66,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import forte_gym  # noqa: F401  (registers the envs)
-    from forte_gym.commands.nav.protocol import check_envs, protocol_seeds
+    from forte_gym.commands.nav.protocol import PAPER_SCENARIOS, check_envs, protocol_seeds
     from forte_gym.metrics.failures import coverage_summary, trace_episode
     from forte_gym.prediction.base import consumed_kwargs, make_predictor, predictor_entry
     from forte_gym.threads import set_torch_threads
@@ -74,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from policies.forte import FORECAST_GRIDS
 
     set_torch_threads(args.torch_threads)
-    envs = [e.strip() for e in args.envs.split(",") if e.strip()]
+    envs = [e.strip() for e in (args.envs or ",".join(PAPER_SCENARIOS)).split(",") if e.strip()]
     check_envs(envs)
     if args.solved_in and not args.only_failed:
         raise SystemExit("--solved-in needs --only-failed")
@@ -83,9 +85,12 @@ def run(args: argparse.Namespace) -> int:
         if args.solved_in:
             solved = set(episodes_with(args.solved_in, args.solved_in_method or args.method, success=True))
             tasks = [t for t in tasks if t in solved]
+        if args.envs:
+            tasks = [t for t in tasks if t[0] in envs]
         if not tasks:
             raise SystemExit(f"no episodes to trace: none failed in {args.only_failed}"
-                             + (f" and succeeded in {args.solved_in}" if args.solved_in else ""))
+                             + (f" and succeeded in {args.solved_in}" if args.solved_in else "")
+                             + (f" among {args.envs}" if args.envs else ""))
     else:
         tasks = [(e, s) for e in envs for s in protocol_seeds(e, args.episodes, args.first_episode)]
     options = json.loads(args.overrides)

@@ -16,7 +16,7 @@ from policies import make_policy
 
 torch.set_num_threads(int(sys.argv[1]) if len(sys.argv) > 1 else 2)
 env = gym.make("ForteScenario3-v0", crowd_model="pedsim", robot_interaction="visible")
-plain = make_policy("forte-dwa", predictor="ldm-occ").attach_env(env)
+plain = make_policy("forte-dwa", predictor="ldm-occ", dwa={"chance_alpha": None}).attach_env(env)
 chance = make_policy("forte-dwa", predictor="ldm-occ", dwa={"chance_alpha": 0.25}).attach_env(env)
 obs, _ = env.reset(seed=1)
 plain.reset()

@@ -51,7 +51,10 @@ class LDMPredictor:
         cv-track's forecast for the shipped weights), i.e. the sample of a zero residual. With
         the "max" aggregate every cell is then at least the base's probability: the samples can
         add hypotheses to the base but not erase its own (our extension, off: the samples
-        alone; docs/forecast_calibration.md measures it). Weights without a residual base refuse it
+        alone; docs/forecast_calibration.md measures it). With ``keep_samples`` the base is then
+        also the last of the returned samples (N_s + 1 of them), so a planner that reads the
+        samples as hypotheses (DWA's ``chance_alpha``) weighs it as one more. Weights without a
+        residual base refuse it
     compile: ``torch.compile`` (inductor) the networks the forecast runs (denoiser, autoencoder,
         conditioner), in place on ``self.model``, so a forecast runs generated C++ kernels
         instead of eager ops (docs/timings.md measures it). Off by default: the first forecast
@@ -129,7 +132,8 @@ class LDMPredictor:
         n_samples: int = 8,
         generator: torch.Generator | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Aligned (tau, H, W) past OGMs + (H, W) static map -> (aggregate (tau, H, W), samples)."""
+        """Aligned (tau, H, W) past OGMs + (H, W) static map -> (aggregate (tau, H, W), samples
+        (N_s, tau, H, W); with ``with_base`` the base forecast is appended: N_s + 1)."""
         threads = self.threads or predictor_threads()
         workers = threads if self.sample_parallel and self.device.type == "cpu" else 1
         with torch_threads(threads):  # every torch op of the forecast
@@ -142,7 +146,7 @@ class LDMPredictor:
             samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers,
                                         base_probs=base)[0]
             pool = samples if base is None else torch.cat([samples, base.float().to(samples.device)], 0)
-            return self._aggregate(pool).cpu().numpy(), samples.cpu().numpy()
+            return self._aggregate(pool).cpu().numpy(), pool.cpu().numpy()
 
     def _aggregate(self, samples: torch.Tensor) -> torch.Tensor:
         """(N_s, tau, H, W) sample forecasts -> (tau, H, W) per ``aggregate`` (mean, max or quantile)."""
