@@ -248,11 +248,14 @@ def test_sample_aggregation_of_the_predictor(tmp_path):
     m = LatentDiffusionOGM(TINY).eval()
     d = synthetic_windows(1, seed=0)
     out = {}
-    for agg in ("mean", "max", "q50"):
+    for agg in ("mean", "max", "q50", "fraction"):
         p = LDMPredictor(model=m, aggregate=agg)
         out[agg], samples = p.forecast_from_inputs(d.past_ogm[0], d.static_map[0], 4, torch.Generator().manual_seed(1))
     assert np.allclose(out["mean"], samples.mean(0), atol=1e-6)
     assert np.allclose(out["max"], samples.max(0)) and np.allclose(out["q50"], np.median(samples, 0), atol=1e-6)
+    # "fraction": of the 4 samples, how many mark the cell (p >= 0.5), what the chance constraint counts
+    assert np.array_equal(out["fraction"], (samples >= 0.5).mean(0).astype(np.float32))
+    assert set(np.unique(out["fraction"])) <= {0.0, 0.25, 0.5, 0.75, 1.0}
     with pytest.raises(ValueError, match="aggregate"):
         LDMPredictor(model=m, aggregate="q0")
 

@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the forecast grid (ForteConfig.forecast_grid): the paper's forward grid, or the wide "
                              "grid that also covers the sides and rear (every predictor must take it)")
     parser.add_argument("--aggregate", default=None,
-                        help="how a sampling predictor's N_s samples become its forecast (mean, max, q<percent>); "
+                        help="how a sampling predictor's N_s samples become its forecast (mean, max, fraction, q<percent>); "
                              "default: what FORTE's planners read (policies.forte.FORTE_SAMPLE_AGGREGATE)")
     parser.add_argument("--torch-threads", type=int, default=2)
     parser.add_argument("--predictor-kwargs", default="{}", help='JSON {"name": {kwargs}} passed to make_predictor, '

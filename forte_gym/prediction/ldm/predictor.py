@@ -33,7 +33,9 @@ class LDMPredictor:
     dtype: "float32" or "bfloat16" (the network only; bf16 is faster on CPUs with AMX)
     keep_samples: also return the N_s individual sample forecasts
     aggregate: how the N_s samples become ``Forecast.probs``: "mean" (the paper), "max" (per-cell
-        maximum over the samples) or "q<percent>" (per-cell quantile, e.g. "q75")
+        maximum over the samples), "q<percent>" (per-cell quantile, e.g. "q75") or "fraction" (the
+        per-cell fraction of samples at or above 0.5: the collision probability DWA's chance
+        constraint reads off the samples, as one grid)
     threads: torch CPU threads of the network, whatever ``torch.get_num_threads()`` says
         (None: ``forte_gym.threads.predictor_threads()`` at each forecast, 1 unless the program
         called ``forte_gym.threads.set_torch_threads``); see :mod:`forte_gym.threads`
@@ -152,6 +154,8 @@ class LDMPredictor:
         """(N_s, tau, H, W) sample forecasts -> (tau, H, W) per ``aggregate`` (mean, max or quantile)."""
         if self._quantile is None:
             return samples.mean(0)
+        if self._quantile == 0.0:  # "fraction"
+            return (samples >= 0.5).to(samples.dtype).mean(0)
         if self._quantile >= 1.0:
             return samples.amax(0)
         return torch.quantile(samples, self._quantile, dim=0)
@@ -189,9 +193,12 @@ def compile_networks(model: LatentDiffusionOGM) -> None:
 
 
 def parse_aggregate(aggregate: str) -> float | None:
-    """"mean" -> None, "max" -> 1.0, "q75" -> 0.75; anything else is a ValueError."""
+    """"mean" -> None, "max" -> 1.0, "q75" -> 0.75, "fraction" -> 0.0 (no quantile: the fraction of
+    samples at or above 0.5); anything else is a ValueError."""
     if aggregate == "mean":
         return None
+    if aggregate == "fraction":
+        return 0.0
     if aggregate == "max":
         return 1.0
     if aggregate.startswith("q"):
@@ -201,7 +208,7 @@ def parse_aggregate(aggregate: str) -> float | None:
             q = -1.0
         if 0.0 < q <= 1.0:
             return q
-    raise ValueError(f"aggregate must be 'mean', 'max' or 'q<percent>' (e.g. 'q75'), got {aggregate!r}")
+    raise ValueError(f"aggregate must be 'mean', 'max', 'fraction' or 'q<percent>' (e.g. 'q75'), got {aggregate!r}")
 
 
 def make_ldm_predictor(**kwargs) -> LDMPredictor:
