@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 
 from forte_gym.mapping.grid import DEFAULT_GRID as G
-from forte_gym.planning.dwa import DWAParams, DWAPlanner, forecast_check, hypothesis_check
+from forte_gym.planning.dwa import (
+    DWAParams,
+    DWAPlanner,
+    admissible_set,
+    forecast_check,
+    hypothesis_check,
+)
 from forte_gym.planning.grid_search import obstacle_clearance
 from forte_gym.planning.hypotheses import (
     disc_offsets,
@@ -84,6 +90,28 @@ def test_dwa_chance_constraint_admits_what_few_samples_block():
     # without samples the chance-constrained planner is the aggregate's planner
     alone = DWAPlanner(DWAParams(**base, chance_alpha=0.25)).plan(occ, agg, straight_path(), 0.5, 0.0)
     assert (alone.v, alone.omega) == (plain.v, plain.omega) and np.array_equal(alone.admissible, plain.admissible)
+
+
+def test_chance_steps_constrain_the_early_steps_and_cost_the_whole_rollout():
+    """A walker (0.2 m disc) standing 1.2 m ahead in 4 of 8 samples. The straight 0.5 m/s rollout
+    of 20 steps reaches 0.5 m at step 10, 0.5 m from the disc (r_f = 0.33 m), and meets it later: P = 0.5 over the rollout,
+    0 over its first 10 steps. So with chance_steps = 10 it is admissible at alpha 0.25 (and still
+    costs 0.5), without it it is not."""
+    samples = np.zeros((8, TAU, 64, 64), np.float32)
+    for j in range(4):
+        walker(samples[j], 1.2, 0.0)
+    line = np.column_stack([0.05 * np.arange(1, 21), np.zeros(20)])[None]  # (1, 20, 2)
+    base = dict(forecast_margin=0.1, n_steps=20, forecast_hold=True)
+    whole = hypothesis_check(line, samples, DWAParams(**base, chance_alpha=0.25))
+    early = hypothesis_check(line, samples, DWAParams(**base, chance_alpha=0.25, chance_steps=10))
+    assert whole.p_collision[0] == whole.p_constrained[0] == pytest.approx(0.5)
+    assert early.p_collision[0] == pytest.approx(0.5) and early.p_constrained[0] == 0.0
+    ok = np.ones(1, bool)
+    agg = forecast_check(line, samples.max(axis=0), DWAParams(**base))
+    assert admissible_set(ok, agg, "least_penetration", whole, 0.25)[1] == "static_only"  # only the fallback's
+    assert admissible_set(ok, agg, "least_penetration", early, 0.25)[1] == "ok"
+    with pytest.raises(ValueError):
+        DWAParams(chance_steps=0)
 
 
 def test_alpha_zero_admits_exactly_what_the_max_aggregate_admits():

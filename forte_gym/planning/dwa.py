@@ -142,6 +142,9 @@ class DWAParams:
     # forecast samples as hypotheses (module docstring): admissible when the fraction of the N_s
     # samples a rollout meets is at most chance_alpha; None: off (the aggregate's check alone)
     chance_alpha: float | None = None
+    # the chance constraint over the first chance_steps rollout steps only (None: all of them);
+    # the cost still counts the samples met over the whole rollout
+    chance_steps: int | None = None
     w_collision_prob: float = 1.0  # weight of that fraction in the cost (with chance_alpha)
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
@@ -155,6 +158,8 @@ class DWAParams:
             raise ValueError(f"DWAParams: chance_alpha must be in [0, 1) or None, got {self.chance_alpha!r}")
         if self.n_v < 1 or self.n_omega < 1 or self.n_steps < 1 or not self.dt > 0 or not self.sim_dt > 0:
             raise ValueError("DWAParams: n_v, n_omega, n_steps >= 1 and dt, sim_dt > 0")
+        if self.chance_steps is not None and not 1 <= self.chance_steps:
+            raise ValueError(f"DWAParams: chance_steps must be >= 1 or None, got {self.chance_steps!r}")
         if self.n_ramp_v < 0 or self.n_ramp_omega < 1:
             raise ValueError("DWAParams: n_ramp_v >= 0 and n_ramp_omega >= 1")
         if self.ramp_when not in ("blocked", "always"):
@@ -407,7 +412,8 @@ class HypothesisCheck:
     """Rollouts against each of the N_s forecast samples (``chance_alpha``)."""
 
     hits: np.ndarray  # (S, N) bool, rollout i meets sample j (some pose inside its inflated layer)
-    p_collision: np.ndarray  # (S,) fraction of the samples it meets
+    p_collision: np.ndarray  # (S,) fraction of the samples it meets (the cost)
+    p_constrained: np.ndarray  # (S,) the same over its first chance_steps steps (the constraint)
 
 
 def hypothesis_check(pts: np.ndarray, samples: np.ndarray, p: DWAParams,
@@ -422,8 +428,14 @@ def hypothesis_check(pts: np.ndarray, samples: np.ndarray, p: DWAParams,
                          f"got {samples.shape}")
     occ, layer = sample_occupancy(samples, p, g)
     r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
-    hits = hypothesis_hits(pts, layer, inflated_hypotheses(occ, r_f, g.resolution), len(samples), g)
-    return HypothesisCheck(hits=hits, p_collision=hits.mean(axis=1))
+    packed = inflated_hypotheses(occ, r_f, g.resolution)
+    hits = hypothesis_hits(pts, layer, packed, len(samples), g)
+    p_col = hits.mean(axis=1)
+    if p.chance_steps is None or p.chance_steps >= len(layer):
+        return HypothesisCheck(hits=hits, p_collision=p_col, p_constrained=p_col)
+    m = p.chance_steps
+    early = hypothesis_hits(pts[:, :m], layer[:m], packed, len(samples), g)
+    return HypothesisCheck(hits=hits, p_collision=p_col, p_constrained=early.mean(axis=1))
 
 
 def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback: str,
@@ -434,12 +446,13 @@ def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback:
     ``fallback="latest_hit"`` only those whose first forecast hit comes latest.
 
     With ``hypotheses`` and ``alpha`` (the chance constraint) "free on the forecast" is "meets at
-    most a fraction alpha of the samples", and the relaxed set is first cut to the rollouts free
-    on o_t that meet the fewest samples."""
+    most a fraction alpha of the samples" (over its first ``chance_steps`` steps,
+    ``HypothesisCheck.p_constrained``), and the relaxed set is first cut to the rollouts free on
+    o_t that meet the fewest samples."""
     if check is None:
         return ok_static, "ok"
     chance = hypotheses is not None and alpha is not None
-    p_col = hypotheses.p_collision if chance else None
+    p_col = hypotheses.p_constrained if chance else None
     ok_dyn = ok_static & (p_col <= alpha + 1e-9 if chance else ~check.hit)
     if ok_dyn.any():
         return ok_dyn, "ok"
