@@ -8,6 +8,7 @@ F^_{t+1}, so ``Forecast.frames`` repeats that pose.
 """
 from __future__ import annotations
 
+import platform
 import time
 from pathlib import Path
 
@@ -184,12 +185,20 @@ class LDMPredictor:
         )
 
 
+# inductor's vector width on x86 (bits): its 512-bit (AVX-512) kernels of the denoiser's fused graph
+# return NaN on an AVX-512 AMD EPYC (torch 2.13, gcc 12; every network alone and each of the
+# denoiser's blocks alone are correct), its 256-bit (AVX2) kernels the eager forecast
+COMPILE_SIMDLEN_X86 = 256
+
+
 def compile_networks(model: LatentDiffusionOGM) -> None:
     """``torch.compile`` (inductor, static shapes) every network a forecast runs, in place
     (``nn.Module.compile``: parameters and state-dict keys unchanged). Compilation happens at
-    each network's first call."""
+    each network's first call. On x86 the generated kernels use 256-bit vectors
+    (:data:`COMPILE_SIMDLEN_X86`), also where the CPU has AVX-512."""
+    options = {"cpp.simdlen": COMPILE_SIMDLEN_X86} if platform.machine().lower() in ("x86_64", "amd64") else None
     for net in (model.denoiser, model.autoencoder.encoder, model.autoencoder.decoder, model.conditioner):
-        net.compile(dynamic=False)
+        net.compile(dynamic=False, options=options)
 
 
 def parse_aggregate(aggregate: str) -> float | None:
