@@ -36,7 +36,10 @@ when that is at most ``chance_alpha`` (a chance constraint; 0 is the max aggrega
 it costs ``w_collision_prob`` times it. When no rollout meets the constraint, the
 ``static_only`` set is the rollouts free on o_t that meet the fewest samples, ranked by the
 fallback below. The aggregate still gives the forecast-clearance cost; without samples (a
-deterministic predictor) the aggregate's check is the only one, as before.
+deterministic predictor) the aggregate's check is the only one, as before. ``chance_steps``
+(None, off, by default) applies the constraint to a rollout's first ``chance_steps`` steps only
+and still costs the samples met over all of them (measured and not adopted:
+docs/navigation.md).
 
 Besides the constant-(v, omega) lattice, one *braking* rollout per omega sample is checked:
 the command is the window's lowest v and the rollout keeps decelerating at ``acc_v`` to
