@@ -36,6 +36,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench-planning": ("forte_gym.commands.bench_planning", "speed of TSR, DWA and TEB-like planners"),
     "bench-step": ("forte_gym.commands.bench_step",
                    "FORTE control-step median from a plain Python script vs the CLI, side by side"),
+    "fit-residual-gain": ("forte_gym.commands.fit_residual_gain",
+                          "per-step residual gains of an LDM (shrinkage toward its base) on validation windows"),
     "forecast-closed-loop": ("forte_gym.commands.forecast_closed_loop",
                              "forecast quality along simulated drives vs the oracle (predicted motion)"),
     "trace-failures": ("forte_gym.commands.trace_failures",

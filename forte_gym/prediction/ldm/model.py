@@ -332,6 +332,7 @@ class LatentDiffusionOGM(nn.Module):
         eta: float | None = None,
         workers: int = 1,
         base_probs: torch.Tensor | None = None,
+        residual_gain: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Sampled occupancy probabilities (B, N_s, tau, 64, 64); with one worker all B*N_s*tau
         are denoised and decoded in one batch.
@@ -344,6 +345,10 @@ class LatentDiffusionOGM(nn.Module):
         samples, to float32 rounding with single-sample groups, whose convolutions block
         differently). With DDIM eta > 0 the steps draw fresh noise from ``generator`` in order,
         so such calls run on one worker.
+
+        ``residual_gain`` (tau,): with a residual base, sample k's generated residual is scaled by
+        ``residual_gain[k]`` before the base is added back, z_k = b_k + g_k * x0_k / residual_scale
+        (1 everywhere: the trained model; 0: the base itself; ``LDMPredictor(residual_gain=)``).
         """
         b = past_ogm.shape[0]
         groups = min(int(workers), n_samples)
@@ -352,6 +357,10 @@ class LatentDiffusionOGM(nn.Module):
                 run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, groups, base_probs)
         else:
             run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, 1, base_probs)
+        if residual_gain is not None:
+            if run.base is None:
+                raise ValueError("residual_gain: this model has no residual base (diffusion.residual = 'none')")
+            run.gain = torch.as_tensor(residual_gain, dtype=torch.float32).reshape(self.cfg.tau)
         if groups <= 1 or run.sampler.eta > 0:
             probs = self.decode_latents(run.latents(run.x_T, generator).to(self.dtype))
             return probs.float().reshape(b, n_samples, self.cfg.tau, *probs.shape[-2:])
@@ -387,6 +396,7 @@ class _SamplingRun:
                  base: torch.Tensor | None, b: int) -> None:
         self.model, self.sampler, self.x_T, self.cond_feats = model, sampler, x_T, cond_feats
         self.base, self.b = base, b
+        self.gain: torch.Tensor | None = None  # (tau,) residual gains g_k (LatentDiffusionOGM.sample)
 
     def latents(self, x: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
         """x_T of a group of samples (B * n * tau, z, h, w; every history's n samples
@@ -402,6 +412,8 @@ class _SamplingRun:
         if base is not None:  # (B * tau) -> (B * n * tau), samples of one history contiguous
             shape = x.shape[1:]
             base = base.float().reshape(self.b, 1, tau, *shape).expand(self.b, n, tau, *shape).reshape(x.shape)
+            if self.gain is not None:  # x is (B * n * tau, ...), step k innermost
+                x = x * self.gain.to(x.device).repeat(self.b * n).reshape(-1, *([1] * (x.dim() - 1)))
         return m.latents_from_target(x, base)
 
 

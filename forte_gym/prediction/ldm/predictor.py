@@ -64,6 +64,13 @@ class LDMPredictor:
         (and the first of each new batch shape, e.g. another ``n_samples``) compiles, about a
         minute on a 2-core CPU, and it needs a C++ compiler. The forecast is the eager one to
         float32 rounding. Only with the intra-op layout (``sample_parallel=False``)
+    residual_gain: per-step gains g_1..g_tau of the generated residual (a sequence of tau floats,
+        or the path of a ``forte-gym fit-residual-gain`` JSON; None: 1 everywhere, the trained
+        model): sample k is z_k = b_k + g_k * r_k, and g_k = 0 gives step k the residual base's
+        forecast itself (cv-track's for the shipped weights, not its autoencoder round trip) in
+        every sample, g_k = 1 the model's own. A shrinkage read off validation windows
+        (``forte_gym.prediction.ldm.gain``; our extension, off by default). Weights without a
+        residual base refuse it
 
     The weights are loaded and checked (shape, finiteness) here, so bad weights fail at
     construction, never at the first forecast.
@@ -86,6 +93,7 @@ class LDMPredictor:
         sample_parallel: bool = SAMPLE_PARALLEL,
         with_base: bool = False,
         compile: bool = False,
+        residual_gain: list[float] | tuple[float, ...] | str | Path | None = None,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -111,6 +119,19 @@ class LDMPredictor:
             raise ValueError(f"with_base: the weights {self.weights} generate the future latents themselves "
                              "(diffusion.residual = 'none'); there is no residual base to add")
         self.with_base = bool(with_base)
+        self.residual_gain = None
+        if residual_gain is not None:
+            if self.model.cfg.diffusion.residual == "none":
+                raise ValueError(f"residual_gain: the weights {self.weights} have no residual base "
+                                 "(diffusion.residual = 'none')")
+            if isinstance(residual_gain, (str, Path)):  # a fit-residual-gain JSON
+                import json
+
+                residual_gain = json.loads(Path(residual_gain).read_text())["residual_gain"]
+            gain = np.asarray(residual_gain, dtype=np.float32)
+            if gain.shape != (self.model.cfg.tau,) or not np.isfinite(gain).all():
+                raise ValueError(f"residual_gain must be {self.model.cfg.tau} finite floats, got {residual_gain!r}")
+            self.residual_gain = torch.as_tensor(gain)
         if compile and self.sample_parallel:
             raise ValueError("compile: the compiled networks run in the intra-op layout only (sample_parallel=False)")
         self.compiled = bool(compile)
@@ -144,10 +165,17 @@ class LDMPredictor:
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
             # with_base: the zero-residual sample joins the N_s drawn ones; its forecast is computed
             # once here and handed to the sampler, which encodes it as the residual base
+            gain = self.residual_gain
+            exact = gain is not None and bool((gain == 0).any())  # steps that are the base's forecast
             base = (self.model.residual_base_probs(past.to(self.model.dtype), static.to(self.model.dtype))
-                    if self.with_base else None)
+                    if self.with_base or exact else None)
             samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers,
-                                        base_probs=base)[0]
+                                        base_probs=base, residual_gain=gain)[0]
+            if exact:
+                zero = gain == 0
+                samples[:, zero] = base[0, zero].float().to(samples.device)
+            if not self.with_base:
+                base = None
             pool = samples if base is None else torch.cat([samples, base.float().to(samples.device)], 0)
             return self._aggregate(pool).cpu().numpy(), pool.cpu().numpy()
 
