@@ -60,16 +60,9 @@ class GainFit:
 
 def aggregate_samples(samples: torch.Tensor, aggregate: str) -> torch.Tensor:
     """(B, N_s, ...) sample forecasts -> (B, ...) per ``aggregate`` (``LDMPredictor``'s names)."""
-    from .predictor import parse_aggregate
+    from .predictor import parse_aggregate, pool_samples
 
-    q = parse_aggregate(aggregate)
-    if q is None:
-        return samples.mean(1)
-    if q == 0.0:
-        return (samples >= 0.5).to(samples.dtype).mean(1)
-    if q >= 1.0:
-        return samples.amax(1)
-    return torch.quantile(samples, q, dim=1)
+    return pool_samples(samples, parse_aggregate(aggregate), 1)
 
 
 def choose_gains(iou: np.ndarray, candidates: tuple[float, ...]) -> np.ndarray:

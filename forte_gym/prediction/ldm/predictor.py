@@ -181,13 +181,7 @@ class LDMPredictor:
 
     def _aggregate(self, samples: torch.Tensor) -> torch.Tensor:
         """(N_s, tau, H, W) sample forecasts -> (tau, H, W) per ``aggregate`` (mean, max or quantile)."""
-        if self._quantile is None:
-            return samples.mean(0)
-        if self._quantile == 0.0:  # "fraction"
-            return (samples >= 0.5).to(samples.dtype).mean(0)
-        if self._quantile >= 1.0:
-            return samples.amax(0)
-        return torch.quantile(samples, self._quantile, dim=0)
+        return pool_samples(samples, self._quantile, 0)
 
     def forecast(
         self, history: History, n_samples: int = 8, generator: torch.Generator | None = None
@@ -227,6 +221,18 @@ def compile_networks(model: LatentDiffusionOGM) -> None:
     options = {"cpp.simdlen": COMPILE_SIMDLEN_X86} if platform.machine().lower() in ("x86_64", "amd64") else None
     for net in (model.denoiser, model.autoencoder.encoder, model.autoencoder.decoder, model.conditioner):
         net.compile(dynamic=False, options=options)
+
+
+def pool_samples(samples: torch.Tensor, quantile: float | None, dim: int = 0) -> torch.Tensor:
+    """Pool sample forecasts over ``dim`` by :func:`parse_aggregate`'s value: None the mean, 0.0 the
+    fraction at or above 0.5, 1.0 the max, else that quantile."""
+    if quantile is None:
+        return samples.mean(dim)
+    if quantile == 0.0:  # "fraction"
+        return (samples >= 0.5).to(samples.dtype).mean(dim)
+    if quantile >= 1.0:
+        return samples.amax(dim)
+    return torch.quantile(samples, quantile, dim=dim)
 
 
 def parse_aggregate(aggregate: str) -> float | None:
