@@ -45,7 +45,6 @@ def run(args: argparse.Namespace) -> int:
 
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
-    aggregate = args.aggregate
     kwargs = {"weights": args.weights} if args.weights else {}
     pred = make_predictor(args.predictor, **kwargs)
     ds = OGMWindowDataset(args.data, split=args.split, tau=pred.tau, progress=False)
@@ -54,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     cands = tuple(float(c) for c in args.candidates.split(",") if c.strip())
     t0 = time.perf_counter()
     fit = fit_residual_gain(pred.model, ds, idx, cands, n_samples=args.n_samples, num_steps=pred.num_steps,
-                            seed=args.seed, threshold=args.threshold, aggregate=aggregate)
+                            seed=args.seed, threshold=args.threshold, aggregate=args.aggregate)
     wall = time.perf_counter() - t0
     out = fit.to_json()
     out.update({
@@ -66,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     with open(args.out, "w") as f:
         json.dump(out, f, indent=1)
     print(f"fit-residual-gain: {args.predictor}, {fit.windows} {args.split} windows of {args.data}, "
-          f"aggregate {aggregate}, IoU at {args.threshold:g}, {wall:.0f} s")
+          f"aggregate {args.aggregate}, IoU at {args.threshold:g}, {wall:.0f} s")
     print("k     " + " ".join(f"{k + 1:>6d}" for k in range(fit.iou.shape[1])))
     for c, row in zip(fit.candidates, fit.iou):
         print(f"g={c:<4g}" + " ".join(f"{v:6.3f}" for v in row))

@@ -98,8 +98,7 @@ def fit_residual_gain(
         nb = past.shape[0]
         run = model._sampling_run(past.to(model.dtype), static.to(model.dtype), n_samples, num_steps, g, None)
         z1 = run.latents(run.x_T, g)  # g_k = 1: b_k + r_k / residual_scale, (B * N_s * tau, z, h, w)
-        base = run.base.float().reshape(nb, 1, tau, *z1.shape[1:]).expand(nb, n_samples, tau, *z1.shape[1:])
-        base = base.reshape(z1.shape)
+        base = run.expanded_base(n_samples)
         tgt = fut > 0.5
         cells += tgt[:, 0].numel()
         for i, gk in enumerate(cand):

@@ -408,13 +408,18 @@ class _SamplingRun:
             tb = torch.full((self.b * n,), float(t), device=dev)
             v = m.denoiser(x.to(dt), tb, self.cond_feats)
             x = self.sampler.step(v.float(), t, x, generator=generator).prev_sample
-        base = self.base
-        if base is not None:  # (B * tau) -> (B * n * tau), samples of one history contiguous
-            shape = x.shape[1:]
-            base = base.float().reshape(self.b, 1, tau, *shape).expand(self.b, n, tau, *shape).reshape(x.shape)
-            if self.gain is not None:  # x is (B * n * tau, ...), step k innermost
-                x = x * self.gain.to(x.device).repeat(self.b * n).reshape(-1, *([1] * (x.dim() - 1)))
+        base = self.expanded_base(n)
+        if base is not None and self.gain is not None:  # x is (B * n * tau, ...), step k innermost
+            x = x * self.gain.to(x.device).repeat(self.b * n).reshape(-1, *([1] * (x.dim() - 1)))
         return m.latents_from_target(x, base)
+
+    def expanded_base(self, n: int) -> torch.Tensor | None:
+        """The residual base b_k (B * tau, ...) repeated for n samples of each history:
+        (B * n * tau, ...) in float32, every history's samples contiguous (None without a base)."""
+        if self.base is None:
+            return None
+        tau, shape = self.model.cfg.tau, self.base.shape[1:]
+        return self.base.float().reshape(self.b, 1, tau, *shape).expand(self.b, n, tau, *shape).reshape(-1, *shape)
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
