@@ -44,6 +44,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                        "rerun FORTE episodes and name each failure: missed walker, late forecast, phantom block"),
     "eval-nav": ("forte_gym.commands.eval_nav", "navigation benchmark: success rate and time to goal per scenario"),
     "nav-table": ("forte_gym.commands.nav_table", "one Table I from (run folder, method) rows of several eval-nav runs"),
+    "nav-compare": ("forte_gym.commands.nav_compare",
+                    "rows of eval-nav runs pooled over their draws, each paired with the first (sign test)"),
     "train-height": ("forte_gym.commands.train_height",
                      "train the HEIGHT-style DRL baseline (SB3 PPO) on a randomized scenario mix"),
     "soak": ("forte_gym.commands.soak", "many episodes in one process, resident memory per block (not in CI)"),

@@ -1,19 +1,17 @@
 """Per-step residual gains of the LDM (LDMPredictor(residual_gain=), forte_gym.prediction.ldm.gain)."""
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
 import pytest
 import torch
+from test_ldm_residual import TINY, _with_residual
 
 from forte_gym.prediction.ldm import LatentDiffusionOGM, LDMPredictor
 from forte_gym.prediction.ldm.data import synthetic_windows
 from forte_gym.prediction.ldm.gain import aggregate_samples, choose_gains, fit_residual_gain
 from forte_gym.prediction.track import track_forecast
-
-from test_ldm_residual import TINY, _with_residual
 
 
 def _moving_blob() -> tuple[np.ndarray, np.ndarray]:
@@ -112,3 +110,24 @@ def test_fit_recovers_the_gain_that_made_the_truth():
     assert np.all(fit.gains[worse] == 0.5) and np.all(fit.gains[~worse] >= 0.5)
     js = fit.to_json()
     assert len(js["residual_gain"]) == 10 and len(js["iou"]) == 3 and js["windows"] == 4
+
+
+def test_static_threshold_reaches_the_residual_base():
+    """Known answer: with a static-map probability of 0.7 under a moving blob (one hit, as for a
+    walker walking away from the sensor), the default threshold 0.5 masks it and the base holds
+    it still; ``static_threshold=0.85`` leaves it to cv-track, which moves it one row per step.
+    With zero gains every sample is that base exactly."""
+    from forte_gym.mapping.static_map import RECEDING_THRESHOLD
+
+    m = _model()
+    past, _ = _moving_blob()
+    static = np.where(past[-1] > 0, 0.7, 0.2).astype(np.float32)  # p_occ after one hit
+    zero = [0.0] * 10
+    g = torch.Generator
+    _, held = LDMPredictor(model=m, residual_gain=zero).forecast_from_inputs(past, static, 2, g().manual_seed(1))
+    _, moved = LDMPredictor(model=m, residual_gain=zero, static_threshold=RECEDING_THRESHOLD).forecast_from_inputs(
+        past, static, 2, g().manual_seed(1))
+    assert np.array_equal(held[0], track_forecast(past, static > 0.5, 10))
+    assert np.array_equal(moved[0], track_forecast(past, static > RECEDING_THRESHOLD, 10))
+    assert held[0, 9, 19:21, 30:32].sum() == 4  # the blob's last place (rows 19-20), kept
+    assert moved[0, 9, 29:31, 30:32].sum() == 4  # ten rows on

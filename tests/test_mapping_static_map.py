@@ -74,3 +74,50 @@ def test_occupied_wins_over_free_and_params_validate():
         StaticMapParams(p_occ=0.4)
     with pytest.raises(ValueError):
         StaticMapParams(p_min=0.6)
+
+
+def _receding_history(speed: float = 0.6, steps: int = 10):
+    """A sensor standing at the origin and a walker (0.25 m disc) on its x axis walking away at
+    ``speed`` m/s from 2 m, 0.1 s per scan."""
+    from forte_gym.mapping.history import History
+
+    poses = np.zeros((steps, 3))
+    scans = np.stack([cast_scan(p, WALL + [3.0, 0, 3.0, 0], discs=np.array([[2.0 + 0.1 * speed * k, 0.0, 0.25]]))
+                      for k, p in enumerate(poses)])  # a far wall at x = 6 m keeps the beams finite
+    return History(scans=scans.astype(np.float32), poses=poses, velocities=np.zeros((steps, 2)))
+
+
+def test_a_walker_walking_away_is_static_at_one_hit_and_moving_at_three():
+    from forte_gym.mapping.pipeline import prepare_forte_inputs
+    from forte_gym.mapping.static_map import RECEDING_THRESHOLD, static_params
+
+    h = _receding_history()
+    for thr, most_static in ((None, True), (RECEDING_THRESHOLD, False)):
+        inp = prepare_forte_inputs(h, params=static_params(thr))
+        walker = inp.past_ogm[-1].astype(bool)
+        walker[55:] = False  # not the wall at 6 m
+        assert walker.sum() >= 3
+        # its newest cells lie where the walker's own shadow kept every beam away: one hit makes
+        # them static at 0.5; three consecutive hits are needed at 0.85, which they never get
+        share = inp.static_binary[walker].mean()
+        assert share > 0.6 if most_static else share == 0.0
+        wall = inp.past_ogm[-1].astype(bool)
+        wall[:59] = False
+        assert wall.sum() > 10 and inp.static_binary[wall].all()  # the wall, hit every scan, stays static
+
+
+def test_cv_track_moves_a_receding_walker_only_with_the_receding_threshold():
+    from forte_gym.mapping.static_map import RECEDING_THRESHOLD
+    from forte_gym.prediction.track import ConstantVelocityTrackPredictor
+
+    h = _receding_history(speed=0.6)
+
+    def walker_row(probs):  # the mean row (x, 0.1 m each) of the walker's cells, wall left out
+        rows, _ = np.nonzero(probs[:55] >= 0.5)
+        return rows.mean()
+
+    frozen = ConstantVelocityTrackPredictor().forecast(h).probs
+    moving = ConstantVelocityTrackPredictor(static_threshold=RECEDING_THRESHOLD).forecast(h).probs
+    assert walker_row(frozen[9]) == pytest.approx(walker_row(frozen[0]), abs=0.5)  # held where it is
+    # 0.6 m/s for 9 more steps: 0.54 m, about 5 rows further
+    assert walker_row(moving[9]) - walker_row(moving[0]) == pytest.approx(5.4, abs=1.5)

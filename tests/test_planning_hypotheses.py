@@ -114,6 +114,27 @@ def test_chance_steps_constrain_the_early_steps_and_cost_the_whole_rollout():
         DWAParams(chance_steps=0)
 
 
+def test_a_hard_last_sample_blocks_what_it_meets_whatever_the_others_say():
+    """A walker straight ahead in the last of 8 samples only: P = 1/8, admissible at alpha 0.25;
+    with ``hard_last_sample`` (the last sample being cv-track's base under ``sample_base``) the
+    constraint counts it as meeting all 8, while the cost still reads 1/8. The same walker in
+    another sample is not hard."""
+    line = np.column_stack([0.05 * np.arange(1, 11), np.zeros(10)])[None]  # (1, 10, 2)
+    base = dict(forecast_margin=0.1, n_steps=TAU, chance_alpha=0.25)
+    last = np.zeros((8, TAU, 64, 64), np.float32)
+    walker(last[7], 0.4, 0.0)
+    soft = hypothesis_check(line, last, DWAParams(**base))
+    hard = hypothesis_check(line, last, DWAParams(**base, hard_last_sample=True))
+    assert soft.p_constrained[0] == hard.p_collision[0] == pytest.approx(1 / 8)
+    assert hard.p_constrained[0] == 1.0
+    ok = np.ones(1, bool)
+    agg = forecast_check(line, last.max(axis=0), DWAParams(**base))
+    assert admissible_set(ok, agg, "least_penetration", soft, 0.25)[1] == "ok"
+    assert admissible_set(ok, agg, "least_penetration", hard, 0.25)[1] == "static_only"
+    other = np.roll(last, -1, axis=0)  # the walker in sample 6, the last one empty
+    assert hypothesis_check(line, other, DWAParams(**base, hard_last_sample=True)).p_constrained[0] == pytest.approx(1 / 8)
+
+
 def test_alpha_zero_admits_exactly_what_the_max_aggregate_admits():
     """On random sample stacks the per-sample check at alpha = 0 agrees rollout by rollout with
     the max aggregate's forecast check (held and extrapolated past the horizon as well)."""

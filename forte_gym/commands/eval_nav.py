@@ -26,6 +26,13 @@ Resuming: run again with the same ``--out`` and the episodes whose rows exist ar
 rest are appended. Methods, scenarios and episodes may be added; a changed configuration
 (env kwargs, step cap, a method's resolved config) is refused with the differences named.
 
+Draws: ``--draws N`` runs the methods N times, draw k with ``ForteConfig.seed`` shifted by k
+(the LDM's sampling noise), into ``OUT/draw0`` .. ``OUT/draw{N-1}`` (each a run folder as above;
+draw 0 is the run without ``--draws``), and pools them per method in ``OUT/draws.json`` and
+``OUT/draws.md`` (:mod:`forte_gym.commands.nav.draws`). One draw of a sampling predictor moved a
+60-episode success rate by 12-13 points; ``nav-table`` and ``nav-compare`` read a draws folder
+as one pooled row.
+
 Backends: ``--backend local`` (``--workers`` processes) or ``--backend ray`` (Ray tasks on a
 local instance with ``--workers`` CPUs, or on the cluster at ``--ray-address``); both give
 the same rows for the same seeds (only the wall-clock columns differ).
@@ -87,6 +94,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-address", default=None, help="address of a Ray cluster (--backend ray; default: local)")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads per worker (forte_gym.threads.set_torch_threads)")
     parser.add_argument("--out", default=None, help="run folder (default: the next runs/eval_nav/NNN); reuse one to resume")
+    parser.add_argument("--draws", type=int, default=1,
+                        help="N > 1: N draws of the methods' sampling noise (ForteConfig.seed + k) into OUT/draw<k>, "
+                             "pooled in OUT/draws.md (forte_gym.commands.nav.draws)")
     parser.add_argument("--plots", action="store_true", help="write plots/paths_<scenario>.png from the run folder")
     parser.add_argument("--clips", default="", help="comma-separated METHOD:ENV:SEED episodes to rerun into clips/*.gif")
     parser.add_argument("--stills", default="", help="comma-separated METHOD:ENV:SEED episodes to rerun into "
@@ -270,16 +280,13 @@ def _print_registry() -> None:
     print("scenarios:", ", ".join(PROTOCOL_SEEDS))
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.list:
-        _print_registry()
-        return 0
-    methods = resolve_methods(_names(args.methods))
-    envs = _names(args.envs)
-    check_envs(envs)
+def _run_folder(args: argparse.Namespace, methods: list[MethodSpec], envs: list[str], out: Path | None,
+                extras: bool = True) -> RunFolder:
+    """One run folder (one draw): its episodes, summary and table; with ``extras`` the plots,
+    clips and stills asked for."""
     overrides, env_kwargs = json.loads(args.overrides), json.loads(args.env_kwargs)
     options, resolved = resolve_configs(methods, args.predictor, overrides)
-    folder = RunFolder(Path(args.out) if args.out else next_run_dir(Path("runs") / "eval_nav"))
+    folder = RunFolder(out if out is not None else next_run_dir(Path("runs") / "eval_nav"))
     this_run = build_config(args, methods, envs, resolved, env_kwargs)
     config = folder.adopt_config(this_run)
     prior = folder.rows()
@@ -291,11 +298,48 @@ def run(args: argparse.Namespace) -> int:
     table = _write_report(folder, config)
     print(table)
     written = ["config.json", "episodes.csv", "trajectories.jsonl", "summary.json", "table.md"]
-    if args.plots:
+    if extras and args.plots:
         written += [str(p.relative_to(folder.path)) for p in _write_plots(folder, config)]
-    if args.clips:
+    if extras and args.clips:
         written += [str(p.relative_to(folder.path)) for p in _write_clips(folder, config, args)]
-    if args.stills:
+    if extras and args.stills:
         written += [str(p.relative_to(folder.path)) for p in _write_stills(folder, config, args)]
     print(f"wrote {folder.path}/({', '.join(written)})")
+    return folder
+
+
+def _run_draws(args: argparse.Namespace, methods: list[MethodSpec], envs: list[str]) -> None:
+    """``--draws N``: draws 0..N-1 into ``OUT/draw<k>`` (draw k's overrides from
+    :func:`~forte_gym.commands.nav.draws.draw_overrides`; plots, clips and stills from draw 0),
+    then ``OUT/draws.json`` and ``OUT/draws.md``."""
+    from forte_gym.commands.nav.draws import DRAWS_MD, draw_dir, draw_overrides, write_draws_report
+
+    fixed = [m.name for m in methods if not m.accepts_overrides]
+    if fixed:
+        raise SystemExit(f"--draws needs methods whose seed --overrides can set; {fixed} take none "
+                         "(run them once, without --draws)")
+    out = Path(args.out) if args.out else next_run_dir(Path("runs") / "eval_nav")
+    if (out / "episodes.csv").exists():
+        raise SystemExit(f"{out} is a run folder of one draw; --draws writes draw<k> subfolders: give another --out")
+    overrides = json.loads(args.overrides)
+    for k in range(args.draws):
+        draw_args = argparse.Namespace(**{**vars(args), "overrides": json.dumps(draw_overrides(overrides, k))})
+        _run_folder(draw_args, methods, envs, draw_dir(out, k), extras=k == 0)
+    print(write_draws_report(out, [m.name for m in methods]))
+    print(f"wrote {out}/({', '.join(f'draw{k}' for k in range(args.draws))}, draws.json, {DRAWS_MD})")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.list:
+        _print_registry()
+        return 0
+    methods = resolve_methods(_names(args.methods))
+    envs = _names(args.envs)
+    check_envs(envs)
+    if args.draws < 1:
+        raise SystemExit(f"--draws must be at least 1, got {args.draws}")
+    if args.draws > 1:
+        _run_draws(args, methods, envs)
+    else:
+        _run_folder(args, methods, envs, Path(args.out) if args.out else None)
     return 0

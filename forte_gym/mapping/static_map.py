@@ -56,6 +56,18 @@ class StaticMapParams:
 
 DEFAULT_STATIC_MAP = StaticMapParams()
 
+RECEDING_THRESHOLD = 0.85
+"""A binary threshold that takes three consecutive hits without a free update (log-odds
+3 logit(0.7) = 2.54 > logit(0.85) = 1.73 > 2 logit(0.7)), where the default 0.5 takes one.
+The cells a walker moves into when it walks away from the sensor lie in its own shadow, so no
+beam frees them before it arrives: at 0.5 its first hit makes them static, and the walker with
+them (``static_params``; stop 41, ``docs/prediction.md``)."""
+
+
+def static_params(threshold: float | None = None) -> StaticMapParams:
+    """The static map's parameters with the binary ``threshold`` (None: the default's, 0.5)."""
+    return DEFAULT_STATIC_MAP if threshold is None else StaticMapParams(threshold=float(threshold))
+
 
 def _logit(p: float) -> float:
     return float(np.log(p / (1.0 - p)))

@@ -149,6 +149,10 @@ class DWAParams:
     # the cost still counts the samples met over the whole rollout
     chance_steps: int | None = None
     w_collision_prob: float = 1.0  # weight of that fraction in the cost (with chance_alpha)
+    # the last sample as a hard hypothesis: a rollout meeting it counts as meeting every sample in
+    # the constraint (not in the cost). With ForteConfig.sample_base the last sample is the LDM's
+    # residual base, cv-track's forecast, so the samples may add to it but not overrule it
+    hard_last_sample: bool = False
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
@@ -435,10 +439,14 @@ def hypothesis_check(pts: np.ndarray, samples: np.ndarray, p: DWAParams,
     hits = hypothesis_hits(pts, layer, packed, len(samples), g)
     p_col = hits.mean(axis=1)
     if p.chance_steps is None or p.chance_steps >= len(layer):
-        return HypothesisCheck(hits=hits, p_collision=p_col, p_constrained=p_col)
-    m = p.chance_steps
-    early = hypothesis_hits(pts[:, :m], layer[:m], packed, len(samples), g)
-    return HypothesisCheck(hits=hits, p_collision=p_col, p_constrained=early.mean(axis=1))
+        early = hits
+    else:
+        m = p.chance_steps
+        early = hypothesis_hits(pts[:, :m], layer[:m], packed, len(samples), g)
+    p_con = early.mean(axis=1)
+    if p.hard_last_sample:
+        p_con = np.where(early[:, -1], 1.0, p_con)
+    return HypothesisCheck(hits=hits, p_collision=p_col, p_constrained=p_con)
 
 
 def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback: str,

@@ -12,6 +12,7 @@ from forte_gym.mapping.alignment import align_scans, forte_prediction_frame
 from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
 from forte_gym.mapping.ogm import scans_to_ogm
+from forte_gym.mapping.static_map import DEFAULT_STATIC_MAP, StaticMapParams, static_params
 from forte_gym.prediction.base import Forecast, History
 from forte_gym.spec import CONTROL_DT
 
@@ -60,10 +61,13 @@ def flow_forecast(past_ogm: np.ndarray, static: np.ndarray, tau: int, lag: int, 
 class ForteInputsPredictor:
     """A deterministic predictor computed from the FORTE inputs (aligned past OGMs and the
     static map's binary mask, ``prepare_forte_inputs``): subclasses set ``tau`` and ``grid``
-    and implement ``forecast_from_inputs(past_ogm, static_binary, dt) -> (tau, H, W)``."""
+    and implement ``forecast_from_inputs(past_ogm, static_binary, dt) -> (tau, H, W)``.
+    ``static_map``: the static map's parameters (``static_threshold=`` of the subclasses sets its
+    binary threshold, :func:`forte_gym.mapping.static_map.static_params`)."""
 
     tau: int
     grid: GridSpec
+    static_map: StaticMapParams = DEFAULT_STATIC_MAP
 
     def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
         raise NotImplementedError
@@ -71,7 +75,7 @@ class ForteInputsPredictor:
     def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
         from forte_gym.mapping.pipeline import prepare_forte_inputs
 
-        inp = prepare_forte_inputs(history, self.grid)
+        inp = prepare_forte_inputs(history, self.grid, self.static_map)
         probs = self.forecast_from_inputs(inp.past_ogm, inp.static_binary, history.dt)
         return Forecast(probs=probs, frames=np.tile(np.asarray(inp.frame, dtype=np.float64), (self.tau, 1)),
                         n_samples=1)
@@ -89,8 +93,10 @@ class ConstantVelocityFlowPredictor(ForteInputsPredictor):
 
     name = "cv-flow"
 
-    def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, lag: int = 3, max_speed: float = 1.6) -> None:
+    def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, lag: int = 3, max_speed: float = 1.6,
+                 static_threshold: float | None = None) -> None:
         self.tau, self.grid, self.lag, self.max_speed = int(tau), grid, int(lag), float(max_speed)
+        self.static_map = static_params(static_threshold)
 
     def forecast_from_inputs(self, past_ogm: np.ndarray, static_binary: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
         """Aligned (T, H, W) past OGMs + (H, W) static mask -> (tau, H, W) float32 forecast."""

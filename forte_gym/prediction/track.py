@@ -24,6 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from forte_gym.mapping.grid import DEFAULT_GRID, GridSpec
+from forte_gym.mapping.static_map import static_params
 from forte_gym.prediction.simple import ForteInputsPredictor
 from forte_gym.spec import CONTROL_DT
 
@@ -121,14 +122,18 @@ class ConstantVelocityTrackPredictor(ForteInputsPredictor):
     """cv-track: blobs of non-static occupancy tracked over the aligned past and moved on at
     their fitted constant velocity (module docstring); a no-learning baseline, deterministic.
 
-    ``max_speed`` is in m/s; the other settings are :class:`TrackParams`'.
+    ``max_speed`` is in m/s; the other settings are :class:`TrackParams`'. ``static_threshold``:
+    the static map's binary threshold (None: 0.5; ``RECEDING_THRESHOLD`` keeps walkers that walk
+    away from the sensor out of the static mask, :mod:`forte_gym.mapping.static_map`).
     """
 
     name = "cv-track"
 
     def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, max_speed: float = 1.8,
-                 gate_cells: float = 2.5, fit_frames: int = 6, min_track: int = 3) -> None:
+                 gate_cells: float = 2.5, fit_frames: int = 6, min_track: int = 3,
+                 static_threshold: float | None = None) -> None:
         self.tau, self.grid, self.max_speed = int(tau), grid, float(max_speed)
+        self.static_map = static_params(static_threshold)
         self._kw = dict(gate_cells=gate_cells, fit_frames=fit_frames, min_track=min_track)
 
     def params(self, dt: float = CONTROL_DT) -> TrackParams:

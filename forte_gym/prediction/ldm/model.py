@@ -33,28 +33,32 @@ from .sampler import DDIMSampler
 from .schedule import alpha_sigma, q_sample, v_target, x0_from_v
 
 
-def _no_learning_forecast(predictor, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor:
+def _no_learning_forecast(predictor, past_ogm: torch.Tensor, static_map: torch.Tensor,
+                          threshold: float | None = None) -> torch.Tensor:
     """``predictor.forecast_from_inputs`` of each window (B, tau, 64, 64), with m_t thresholded
-    as the static-map pipeline does, on the CPU (numpy, no gradient)."""
-    from forte_gym.mapping.static_map import StaticMapParams
+    as the static-map pipeline does (at ``threshold``; None: the default's), on the CPU (numpy,
+    no gradient)."""
+    from forte_gym.mapping.static_map import static_params
 
     past = past_ogm.detach().float().cpu().numpy()
-    static = static_map.detach().float().cpu().numpy() > StaticMapParams().threshold
+    static = static_map.detach().float().cpu().numpy() > static_params(threshold).threshold
     return torch.as_tensor(np.stack([predictor.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
 
 
-def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
+def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int,
+                    threshold: float | None = None) -> torch.Tensor:
     """The cv-flow predictor's forecast (B, tau, 64, 64) of each window (its defaults)."""
     from forte_gym.prediction.simple import ConstantVelocityFlowPredictor
 
-    return _no_learning_forecast(ConstantVelocityFlowPredictor(tau=tau), past_ogm, static_map)
+    return _no_learning_forecast(ConstantVelocityFlowPredictor(tau=tau), past_ogm, static_map, threshold)
 
 
-def cvtrack_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int) -> torch.Tensor:
+def cvtrack_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int,
+                     threshold: float | None = None) -> torch.Tensor:
     """The cv-track predictor's forecast (B, tau, 64, 64) of each window (its defaults)."""
     from forte_gym.prediction.track import ConstantVelocityTrackPredictor
 
-    return _no_learning_forecast(ConstantVelocityTrackPredictor(tau=tau), past_ogm, static_map)
+    return _no_learning_forecast(ConstantVelocityTrackPredictor(tau=tau), past_ogm, static_map, threshold)
 
 
 NO_LEARNING_BASES = {"cvflow": cvflow_forecast, "cvtrack": cvtrack_forecast}
@@ -66,6 +70,7 @@ class LatentDiffusionOGM(nn.Module):
     def __init__(self, cfg: LDMConfig) -> None:
         super().__init__()
         self.cfg = cfg
+        self.static_threshold: float | None = None  # m_t's threshold for a no-learning residual base (run time)
         ae = cfg.autoencoder
         self.autoencoder = OGMAutoencoder(ae)
         self.conditioner = Conditioner(cfg.condition)
@@ -152,14 +157,17 @@ class LatentDiffusionOGM(nn.Module):
         """The forecast (B, tau, 64, 64) in [0, 1] whose latents are the residual base b_k: the last
         aligned past OGM held (``"last"``), the prior's forecast (``"prior"``), cv-flow's
         (``"cvflow"``) or cv-track's (``"cvtrack"``); None for ``"none"``. A sample whose generated
-        residual is zero decodes to (about) this forecast."""
+        residual is zero decodes to (about) this forecast. The no-learning bases threshold m_t at
+        ``self.static_threshold`` (None: the static map's default; a run-time setting,
+        ``LDMPredictor(static_threshold=)``, not part of the weights)."""
         residual, tau = self.cfg.diffusion.residual, self.cfg.tau
         if residual == "none":
             return None
         if residual == "last":
             return past_ogm[:, -1:].expand(-1, tau, -1, -1)
         if residual in NO_LEARNING_BASES:
-            return NO_LEARNING_BASES[residual](past_ogm, static_map, tau).to(past_ogm.device, past_ogm.dtype)
+            return NO_LEARNING_BASES[residual](past_ogm, static_map, tau, self.static_threshold).to(
+                past_ogm.device, past_ogm.dtype)
         return self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype)
 
     @torch.no_grad()

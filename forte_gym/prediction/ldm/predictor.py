@@ -71,6 +71,11 @@ class LDMPredictor:
         every sample, g_k = 1 the model's own. A shrinkage read off validation windows
         (``forte_gym.prediction.ldm.gain``; our extension, off by default). Weights without a
         residual base refuse it
+    static_threshold: the static map's binary threshold, for the m_t mask of the inputs and of
+        the residual base (None: 0.5, what the weights were trained with; the network reads m_t's
+        probabilities, which the threshold leaves alone). ``RECEDING_THRESHOLD`` (0.85) keeps
+        walkers that walk away from the sensor out of the mask, so cv-track's base moves them
+        (:mod:`forte_gym.mapping.static_map`; our extension, off by default; stop 41)
 
     The weights are loaded and checked (shape, finiteness) here, so bad weights fail at
     construction, never at the first forecast.
@@ -94,6 +99,7 @@ class LDMPredictor:
         with_base: bool = False,
         compile: bool = False,
         residual_gain: list[float] | tuple[float, ...] | str | Path | None = None,
+        static_threshold: float | None = None,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if model is None:
@@ -119,6 +125,11 @@ class LDMPredictor:
             raise ValueError(f"with_base: the weights {self.weights} generate the future latents themselves "
                              "(diffusion.residual = 'none'); there is no residual base to add")
         self.with_base = bool(with_base)
+        from forte_gym.mapping.static_map import static_params
+
+        # the static map's binary threshold: for the inputs' m_t mask and the residual base
+        self.static_map = static_params(static_threshold)
+        self.static_threshold = static_threshold  # handed to the model at each forecast
         self.residual_gain = None
         if residual_gain is not None:
             if self.model.cfg.diffusion.residual == "none":
@@ -160,6 +171,7 @@ class LDMPredictor:
         (N_s, tau, H, W); with ``with_base`` the base forecast is appended: N_s + 1)."""
         threads = self.threads or predictor_threads()
         workers = threads if self.sample_parallel and self.device.type == "cpu" else 1
+        self.model.static_threshold = self.static_threshold  # a model shared by two predictors serves each its own
         with torch_threads(threads):  # every torch op of the forecast
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
@@ -189,7 +201,7 @@ class LDMPredictor:
         from forte_gym.mapping.pipeline import prepare_forte_inputs
 
         t0 = time.perf_counter()
-        inputs = prepare_forte_inputs(history, self.grid)
+        inputs = prepare_forte_inputs(history, self.grid, self.static_map)
         t1 = time.perf_counter()
         probs, samples = self.forecast_from_inputs(inputs.past_ogm, inputs.static_prob, n_samples, generator)
         t2 = time.perf_counter()
