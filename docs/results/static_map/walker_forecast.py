@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 import forte_gym  # noqa: F401
+from forte_gym.geometry import inverse_transform_points
 from forte_gym.mapping.grid import DEFAULT_GRID as G
 from forte_gym.mapping.history import HistoryBuffer
 from forte_gym.mapping.transform import transform_grids
@@ -43,12 +44,6 @@ def inside(p):
     return (p[:, 0] > 0.3) & (p[:, 0] < 6.1) & (np.abs(p[:, 1]) < 2.9)
 
 
-def to_robot(pose, xy):
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    d = xy - pose[:2]
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
-
-
 for seed in seeds:
     env = gym.make(env_id)
     orc = make_predictor("oracle", tau=10, grid=G)
@@ -65,7 +60,7 @@ for seed in seeds:
         pose = np.asarray(obs["pose"], np.float64)
         now = u.crowd.states()
         fut = u.privileged_future_humans(K)[K - 1]
-        p0, pk = to_robot(pose, now[:, :2]), to_robot(pose, fut[:, :2])
+        p0, pk = inverse_transform_points(pose, now[:, :2]), inverse_transform_points(pose, fut[:, :2])
         ok = inside(p0) & inside(pk)
         gaps = np.linalg.norm(pk[:, None] - pk[None], axis=-1) + 10 * np.eye(len(pk))
         ok &= gaps.min(1) > 1.2

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 import forte_gym  # noqa: F401
+from forte_gym.geometry import inverse_transform_points, rotate_vectors
 from forte_gym.mapping.grid import DEFAULT_GRID as G
 from forte_gym.mapping.history import HistoryBuffer
 from forte_gym.mapping.pipeline import prepare_forte_inputs
@@ -26,12 +27,6 @@ env_id, seeds = sys.argv[1], [int(s) for s in sys.argv[2].split(",")]
 params = static_params(float(sys.argv[3]) if len(sys.argv) > 3 else None)
 centres = G.cell_centers()
 res = {"oncoming": [], "receding": [], "slow": []}
-
-
-def to_robot(pose, xy):
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    d = xy - pose[:2]
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
 
 
 for seed in seeds:
@@ -47,9 +42,8 @@ for seed in seeds:
         st = env.unwrapped.crowd.states()
         inp = prepare_forte_inputs(hb.as_history(), params=params)
         now, static = inp.past_ogm[-1] >= 0.5, inp.static_binary >= 0.5
-        p0 = to_robot(pose, st[:, :2])
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        v = np.stack([c * st[:, 2] + s * st[:, 3], -s * st[:, 2] + c * st[:, 3]], -1)
+        p0 = inverse_transform_points(pose, st[:, :2])
+        v = rotate_vectors(-pose[2], st[:, 2:4])
         for i in range(len(st)):
             if not (0.3 < p0[i, 0] < 6.1 and abs(p0[i, 1]) < 2.9):
                 continue
