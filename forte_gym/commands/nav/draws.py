@@ -34,11 +34,12 @@ from typing import Any
 
 import numpy as np
 
+from forte_gym.commands.nav.report import short_env
 from forte_gym.metrics.navigation import Z_95, wilson_interval
 
 __all__ = ["DRAWS_JSON", "DRAWS_MD", "Draws", "draw_dir", "draw_overrides", "draw_folders", "parse_source",
            "read_method_rows", "load_draws", "pooled_stats", "paired_comparison", "sign_test_p",
-           "markdown_pooled", "markdown_comparison"]
+           "markdown_pooled", "markdown_comparison", "write_draws_report"]
 
 DRAW_PREFIX = "draw"
 DRAWS_JSON, DRAWS_MD = "draws.json", "draws.md"
@@ -200,17 +201,11 @@ def paired_comparison(a: Draws, b: Draws) -> dict[str, Any]:
                      for e in envs}, "overall": _paired(sa, sb)}
 
 
-def _short(env: str) -> str:
-    from forte_gym.commands.nav.report import short_env
-
-    return short_env(env)
-
-
 def markdown_pooled(rows: Mapping[str, Mapping[str, Any]]) -> str:
     """One table: per labelled row, the pooled SR per scenario, the mean, each draw's mean and
     the episodes that end differently across draws."""
     envs = sorted({e for st in rows.values() for e in st["envs"]})
-    lines = ["| row | draws | " + " | ".join(f"{_short(e)} SR %" for e in envs)
+    lines = ["| row | draws | " + " | ".join(f"{short_env(e)} SR %" for e in envs)
              + " | mean SR % [95 %] | mean SR % per draw | episodes differing |",
              "|---|---:|" + "---:|" * len(envs) + "---:|---|---:|"]
     for label, st in rows.items():
@@ -229,7 +224,7 @@ def markdown_comparison(label_a: str, label_b: str, cmp: Mapping[str, Any]) -> s
     """One table: row a against row b per scenario and over all."""
     lines = [f"| {label_a} vs {label_b} | episodes | SR % a | SR % b | a - b, points [95 %] | a better | b better | sign test p |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for name, c in [*((_short(e), c) for e, c in cmp["envs"].items()), ("all", cmp["overall"])]:
+    for name, c in [*((short_env(e), c) for e, c in cmp["envs"].items()), ("all", cmp["overall"])]:
         lo, hi = c["diff_ci95"]
         lines.append(f"| {name} | {c['episodes']} | {c['sr_a']:.1f} | {c['sr_b']:.1f} | {c['diff']:+.1f} [{lo:+.0f}, {hi:+.0f}] "
                      f"| {c['a_better']} | {c['b_better']} | {c['p_sign']:.3f} |")

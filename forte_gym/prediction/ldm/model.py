@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from forte_gym.mapping.static_map import DEFAULT_STATIC_MAP
 from forte_gym.threads import torch_threads
 
 from .autoencoder import OGMAutoencoder
@@ -34,19 +35,16 @@ from .schedule import alpha_sigma, q_sample, v_target, x0_from_v
 
 
 def _no_learning_forecast(predictor, past_ogm: torch.Tensor, static_map: torch.Tensor,
-                          threshold: float | None = None) -> torch.Tensor:
+                          threshold: float = DEFAULT_STATIC_MAP.threshold) -> torch.Tensor:
     """``predictor.forecast_from_inputs`` of each window (B, tau, 64, 64), with m_t thresholded
-    as the static-map pipeline does (at ``threshold``; None: the default's), on the CPU (numpy,
-    no gradient)."""
-    from forte_gym.mapping.static_map import static_params
-
+    at ``threshold`` as the static-map pipeline does, on the CPU (numpy, no gradient)."""
     past = past_ogm.detach().float().cpu().numpy()
-    static = static_map.detach().float().cpu().numpy() > static_params(threshold).threshold
+    static = static_map.detach().float().cpu().numpy() > threshold
     return torch.as_tensor(np.stack([predictor.forecast_from_inputs(p, s) for p, s in zip(past, static)]))
 
 
 def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int,
-                    threshold: float | None = None) -> torch.Tensor:
+                    threshold: float = DEFAULT_STATIC_MAP.threshold) -> torch.Tensor:
     """The cv-flow predictor's forecast (B, tau, 64, 64) of each window (its defaults)."""
     from forte_gym.prediction.simple import ConstantVelocityFlowPredictor
 
@@ -54,7 +52,7 @@ def cvflow_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int,
 
 
 def cvtrack_forecast(past_ogm: torch.Tensor, static_map: torch.Tensor, tau: int,
-                     threshold: float | None = None) -> torch.Tensor:
+                     threshold: float = DEFAULT_STATIC_MAP.threshold) -> torch.Tensor:
     """The cv-track predictor's forecast (B, tau, 64, 64) of each window (its defaults)."""
     from forte_gym.prediction.track import ConstantVelocityTrackPredictor
 
@@ -70,7 +68,7 @@ class LatentDiffusionOGM(nn.Module):
     def __init__(self, cfg: LDMConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.static_threshold: float | None = None  # m_t's threshold for a no-learning residual base (run time)
+        self.static_threshold = DEFAULT_STATIC_MAP.threshold  # m_t's threshold for a no-learning base (run time)
         ae = cfg.autoencoder
         self.autoencoder = OGMAutoencoder(ae)
         self.conditioner = Conditioner(cfg.condition)
@@ -158,7 +156,7 @@ class LatentDiffusionOGM(nn.Module):
         aligned past OGM held (``"last"``), the prior's forecast (``"prior"``), cv-flow's
         (``"cvflow"``) or cv-track's (``"cvtrack"``); None for ``"none"``. A sample whose generated
         residual is zero decodes to (about) this forecast. The no-learning bases threshold m_t at
-        ``self.static_threshold`` (None: the static map's default; a run-time setting,
+        ``self.static_threshold`` (the static map's default 0.5 unless set; a run-time setting,
         ``LDMPredictor(static_threshold=)``, not part of the weights)."""
         residual, tau = self.cfg.diffusion.residual, self.cfg.tau
         if residual == "none":

@@ -127,9 +127,8 @@ class LDMPredictor:
         self.with_base = bool(with_base)
         from forte_gym.mapping.static_map import static_params
 
-        # the static map's binary threshold: for the inputs' m_t mask and the residual base
+        # the static map's binary threshold: for the inputs' m_t mask and the residual base's
         self.static_map = static_params(static_threshold)
-        self.static_threshold = static_threshold  # handed to the model at each forecast
         self.residual_gain = None
         if residual_gain is not None:
             if self.model.cfg.diffusion.residual == "none":
@@ -171,7 +170,7 @@ class LDMPredictor:
         (N_s, tau, H, W); with ``with_base`` the base forecast is appended: N_s + 1)."""
         threads = self.threads or predictor_threads()
         workers = threads if self.sample_parallel and self.device.type == "cpu" else 1
-        self.model.static_threshold = self.static_threshold  # a model shared by two predictors serves each its own
+        self.model.static_threshold = self.static_map.threshold  # a model shared by two predictors serves each its own
         with torch_threads(threads):  # every torch op of the forecast
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
