@@ -1,6 +1,8 @@
 # One command each (see README):
 #   make demo   -- set up .venv and run the main job (FORTE on ForteCorridor-v0, writes a GIF)
 #   make test   -- set up .venv and run the default (CI) test suite
+#   make test-all -- the same with the slow tests (training, full evaluations; docs/developer.md)
+#   make bench  -- env steps/s of every registered id (forte-gym bench env)
 # setup installs the test and ray extras (ray: ~81 MB download, ~260 MB installed, ~11 s on
 # this project's 2-core machine) so CI runs the local-vs-Ray eval-nav test.
 PYTHON ?= python3
@@ -34,7 +36,7 @@ lint: setup
 	$(VENV)/bin/ruff check .
 
 bench: setup
-	$(VENV)/bin/forte-gym bench-env
+	$(VENV)/bin/forte-gym bench env
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -5,7 +5,7 @@ from setuptools import find_packages, setup
 
 setup(
     name="forte-gym",
-    version="0.1.0",
+    version="0.2.0",
     description="FORTE crowd navigation: LiDAR OGM forecasting with latent diffusion and "
     "topology-driven spatiotemporal risk-aware planning, on pymunk Gymnasium environments",
     long_description=open("README.md", encoding="utf-8").read(),
@@ -42,5 +42,7 @@ setup(
         # the baselines register themselves (policies.make_policy / prediction.make_predictor)
         "forte_gym.methods": ["baselines = baselines.nav_methods:NAV_METHODS"],
         "forte_gym.predictors": ["baselines = baselines.nav_methods:PREDICTORS"],
+        # ... and hand the CLI their training and import functions (forte_gym.commands.hooks)
+        "forte_gym.commands": ["baselines = baselines.nav_methods:COMMAND_HOOKS"],
     },
 )

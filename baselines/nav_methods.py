@@ -1,10 +1,14 @@
-"""The baselines' registry entries: their navigation methods and their predictors.
+"""The baselines' registry entries: their navigation methods, their predictors and the hooks of
+their commands.
 
-``setup.py`` declares both tables as entry points, so ``policies.make_policy`` and
-``forte_gym.prediction.base.make_predictor`` find them without the core naming this package:
+``setup.py`` declares the tables as entry points, so ``policies.make_policy``,
+``forte_gym.prediction.base.make_predictor`` and the CLI find them without the core naming this
+package:
 
 - ``forte_gym.methods``: ``NAV_METHODS`` (``make_policy("height")``, ``make_policy("scope")``, ...);
-- ``forte_gym.predictors``: ``PREDICTORS`` (``make_predictor("scope")``, ...).
+- ``forte_gym.predictors``: ``PREDICTORS`` (``make_predictor("scope")``, ...);
+- ``forte_gym.commands``: ``COMMAND_HOOKS`` (what ``forte-gym train-scope``, ``import-scope`` and
+  ``train-height`` call; ``forte_gym.commands.hooks``).
 
 Kept light: everything heavy is imported inside the factories (see ``policies.registry``).
 """
@@ -81,4 +85,17 @@ PREDICTORS: dict[str, dict[str, Any]] = {
                 "description": "SCOPE++ (SCOPE with the static map input)"},
     "so-scope": {"factory": "baselines.scope.predictor:make_so_scope_predictor", "consumes": ("tau",),
                  "description": "SO-SCOPE (deterministic, statistical uncertainty)"},
+}
+
+# what forte-gym's train-scope, import-scope and train-height call (forte_gym.commands.hooks):
+# hook name -> "module:attr", imported on first use
+COMMAND_HOOKS: dict[str, str] = {
+    "scope.methods": "baselines.scope.model:METHODS",
+    "scope.recipes": "baselines.scope.train:SCOPE_RECIPES",
+    "scope.train_config": "baselines.scope.train:ScopeTrainConfig",
+    "scope.train": "baselines.scope.train:train_scope",
+    "scope.import_reference": "baselines.scope.reference:import_reference_checkpoint",
+    "scope.load_network": "baselines.scope.checkpoint:load_network",
+    "height.train_config": "baselines.height.train:TrainConfig",
+    "height.train": "baselines.height.train:train",
 }

@@ -146,6 +146,7 @@ class ForteEnv(gym.Env):
         })
         self._overlay: Overlay | None = None
         self._renderer: TopDownRenderer | None = None
+        self._render_px_per_m = 40.0
         self._window = HumanWindow(self.metadata["render_fps"])
         self.crowd: Crowd | None = None
         self.space: pymunk.Space | None = None
@@ -397,12 +398,19 @@ class ForteEnv(gym.Env):
         (``world_to_px`` maps (N, 2) world metres to (N, 2) float pixel (col, row)); None clears."""
         self._overlay = fn
 
+    def set_render_scale(self, px_per_m: float) -> None:
+        """Pixels per metre of the rendered frames (default 40); the next frame uses it."""
+        if not (np.isfinite(px_per_m) and px_per_m > 0):
+            raise ValueError(f"px_per_m must be a positive number, got {px_per_m!r}")
+        self._render_px_per_m = float(px_per_m)
+        self._renderer = None
+
     def world_to_px(self, pts: np.ndarray) -> np.ndarray:
         return self._get_renderer().world_to_px(pts)
 
     def _get_renderer(self) -> TopDownRenderer:
         if self._renderer is None:
-            self._renderer = TopDownRenderer(self.world)
+            self._renderer = TopDownRenderer(self.world, px_per_m=self._render_px_per_m)
         return self._renderer
 
     def render_frame(self, show_routes: bool = False) -> np.ndarray:

@@ -21,34 +21,39 @@ os.environ.setdefault("GOMP_SPINCOUNT", "20000")
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("forte_gym.commands.demo", "the main job: run a policy on ForteCorridor-v0, print outcomes, write a GIF"),
-    "bench-env": ("forte_gym.commands.bench_env", "env steps per second for every registered id"),
     "render-scenarios": ("forte_gym.commands.render_scenarios", "render a picture of every scenario"),
     "collect": ("forte_gym.commands.collect", "collect an OGM dataset in the OGM-Turtlebot2 layout"),
-    "bench-mapping": ("forte_gym.commands.bench_mapping", "speed of OGM construction, alignment, static map, grid transform, loader"),
-    "predict-bench": ("forte_gym.commands.predict_bench", "prediction benchmark: IoU/SSIM/NMI per step and latency"),
-    "bench-ldm": ("forte_gym.commands.bench_ldm",
-                  "LDM forecast latency in several thread layouts, side by side, on inputs from a drive"),
     "train-ldm": ("forte_gym.commands.train_ldm", "train the LDM predictor (autoencoder, then denoiser)"),
     "train-scope": ("forte_gym.commands.train_scope",
                     "train a SCOPE-family predictor (scope, scope++ or so-scope, distilled from a SCOPE teacher)"),
     "import-scope": ("forte_gym.commands.import_scope",
                      "convert a TempleRAIL reference checkpoint (.pth) of scope, scope++ or so-scope to our weights"),
-    "bench-planning": ("forte_gym.commands.bench_planning", "speed of TSR, DWA and TEB-like planners"),
-    "bench-step": ("forte_gym.commands.bench_step",
-                   "FORTE control-step median from a plain Python script vs the CLI, side by side"),
-    "fit-residual-gain": ("forte_gym.commands.fit_residual_gain",
-                          "per-step residual gains of an LDM (shrinkage toward its base) on validation windows"),
-    "forecast-closed-loop": ("forte_gym.commands.forecast_closed_loop",
-                             "forecast quality along simulated drives vs the oracle (predicted motion)"),
-    "trace-failures": ("forte_gym.commands.trace_failures",
-                       "rerun FORTE episodes and name each failure: missed walker, late forecast, phantom block"),
-    "eval-nav": ("forte_gym.commands.eval_nav", "navigation benchmark: success rate and time to goal per scenario"),
-    "nav-table": ("forte_gym.commands.nav_table", "one Table I from (run folder, method) rows of several eval-nav runs"),
-    "nav-compare": ("forte_gym.commands.nav_compare",
-                    "rows of eval-nav runs pooled over their draws, each paired with the first (sign test)"),
     "train-height": ("forte_gym.commands.train_height",
                      "train the HEIGHT-style DRL baseline (SB3 PPO) on a randomized scenario mix"),
-    "soak": ("forte_gym.commands.soak", "many episodes in one process, resident memory per block (not in CI)"),
+    "predict-bench": ("forte_gym.commands.predict_bench",
+                      "prediction benchmark: on a dataset (--data: IoU/SSIM/NMI per step, latency) or along simulated "
+                      "drives (--closed-loop: against the oracle), with the same motion metrics"),
+    "eval-nav": ("forte_gym.commands.eval_nav", "navigation benchmark: success rate and time to goal per scenario"),
+    "nav-report": ("forte_gym.commands.nav_report",
+                   "report of eval-nav run folders: one table of (folder, method) rows, --compare (paired sign "
+                   "tests), --update FILE.md (its generated tables)"),
+    "trace-failures": ("forte_gym.commands.trace_failures",
+                       "rerun FORTE episodes and name each failure: missed walker, late forecast, phantom block"),
+    "bench": ("forte_gym.commands.bench",
+              "speed and memory benchmarks: bench env | mapping | planning | ldm | step | soak"),
+}
+
+# names of earlier subcommands -> what does their job now (not subcommands: main() answers them)
+RENAMED: dict[str, str] = {
+    "nav-table": "forte-gym nav-report --row LABEL=FOLDER:METHOD ...",
+    "nav-compare": "forte-gym nav-report --compare --row LABEL=SOURCE ...",
+    "forecast-closed-loop": "forte-gym predict-bench --closed-loop",
+    "bench-env": "forte-gym bench env",
+    "bench-mapping": "forte-gym bench mapping",
+    "bench-planning": "forte-gym bench planning",
+    "bench-ldm": "forte-gym bench ldm",
+    "bench-step": "forte-gym bench step",
+    "soak": "forte-gym bench soak",
 }
 
 
@@ -57,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     argv = sys.argv[1:] if argv is None else argv
     chosen = next((a for a in argv if not a.startswith("-")), None)
+    if chosen in RENAMED:
+        parser.error(f"{chosen} is now `{RENAMED[chosen]}`")
     modules = {}
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)

@@ -1,5 +1,6 @@
-"""One episode loop for every caller: the benchmark, the demo, the soak and timing commands,
-the closed-loop forecast study, data collection and the HEIGHT agent's held-out evaluation.
+"""One episode loop for every caller: the benchmark, the demo, ``bench soak`` and the timing
+commands, ``predict-bench --closed-loop``, data collection and the HEIGHT agent's held-out
+evaluation.
 
 ``rollout(env, policy, seed)`` runs one episode from ``env.reset(seed=seed)`` to termination,
 truncation or ``max_steps`` and returns a :class:`Rollout`. ``policy`` is either an SB3-style

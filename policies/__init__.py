@@ -8,17 +8,14 @@ agent of ``baselines``). Every method has SB3's ``predict()``.
 For the FORTE variants the options are :class:`policies.forte.ForteConfig` fields (strict: a
 misspelt key raises ``ConfigError``). Planner namespaces are merged into the variant's own,
 given as ``planners={"tsr": {...}}`` or as a planner name, so
-``make_policy("forte-no-dir", predictor="oracle", tsr={"eta": 2.0})`` keeps ``w_dir = 0``.
+``make_policy("forte-no-dir", predictor="oracle", tsr={"eta": 2.0})`` keeps ``w_dir = 0``; a
+nested namespace merges the same way (``dwa={"forecast": {"margin": 0.2}}`` keeps FORTE's
+``beyond_horizon``).
 """
 from __future__ import annotations
 
-from functools import partial
-from typing import Any
-
-from forte_gym.config import ConfigError
-from forte_gym.spec import RobotSpec, SensorSpec
-from policies.forte import FORTE_PLANNERS, FORTE_TSR, STAGES, ForteConfig, FortePolicy, StepRecord
-from policies.privileged import make_privileged
+from policies.forte import STAGES, ForteConfig, FortePolicy, StepRecord
+from policies.methods import FORTE_VARIANTS, METHODS, make_forte
 from policies.registry import (
     MethodSpec,
     available_methods,
@@ -29,76 +26,3 @@ from policies.registry import (
 
 __all__ = ["make_policy", "register_method", "available_methods", "get_method", "MethodSpec", "METHODS",
            "FORTE_VARIANTS", "make_forte", "ForteConfig", "FortePolicy", "StepRecord", "STAGES"]
-
-# name -> (description, ForteConfig kwargs). A variant's planner namespace replaces the default
-# one of that planner (FORTE_PLANNERS): plain DWA runs DWA's own defaults, not FORTE's DWA
-# settings; make_policy's options then merge into the variant's namespaces.
-FORTE_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
-    "forte-dwa": ("FORTE (DWA): forecast -> TSR -> DWA", {}),
-    "forte-teb": ("FORTE (TEB): forecast -> TSR -> TEB-like", {"local_planner": "teb"}),
-    "forte-mppi": ("FORTE (MPPI): forecast -> TSR -> MPPI", {"local_planner": "mppi"}),
-    "forte-lattice": ("FORTE (ST-lattice): forecast -> TSR -> space-time lattice search",
-                      {"local_planner": "lattice"}),
-    "forte-no-tsr": ("FORTE w/o TSR planner: A* on the flattened forecast -> DWA", {"guidance": "astar"}),
-    "forte-no-dir": ("FORTE w/o directivity cost (w_dir = 0)", {"planners": {"tsr": {**FORTE_TSR, "w_dir": 0.0}}}),
-    "forte-oracle": ("FORTE (DWA) with oracle prediction (privileged upper bound)", {"predictor": "oracle"}),
-    "dwa-plain": ("plain DWA reference: straight line to the goal, DWA on o_t only",
-                  {"predictor": "none", "guidance": "straight", "planners": {"dwa": {"use_forecast": False}}}),
-}
-
-
-def _merge_planners(*layers: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    out: dict[str, dict[str, Any]] = {}
-    for layer in layers:
-        for name, overrides in layer.items():
-            if not isinstance(overrides, dict):
-                raise ConfigError(f"planners[{name!r}] must be a dict of overrides, got {overrides!r}")
-            out[name] = {**out.get(name, {}), **overrides}
-    return out
-
-
-def make_forte(variant: str, robot: RobotSpec | None = None, sensor: SensorSpec | None = None,
-               dt: float | None = None, **overrides: Any) -> FortePolicy:
-    """FORTE variant ``variant`` (see ``FORTE_VARIANTS``) with ``ForteConfig`` ``overrides``
-    (planner namespaces merged, see the module docstring); ``robot``, ``sensor`` and ``dt`` go
-    to :class:`FortePolicy` (default: from the env it is attached to)."""
-    from forte_gym.planning.registry import planner_names
-
-    kwargs = dict(FORTE_VARIANTS[variant][1])
-    given = dict(overrides)
-    names = planner_names()
-    by_name = {k: given.pop(k) for k in list(given) if k in names and k not in ForteConfig.__dataclass_fields__}
-    variant_planners = {**FORTE_PLANNERS, **kwargs.get("planners", {})}  # a variant's namespace replaces
-    kwargs["planners"] = _merge_planners(variant_planners, given.pop("planners", {}), by_name)
-    kwargs.update(given)
-    try:
-        cfg = ForteConfig.from_kwargs(**kwargs)
-    except ConfigError as exc:
-        raise ConfigError(f"make_policy({variant!r}): {exc}") from exc
-    return FortePolicy(cfg, name=variant, robot=robot, sensor=sensor, dt=dt)
-
-
-def _make_goal_seeking(**options: Any):
-    from forte_gym.sim.controllers import GoalSeekingController
-
-    return GoalSeekingController(**options)
-
-
-def _forte_method(name: str, description: str, kwargs: dict[str, Any]) -> MethodSpec:
-    from forte_gym.planning.registry import local_planner_label
-
-    return MethodSpec(name=name, make=partial(make_forte, name), description=description,
-                      local_planner=local_planner_label(kwargs.get("local_planner", "dwa")),
-                      uses_predictor=kwargs.get("predictor") != "none", accepts_overrides=True,
-                      privileged=kwargs.get("predictor") == "oracle")
-
-
-# the methods this package registers (policies.registry loads them first)
-METHODS: tuple[MethodSpec, ...] = (
-    *(_forte_method(name, d, kw) for name, (d, kw) in FORTE_VARIANTS.items()),
-    MethodSpec("goal-seeking", _make_goal_seeking, "goal-seeking controller: head to the goal, brake and turn "
-               "away from a close frontal sector (forte_gym.sim.controllers)"),
-    MethodSpec("privileged", make_privileged, "privileged upper bound (never a baseline): kinodynamic search over the "
-               "true crowd future, replayed open loop (policies.privileged)", local_planner="--",
-               privileged=True),  # its options are PrivilegedConfig's, not eval-nav's --overrides
-)

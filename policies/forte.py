@@ -36,9 +36,9 @@ from forte_gym.mapping.grid import DEFAULT_GRID, WIDE_GRID, GridSpec, sub_grid_s
 from forte_gym.mapping.history import HistoryBuffer
 from forte_gym.mapping.ogm import points_to_ogm, scan_to_points
 from forte_gym.mapping.transform import transform_grids
+from forte_gym.planning.forecast import FORECAST_SAMPLES
 from forte_gym.planning.protocol import PlanContext
 from forte_gym.planning.registry import (
-    TEBWithFallback,
     check_planner_keys,
     check_planner_name,
     make_guidance,
@@ -46,6 +46,7 @@ from forte_gym.planning.registry import (
 )
 from forte_gym.prediction.base import Forecast
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT, DEFAULT_SENSOR, RobotSpec, SensorSpec
+from policies.observation import check_finite
 
 __all__ = ["ForteConfig", "FortePolicy", "StepRecord", "resolve_default_predictor", "STAGES", "FORTE_PLANNERS",
            "FORTE_CHANCE_ALPHA",
@@ -69,16 +70,15 @@ FORTE_TSR: dict[str, Any] = {"d_g": DEFAULT_D_G, "risk_inflation": 0.35, "repres
 # DWA's chance constraint (our extension): with a sampling predictor DWA checks each rollout
 # against each of the N_s samples and admits it when it meets at most this fraction of them
 # (DWAParams.chance_alpha; 2 of 8, set before any run). A predictor without samples (cv-track,
-# the oracle) is unaffected. None: the per-cell aggregate's check alone, as before stop 37
-# (docs/navigation.md, "The samples as hypotheses").
+# the oracle) is unaffected. None: the per-cell aggregate's check alone (docs/navigation.md,
+# "The samples as hypotheses").
 FORTE_CHANCE_ALPHA = 0.25
 # DWA settings of the FORTE variants: forecast inflated by robot radius + 0.1 m, a
 # time-matched forecast-clearance cost, 2 s rollouts whose steps past the 1 s forecast meet
-# the forecast's own cell-wise motion continued (forecast_hold + forecast_extrapolate), and the
+# the forecast's own cell-wise motion continued (forecast.beyond_horizon="extrapolate"), and the
 # samples read as hypotheses (chance_alpha).
-FORTE_DWA: dict[str, Any] = {"forecast_margin": 0.1, "w_forecast_clearance": 0.5, "n_steps": 20,
-                             "forecast_hold": True, "forecast_extrapolate": True,
-                             "chance_alpha": FORTE_CHANCE_ALPHA}
+FORTE_DWA: dict[str, Any] = {"forecast": {"beyond_horizon": "extrapolate", "margin": 0.1},
+                             "w_forecast_clearance": 0.5, "n_steps": 20, "chance_alpha": FORTE_CHANCE_ALPHA}
 # The planner namespaces of a default ForteConfig (ForteConfig.planners)
 FORTE_PLANNERS: dict[str, dict[str, Any]] = {"tsr": FORTE_TSR, "dwa": FORTE_DWA}
 
@@ -94,10 +94,6 @@ DEFAULT_RISK_SPEED_SPAN = 10.0
 # max marks a cell that any sample puts a walker in, so DWA's 0.5 threshold sees the motion
 # that the mean spreads thin (docs/navigation.md has the comparison).
 FORTE_SAMPLE_AGGREGATE = "max"
-# Whether the residual base joins the samples (ForteConfig.sample_base; our extension, off: the
-# samples alone). Along drives the shipped LDM's max of 8 leaves out walkers that its base,
-# cv-track, shows where the robot meets them (docs/forecast_calibration.md, "conflict coverage").
-FORTE_SAMPLE_BASE = False
 
 # The grid the forecast is made on (ForteConfig.forecast_grid). "forward" is the paper's (and
 # OGM-Turtlebot2's) 6.4 m x 6.4 m grid ahead of the robot; "wide" (our extension) also covers
@@ -107,6 +103,10 @@ FORTE_SAMPLE_BASE = False
 FORECAST_GRIDS: dict[str, GridSpec] = {"forward": DEFAULT_GRID, "wide": WIDE_GRID}
 # ForteConfig.horizon_extension: what the planners read beyond a predictor's own horizon
 HORIZON_EXTENSIONS = ("none", "hold", "cv-track")
+# ForteConfig fields of experiments measured and not adopted, removed in 0.2.0 (each was off by
+# default: the residual base among the samples, DWA behind the TEB-like band, the band's
+# risk-aware speed)
+REMOVED_CONFIG_FIELDS = ("sample_base", "teb_fallback", "teb_risk_speed")
 
 
 def resolve_default_predictor(warn: bool = True) -> str:
@@ -142,11 +142,6 @@ class ForteConfig:
     sample_aggregate: how a sampling predictor's N_s samples become the planners' forecast
         (it reaches the predictors whose entry consumes "aggregate"): "max" (default, see
         FORTE_SAMPLE_AGGREGATE), "mean" (the paper) or "q<percent>"
-    sample_base: a residual LDM's base forecast (cv-track's, for the shipped weights) joins its
-        N_s samples in the aggregate as the sample of a zero residual (it reaches the
-        predictors whose entry consumes "with_base"; ``LDMPredictor(with_base=)``): with "max"
-        the samples can add walkers' possible positions to the base's but not erase the base's
-        own. See FORTE_SAMPLE_BASE
     risk_speed_span: with DWA, the guidance path's J_risk above eta scales DWA's preference
         for slow rollouts by r = clip((J_risk - eta) / span, 0, 1)
         (``DWAPlanner.plan(risk_speed=r)``); None: off (the paper's pipeline). Our extension,
@@ -154,11 +149,6 @@ class ForteConfig:
     local_costmap: the local planner checks static collisions and clearance on a robot-centred
         grid of the current scan (its ``local_grid``, the LiDAR's full 270 deg) instead of the
         forward OGM o_t, like Nav2's local costmap; the forecast stays on its own grid
-    teb_fallback: with the TEB-like local planner, DWA (the ``dwa`` namespace, risk-aware speed)
-        drives the cycles where the band is infeasible or meets the time-matched forecast
-        (``forte_gym.planning.registry.TEBWithFallback``; our extension, off: the band alone)
-    teb_risk_speed: the TEB-like band reads ``risk_speed_span`` too: a risky guidance path lowers
-        its speed limit to v_max * (1 - 0.8 r) (``TEBParams.risk_speed_cut``; our extension, off)
     tau: the planning horizon in control periods: the forecast layers every planner reads, and
         the predictor's horizon for predictors that take it (entry consumes "tau")
     horizon_extension: a predictor with a fixed horizon shorter than ``tau`` (a trained model)
@@ -184,7 +174,7 @@ class ForteConfig:
         ``make_policy`` merges given namespaces into the variant's (and accepts a planner
         name as a keyword: ``dwa={"n_steps": 30}``)
     predictor_kwargs: extra kwargs of the predictor factory (not the settings above that the
-        policy hands it: ``tau``, ``grid``, ``aggregate``, ``with_base``)
+        policy hands it: ``tau``, ``grid``, ``aggregate``, ``keep_samples``)
     seed: seed of the per-index torch generators (forecast sampling)
     """
 
@@ -193,10 +183,7 @@ class ForteConfig:
     local_planner: str = "dwa"
     n_samples: int = 8
     sample_aggregate: str = FORTE_SAMPLE_AGGREGATE
-    sample_base: bool = FORTE_SAMPLE_BASE
     local_costmap: bool = True
-    teb_fallback: bool = False
-    teb_risk_speed: bool = False
     risk_speed_span: float | None = DEFAULT_RISK_SPEED_SPAN
     tau: int = 10  # planning horizon (forecast layers)
     horizon_extension: str = "none"
@@ -230,7 +217,7 @@ class ForteConfig:
         handed = sorted(set(self.predictor_kwargs) & set(CONSUMABLE))
         if handed:
             raise ConfigError(f"predictor_kwargs {handed}: the policy hands these to the predictor from its own "
-                              f"settings (tau, forecast_grid, sample_aggregate, sample_base); set those instead")
+                              f"settings (tau, forecast_grid, sample_aggregate, the planners' reads); set those instead")
         from forte_gym.prediction.ldm.predictor import parse_aggregate
 
         try:
@@ -266,6 +253,10 @@ class ForteConfig:
         if legacy:
             raise ConfigError(f"planner overrides go in their namespace: planners={{{legacy[0]!r}: {{...}}}} "
                               f"(make_policy also takes {legacy[0]}={{...}} as a keyword), not {legacy}")
+        removed = sorted(set(kwargs) & set(REMOVED_CONFIG_FIELDS))
+        if removed:
+            raise ConfigError(f"{removed} removed in 0.2.0 (experiments measured and not adopted, docs/navigation.md "
+                              f"'Tried and removed'; their off value is today's behaviour)")
         return from_kwargs(cls, **kwargs)
 
 
@@ -288,14 +279,12 @@ class _IndexState:
     def __init__(self, policy: FortePolicy) -> None:
         cfg, robot, dt = policy.config, policy.robot, policy.dt
         self.guidance = make_guidance(cfg.guidance, cfg.planner_overrides(cfg.guidance), robot, dt, cfg.tau)
-        span = cfg.risk_speed_span if cfg.local_planner != "teb" or cfg.teb_risk_speed else None
         self.local = make_local(cfg.local_planner, cfg.planner_overrides(cfg.local_planner), robot, dt, cfg.tau,
-                                risk_speed_span=span)
-        if cfg.teb_fallback and cfg.local_planner == "teb":
-            self.local = TEBWithFallback(self.local, make_local("dwa", cfg.planner_overrides("dwa"), robot, dt, cfg.tau,
-                                                                risk_speed_span=cfg.risk_speed_span))
-        # a local planner that checks the individual samples (DWA's chance_alpha) has them kept
-        self.predictor = policy._new_predictor(keep_samples=getattr(self.local, "reads_samples", False))
+                                risk_speed_span=cfg.risk_speed_span)
+        # what the planners declare they read beyond o_t, the forecast and the guidance: the
+        # predictor keeps the individual samples only when one of them reads them
+        self.reads = frozenset(getattr(self.guidance, "reads", ())) | frozenset(getattr(self.local, "reads", ()))
+        self.predictor = policy._new_predictor(keep_samples=FORECAST_SAMPLES in self.reads)
         # the scans the predictor reads: a trained model declares its own count, others take tau
         history_length = getattr(self.predictor, "history_length", None) or cfg.tau
         self.history = HistoryBuffer(int(history_length), dt, policy.sensor)
@@ -399,17 +388,17 @@ class FortePolicy:
 
     # -- setup ---------------------------------------------------------------------------
     def _new_predictor(self, keep_samples: bool = False):
-        """The predictor with the settings its registry entry consumes (tau, grid, aggregate, with_base,
-        and ``keep_samples``: whether its forecasts carry the individual samples), its horizon reconciled with ``tau`` (``ConfigError`` when it is shorter and
-        ``horizon_extension`` is "none")."""
+        """The predictor with the settings its registry entry consumes (tau, grid, aggregate, and
+        ``keep_samples``: whether its forecasts carry the individual samples), its horizon
+        reconciled with ``tau`` (``ConfigError`` when it is shorter and ``horizon_extension`` is
+        "none")."""
         if self.predictor_name == "none":
             return None
         from forte_gym.prediction.base import consumed_kwargs, make_predictor
 
         cfg = self.config
         kw = consumed_kwargs(self.predictor_name, tau=cfg.tau, grid=FORECAST_GRIDS[cfg.forecast_grid],
-                             aggregate=cfg.sample_aggregate, with_base=cfg.sample_base,
-                             keep_samples=keep_samples)
+                             aggregate=cfg.sample_aggregate, keep_samples=keep_samples)
         predictor = make_predictor(self.predictor_name, **cfg.predictor_kwargs, **kw)
         horizon = int(predictor.tau)
         if horizon < cfg.tau and cfg.horizon_extension == "none":
@@ -482,12 +471,15 @@ class FortePolicy:
 
         An unbatched observation (``scan`` of shape (n_beams,)) gives an unbatched (2,) action.
         ``episode_start[i]`` true resets index i's history and previous path. ``state`` is
-        passed through (the policy keeps its own per-index state).
+        passed through (the policy keeps its own per-index state). A NaN or infinite ``pose``,
+        ``velocity`` or ``goal`` is a ``ValueError`` naming the key; the scan's NaN, inf or 0
+        beams read as no return.
         """
         missing = [k for k in OBS_KEYS if k not in observation]
         if missing:
             raise KeyError(f"FortePolicy needs observation keys {OBS_KEYS}; missing {missing}")
         obs = {k: np.asarray(observation[k]) for k in OBS_KEYS}  # never reads humans keys
+        check_finite(obs)
         single = obs["scan"].ndim == 1
         if single:
             obs = {k: v[None] for k, v in obs.items()}
@@ -520,7 +512,7 @@ class FortePolicy:
                     st.forecast = dataclasses.replace(st.forecast, probs=self.calibrator(st.forecast.probs))
                 st.forecast_age = 0
             fc_probs, fc_frames = aged_forecast(st.forecast, st.forecast_age)
-            if getattr(st.local, "reads_samples", False):
+            if FORECAST_SAMPLES in st.reads:
                 fc_samples = aged_samples(st.forecast, st.forecast_age)
             st.forecast_age += 1
         t1 = time.perf_counter()

@@ -4,12 +4,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from forte_gym.geometry import transform_points
 from forte_gym.mapping.grid import GridSpec
 
-__all__ = ["draw_record"]
+__all__ = ["draw_record", "legend_strip"]
 
 CLASS_COLORS = [(230, 120, 20), (150, 60, 200), (20, 160, 160), (200, 40, 120), (120, 120, 20), (60, 90, 220)]
 
@@ -73,3 +73,77 @@ def draw_record(frame: np.ndarray, world_to_px, rec: Any, grid: GridSpec) -> Non
     if traj is not None:
         _poly(d, world_to_px, transform_points(pose, np.asarray(traj)[:, :2]), (30, 90, 255, 255), 2)
     frame[...] = np.asarray(img)
+
+
+def _font(size: int) -> ImageFont.ImageFont:
+    try:
+        return ImageFont.load_default(size=size)  # Pillow >= 10.1: a scalable font
+    except TypeError:  # pragma: no cover - older Pillow
+        return ImageFont.load_default()
+
+
+def legend_strip(width: int, tau: int = 10, dt: float = 0.1, font_size: int = 15) -> np.ndarray:
+    """A (H, ``width``, 3) uint8 legend of the scene's and :func:`draw_record`'s colours, to
+    stack under a rendered frame: the scene (walls, pedestrians, robot, goal, LiDAR endpoints)
+    and one FORTE cycle (current OGM, the forecast from t+dt to t+tau*dt, goal line and local
+    goals, candidate paths by topology class, the chosen guidance path, the local plan)."""
+    from forte_gym.sim.render import COLORS
+
+    font = _font(font_size)
+    sw = font_size + 4  # swatch size, px
+    scene = [("wall / pillar", "line", COLORS["wall"]), ("pedestrian", "disk", COLORS["pedestrian"]),
+             ("robot", "disk", COLORS["robot"]), ("goal", "cross", COLORS["goal"]),
+             ("LiDAR endpoints", "dots", COLORS["scan"])]
+    cycle = [("current OGM", "square", (60, 60, 60)),
+             (f"forecast t+{dt:g} s .. t+{tau * dt:g} s", "ramp", None),
+             ("goal line", "line", (240, 210, 0)), ("local goals", "dot", (255, 140, 0)),
+             ("candidate paths (colour: topology class)", "classes", None),
+             ("chosen guidance path", "thick", (0, 180, 0)), ("local plan", "line", (30, 90, 255))]
+    probe = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    rows: list[list[tuple[str, str, Any]]] = []
+    for group in (scene, cycle):  # greedy line breaks at the strip's width
+        line: list[tuple[str, str, Any]] = []
+        x = 8
+        for item in group:
+            w = sw + 6 + int(probe.textlength(item[0], font=font)) + 18
+            if line and x + w > width:
+                rows.append(line)
+                line, x = [], 8
+            line.append(item)
+            x += w
+        rows.append(line)
+    row_h = sw + 8
+    img = Image.new("RGB", (width, row_h * len(rows) + 6), (255, 255, 255))
+    d = ImageDraw.Draw(img)
+    for r, line in enumerate(rows):
+        x, y = 8, 4 + r * row_h
+        for label, kind, color in line:
+            _swatch(d, kind, color, x, y, sw)
+            d.text((x + sw + 6, y + sw / 2), label, fill=(30, 30, 30), font=font, anchor="lm")
+            x += sw + 6 + int(d.textlength(label, font=font)) + 18
+    return np.asarray(img)
+
+
+def _swatch(d: ImageDraw.ImageDraw, kind: str, color, x: float, y: float, s: float) -> None:
+    cx, cy = x + s / 2, y + s / 2
+    if kind == "disk":
+        d.ellipse([x + 1, y + 1, x + s - 1, y + s - 1], fill=color, outline=(30, 30, 30))
+    elif kind == "square":
+        d.rectangle([x + 3, y + 3, x + s - 3, y + s - 3], fill=color)
+    elif kind == "dot":
+        d.ellipse([cx - 3, cy - 3, cx + 3, cy + 3], fill=color)
+    elif kind == "dots":
+        for dx in (-5, 0, 5):
+            d.rectangle([cx + dx - 1, cy - 1, cx + dx + 1, cy + 1], fill=color)
+    elif kind == "cross":
+        d.line([x + 3, y + 3, x + s - 3, y + s - 3], fill=color, width=3)
+        d.line([x + 3, y + s - 3, x + s - 3, y + 3], fill=color, width=3)
+    elif kind == "ramp":  # near (yellow) to far (red) future, as draw_record colours the layers
+        for i in range(int(s)):
+            a = i / max(s - 1, 1)
+            d.line([x + i, y + 3, x + i, y + s - 3], fill=(255, int(220 * (1 - a)), 0))
+    elif kind == "classes":
+        for i, c in enumerate(CLASS_COLORS[:3]):
+            d.line([x, y + 4 + i * (s - 8) / 2, x + s, y + 4 + i * (s - 8) / 2], fill=c, width=2)
+    else:  # "line" / "thick"
+        d.line([x, cy, x + s, cy], fill=color, width=4 if kind == "thick" else 2)

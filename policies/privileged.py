@@ -1,6 +1,6 @@
 """The privileged kinodynamic planner: the physical limit of navigation in the invisible crowd.
 
-``make_policy("privileged")`` (registered in ``policies.METHODS``) is an upper bound, never a
+``make_policy("privileged")`` (registered in ``policies.methods.METHODS``) is an upper bound, never a
 baseline: at the first step of an episode it reads the simulator's true state (the robot's
 pose and reached velocity, a clone of the crowd, the static world), plans the whole
 trajectory to the goal over the crowd's true future, and then replays that command sequence
@@ -611,6 +611,28 @@ def replay_plan(env: Any, commands: np.ndarray, crowd: Any = None, margin: float
     return {"outcome": "incomplete", "steps": len(commands), "min_gap": min_gap}
 
 
+def _start_certificate(u: Any, world: _World, root: np.ndarray, cfg: PrivilegedConfig) -> str | None:
+    """Why no plan from state ``root`` can exist, certified before any search (the start overlaps
+    a static obstacle or a pedestrian by more than one substep can separate them, or the goal is
+    not connected to the start in the static free space), or None."""
+    radius = float(u.robot_spec.radius)
+    start_clear = float(world.clearance(root[None, :2])[0]) - radius
+    reach = 2.0 * world.max_step  # more than the first substep can move the robot
+    if start_clear < -reach:
+        return "the start overlaps a static obstacle by more than the robot can move in one substep"
+    if u.crowd.n:
+        c = u.crowd
+        gap = np.sqrt(((c.pos - root[:2]) ** 2).sum(-1)) - c.radius - radius
+        # what a pedestrian can move in the first substep (its speed is capped at _vmax)
+        v_ped = np.maximum(np.sqrt((c.vel ** 2).sum(-1)), getattr(c, "_vmax", 2.0 * c.pref_speed))
+        if np.any(gap < -(reach + 2.0 * v_ped * u.dt / u.config.physics_substeps)):
+            return "the start overlaps a pedestrian by more than the robot and the pedestrian can separate in one substep"
+    if not world.statically_connected(root[0], root[1]):
+        return ("the goal is not connected to the start in the static free space "
+                f"(robot radius {radius} m + margin {cfg.margin} m)")
+    return None
+
+
 def plan_episode(env: Any, config: PrivilegedConfig | None = None) -> PlanResult:
     """Plan from the env's current state to its goal over the crowd's true future (see the
     module docstring). Raises ``ValueError`` when the crowd reacts to the robot."""
@@ -642,24 +664,9 @@ def plan_episode(env: Any, config: PrivilegedConfig | None = None) -> PlanResult
         res.plan_time_s = time.perf_counter() - t0
         return res
 
-    # certificates before any search
-    radius = float(u.robot_spec.radius)
-    start_clear = float(world.clearance(root[None, :2])[0]) - radius
-    reach = 2.0 * world.max_step  # more than the first substep can move the robot
-    if start_clear < -reach:
-        return done("unsolvable", "the start overlaps a static obstacle by more than the robot can move in one "
-                    "substep", certified=True)
-    if u.crowd.n:
-        c = u.crowd
-        gap = np.sqrt(((c.pos - root[:2]) ** 2).sum(-1)) - c.radius - radius
-        # what a pedestrian can move in the first substep (its speed is capped at _vmax)
-        v_ped = np.maximum(np.sqrt((c.vel ** 2).sum(-1)), getattr(c, "_vmax", 2.0 * c.pref_speed))
-        if np.any(gap < -(reach + 2.0 * v_ped * u.dt / u.config.physics_substeps)):
-            return done("unsolvable", "the start overlaps a pedestrian by more than the robot and the pedestrian "
-                        "can separate in one substep", certified=True)
-    if not world.statically_connected(root[0], root[1]):
-        return done("unsolvable", "the goal is not connected to the start in the static free space "
-                    f"(robot radius {radius} m + margin {cfg.margin} m)", certified=True)
+    why_not = _start_certificate(u, world, root, cfg)  # certificates before any search
+    if why_not is not None:
+        return done("unsolvable", why_not, certified=True)
     if K == 0:
         return done("unknown", "no steps left before the time limit")
 

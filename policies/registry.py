@@ -3,7 +3,7 @@
 ``make_policy(name, **options)`` builds any registered method, as ``gymnasium.make`` builds an
 env: the FORTE variants and plain DWA (``policies``), the goal-seeking controller, the
 baselines (SCOPE family, HEIGHT-style agent) and the privileged references. The benchmark
-(``forte-gym eval-nav``), ``demo``, ``nav-table`` and the scripts under ``docs/`` read it.
+(``forte-gym eval-nav``), ``demo`` and ``nav-report`` read it.
 
 A method is a :class:`MethodSpec`: ``make(**options)`` returns an object with SB3's
 ``predict(observation, state=None, episode_start=None, deterministic=True)`` (batched dict
@@ -15,7 +15,7 @@ leave the compute columns blank), ``draw_overlay(frame, world_to_px)`` (drawn in
 
 Where methods come from (loaded once, in this order; a name may be registered only once):
 
-1. the methods of this package (``policies.METHODS``: the FORTE variants, plain DWA and the
+1. the methods of this package (``policies.methods.METHODS``: the FORTE variants, plain DWA and the
    goal-seeking controller);
 2. the ``forte_gym.methods`` entry-point group of installed packages: each entry point
    loads a mapping name -> :class:`MethodSpec` or a dict of its fields without ``name``
@@ -44,52 +44,16 @@ run it.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 from importlib.metadata import entry_points
 from typing import Any
+
+from policies.method_spec import MethodSpec
 
 __all__ = ["MethodSpec", "register_method", "available_methods", "get_method", "make_policy",
            "ENTRY_POINT_GROUP"]
 
 ENTRY_POINT_GROUP = "forte_gym.methods"
-
-
-@dataclass(frozen=True)
-class MethodSpec:
-    """One navigation method.
-
-    Attributes:
-        name: the registry name (``make_policy``'s name, the ``--methods`` token and the
-            ``method`` column).
-        make: ``make(**options) -> policy`` (see the module docstring).
-        description: one line for listings and the table's legend.
-        local_planner: the paper's "Local Planner" column (``"DWA"``, ``"TEB-like"``, ``"--"``).
-        uses_predictor: ``--predictor P`` reaches it as ``make(predictor=P)``.
-        accepts_overrides: ``--overrides`` (ForteConfig fields) reach it as keyword options.
-        privileged: it reads the simulator's true state (an upper bound, never a baseline).
-    """
-
-    name: str
-    make: Callable[..., Any]
-    description: str = ""
-    local_planner: str = "--"
-    uses_predictor: bool = False
-    accepts_overrides: bool = False
-    privileged: bool = False
-
-    def options(self, predictor: str | None, overrides: Mapping[str, Any]) -> dict[str, Any]:
-        """The ``make`` keyword options of this method under the command's global options."""
-        kw = dict(overrides) if self.accepts_overrides else {}
-        if predictor is not None and self.uses_predictor:
-            kw["predictor"] = predictor
-        return kw
-
-    def describe(self, policy: Any, options: Mapping[str, Any]) -> dict[str, Any]:
-        """What config.json records of one built policy: its options, predictor and config."""
-        cfg = getattr(policy, "config", None)
-        return {"overrides": dict(options), "predictor": getattr(policy, "predictor_name", None),
-                "config": dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else None}
 
 
 _REGISTRY: dict[str, MethodSpec] = {}
@@ -138,7 +102,7 @@ def _load() -> None:
     if _LOADED:
         return
     _LOADED = True
-    from policies import METHODS
+    from policies.methods import METHODS
 
     for m in METHODS:
         _add(m)

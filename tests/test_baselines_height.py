@@ -238,6 +238,21 @@ def test_evaluate_policy_runs_the_shipped_model_on_a_registered_env():
     env.close()
 
 
+def test_a_non_finite_velocity_or_goal_is_a_clear_error():
+    """Known answer: the agent reads velocity and goal besides the scan; a NaN or infinite one is
+    a ValueError naming the key, before the env is needed."""
+    policy = make_height()
+    obs = {"scan": np.full(1080, 5.0, np.float32), "pose": np.zeros(3, np.float32),
+           "velocity": np.array([np.nan, 0.0], np.float32), "goal": np.array([3.0, 0.0], np.float32),
+           "humans": np.zeros((0, 4), np.float32), "humans_mask": np.zeros(0, np.float32)}
+    with pytest.raises(ValueError, match=r"observation\['velocity'\] must be finite"):
+        policy.predict(obs)
+    obs["velocity"][:] = 0.0
+    obs["goal"][1] = np.inf
+    with pytest.raises(ValueError, match=r"observation\['goal'\] must be finite"):
+        policy.predict(obs)
+
+
 def test_rollout_log_joins_resumed_parts_and_the_curve_is_drawn(tmp_path):
     """A resumed run's ``progress_until_<steps>.csv`` and ``progress.csv`` join into one curve
     sorted by steps; rows before the first episode (empty success) are skipped; the plot with

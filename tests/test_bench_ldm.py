@@ -1,9 +1,9 @@
-"""forte-gym bench-ldm: layouts parse, and the command prints one row per layout."""
+"""forte-gym bench ldm: layouts parse, and the command prints one row per layout."""
 from __future__ import annotations
 
 import pytest
 
-from forte_gym.commands.bench_ldm import parse_layout
+from forte_gym.commands.bench.ldm import parse_layout
 
 
 def test_layouts_parse_to_threads_and_mode():
@@ -19,7 +19,7 @@ def test_layouts_parse_to_threads_and_mode():
 def test_bench_ldm_prints_a_row_per_layout(capsys):
     from forte_gym.cli import main
 
-    assert main(["bench-ldm", "--layouts", "1,2p", "--calls", "1", "--warmup", "0", "--inputs", "1",
+    assert main(["bench", "ldm", "--layouts", "1,2p", "--calls", "1", "--warmup", "0", "--inputs", "1",
                  "--samples", "2"]) == 0
     out = capsys.readouterr().out
     assert "N_s = 2" in out
@@ -31,7 +31,7 @@ def test_bench_ldm_times_every_weights_file_in_every_layout(capsys):
     from forte_gym.prediction.ldm.checkpoint import DEFAULT_WEIGHTS
 
     w = str(DEFAULT_WEIGHTS)
-    assert main(["bench-ldm", "--layouts", "1,2", "--weights", f"{w},{w}", "--calls", "1", "--warmup", "0",
+    assert main(["bench", "ldm", "--layouts", "1,2", "--weights", f"{w},{w}", "--calls", "1", "--warmup", "0",
                  "--inputs", "1", "--samples", "2"]) == 0
     rows = [r for r in capsys.readouterr().out.splitlines() if r.startswith(f"| {w} (2) |")]
     assert len(rows) == 4
@@ -43,7 +43,7 @@ def test_bench_ldm_compile_adds_a_compiled_row_per_intra_op_layout(capsys):
     layout has none) and prints the compiling first call apart, never among the timed calls."""
     from forte_gym.cli import main
 
-    assert main(["bench-ldm", "--layouts", "1,2p", "--compile", "--calls", "1", "--warmup", "0", "--inputs", "1",
+    assert main(["bench", "ldm", "--layouts", "1,2p", "--compile", "--calls", "1", "--warmup", "0", "--inputs", "1",
                  "--samples", "2"]) == 0
     out = capsys.readouterr().out
     rows = [r for r in out.splitlines() if r.startswith("| shipped (2) |")]

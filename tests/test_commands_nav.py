@@ -295,7 +295,7 @@ def test_pedestrian_distances_agree_with_the_env():
 
 
 def test_bench_planning_prints_every_planner(capsys):
-    assert main(["bench-planning", "--cycles", "100", "--warmup", "1"]) == 0
+    assert main(["bench", "planning", "--cycles", "100", "--warmup", "1"]) == 0
     text = capsys.readouterr().out
     for label in ("TSR (with hysteresis)", "TSR (no previous path)", "A* reference (w/o TSR)",
                   "DWA (module defaults)", "TEB-like", "TSR (FORTE_TSR)", "DWA (FORTE_DWA + local map)"):
@@ -327,8 +327,8 @@ def test_paired_ttg_compares_only_episodes_both_methods_finished():
     assert "paired_ttg" not in summarize(rows, ["forte-dwa"], ["A", "B"])
 
 
-def test_nav_table_combines_rows_of_folders_on_the_same_episodes(small_run, tmp_path):
-    from forte_gym.commands.nav_table import combined_table, parse_row
+def test_nav_report_table_combines_rows_of_folders_on_the_same_episodes(small_run, tmp_path):
+    from forte_gym.commands.nav_report import combined_table, parse_row
 
     table = combined_table([parse_row(f"plain={small_run}:dwa-plain"), parse_row(f"FORTE, x={small_run}:forte-dwa")])
     assert "| DWA | plain |" in table and "| DWA | FORTE, x |" in table

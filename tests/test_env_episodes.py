@@ -273,7 +273,7 @@ def test_render_scenarios_and_bench_commands(tmp_path, capsys):
 
     assert main(["render-scenarios", "--out", str(tmp_path), "--ids", "ForteScenario1-v0", "--time", "0.5"]) == 0
     assert (tmp_path / "ForteScenario1-v0.png").exists()
-    assert main(["bench-env", "--steps", "50", "--repeats", "1", "--ids", "ForteCorridor-v0"]) == 0
+    assert main(["bench", "env", "--steps", "50", "--repeats", "1", "--ids", "ForteCorridor-v0"]) == 0
     assert "ForteCorridor-v0" in capsys.readouterr().out
 
 
@@ -301,13 +301,13 @@ def test_doorway_rewards_waiting_and_punishes_rushing():
     assert all(_scripted_doorway(s, 4.5, 0.0).startswith("collision") for s in seeds)
 
 
-def test_forecast_closed_loop_command_known_answers(capsys):
+def test_predict_bench_closed_loop_known_answers(capsys):
     """The oracle scores 1 on every figure; copy-last predicts no new occupancy."""
     from forte_gym.cli import main
 
-    assert main(["forecast-closed-loop", "--predictors", "oracle,copy-last", "--envs", "ForteScenario5-v0",
-                 "--seeds", "1", "--steps", "40", "--every", "5", "--thresholds", "0.5",
-                 "--torch-threads", "1"]) == 0
+    assert main(["predict-bench", "--closed-loop", "--methods", "oracle,copy-last", "--envs", "ForteScenario5-v0",
+                 "--episodes", "1", "--steps", "40", "--every", "5", "--motion-thresholds", "0.5",
+                 "--threads", "1"]) == 0
     lines = [ln.split() for ln in capsys.readouterr().out.splitlines() if ln.startswith(("oracle", "copy-last"))]
     rows = {ln[0]: ln for ln in lines if len(ln) > 10}  # name thr IoU(k=1 / 5 / 10) recall(...) precision(...)
     brier = {ln[0]: ln for ln in lines if len(ln) <= 10}  # name Brier Brier(k=1 / 5 / 10) ECE

@@ -1,4 +1,4 @@
-"""Failure tracing of FORTE episodes (forte_gym.metrics.failures) on known answers."""
+"""Failure tracing of FORTE episodes (forte_gym.metrics.failures, forte_gym.commands.trace) on known answers."""
 from __future__ import annotations
 
 import gymnasium as gym
@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 import forte_gym  # noqa: F401
+from forte_gym.commands.trace.episode import trace_episode
 from forte_gym.mapping.grid import DEFAULT_GRID
 from forte_gym.metrics.failures import (
-    _footprint_max,
     classify_collision,
     conflicts_of_drive,
     coverage_summary,
-    trace_episode,
+    footprint_max,
 )
 
 
@@ -33,9 +33,9 @@ def test_footprint_reads_the_cells_around_a_point_and_knows_the_grid_edge():
     prob = np.zeros((DEFAULT_GRID.size, DEFAULT_GRID.size), np.float32)
     i, j = DEFAULT_GRID.point_to_cell(np.array([[2.0, 0.5]]))[0]
     prob[i, j] = 0.9
-    assert _footprint_max(prob, DEFAULT_GRID, np.array([2.15, 0.5]), 0.25) == pytest.approx(0.9)
-    assert _footprint_max(prob, DEFAULT_GRID, np.array([3.0, 0.5]), 0.25) == 0.0
-    assert _footprint_max(prob, DEFAULT_GRID, np.array([-1.0, 0.0]), 0.25) is None  # behind: off the forward grid
+    assert footprint_max(prob, DEFAULT_GRID, np.array([2.15, 0.5]), 0.25) == pytest.approx(0.9)
+    assert footprint_max(prob, DEFAULT_GRID, np.array([3.0, 0.5]), 0.25) == 0.0
+    assert footprint_max(prob, DEFAULT_GRID, np.array([-1.0, 0.0]), 0.25) is None  # behind: off the forward grid
 
 
 def test_an_oracle_forecast_that_still_collides_is_seen_and_no_phantom_blocks_it():
@@ -138,7 +138,7 @@ def test_only_failed_and_solved_in_pick_the_episodes_one_forecast_loses_and_the_
         traced.append((env.spec.id, seed, env.unwrapped.config.crowd_model))
         raise StopIteration
 
-    monkeypatch.setattr("forte_gym.metrics.failures.trace_episode", fake_trace)
+    monkeypatch.setattr("forte_gym.commands.trace.episode.trace_episode", fake_trace)
     monkeypatch.setattr("forte_gym.commands.nav.protocol.check_envs", lambda envs: None)
     p = argparse.ArgumentParser()
     tf.add_arguments(p)

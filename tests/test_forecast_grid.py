@@ -1,5 +1,6 @@
 """The wide forecast grid (ForteConfig.forecast_grid="wide"): geometry, the local
-planners' checks on it, and a walker beside the robot entering the oracle's wide forecast."""
+planners' checks on it, a walker beside the robot entering the oracle's wide forecast, and the
+TEB-like band's forecast margin."""
 from __future__ import annotations
 
 import numpy as np
@@ -45,7 +46,7 @@ def test_dwa_checks_a_rollout_against_occupancy_behind_the_forward_grid():
     # occupancy in the cell centred at (-0.25, 0.05), 0.2 m behind the forward grid's edge x = 0;
     # a pose at (0.02, 0.0) (cell centre (0.05, 0.05)) is about 0.3 m from it, within
     # r_f = 0.18 + 0.1 + 0.05 = 0.33 m
-    p = DWAParams(forecast_margin=0.1)
+    p = DWAParams(forecast={"margin": 0.1})
     fc = _wide_layers_with_cell(-0.25, 0.05)
     pts = np.tile(np.array([[0.02, 0.0]]), (1, TAU, 1))  # (S=1, T, 2)
     wide = forecast_check(pts, fc, p, WIDE_GRID)
@@ -145,106 +146,21 @@ def test_a_walker_beside_the_robot_enters_the_wide_forecast_only(predictor):
     assert 0.5 < y0 - y9 < 1.3
 
 
-# --- the TEB-like band against the time-matched forecast, and its DWA fallback ----------------
+# --- the TEB-like band reads the forecast through its ForecastReading ----------------------------
 
-def _straight_band(p: TEBParams, v: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-    """Poses x_i = v * 0.1 * i on y = 0 and dT_i = 0.1 s: pose i (time 0.1 i) meets layer i - 1."""
-    n = 12
-    poses = np.zeros((n, 3))
-    poses[:, 0] = v * 0.1 * np.arange(n)
-    return poses, np.full(n - 1, 0.1)
-
-
-def test_band_forecast_check_is_time_matched():
-    from forte_gym.planning.teb import band_forecast_check
-
+def test_teb_keeps_its_forecast_margin_from_the_forecast():
+    """The band's forecast term wants d = robot_radius + forecast.margin (0.12 m by default, as
+    o_t's min_obstacle_dist), its clearance fields capped at 2 d; o_t keeps min_obstacle_dist.
+    Past the horizon the band holds the last layer, the only reading it implements."""
     p = TEBParams()
-    poses, dts = _straight_band(p)
-
-    def check(poses, dts, forecast, p):  # the band's problem holds the forecast's clearance fields
-        return band_forecast_check(poses, dts, build_problem(poses[:, :2], np.zeros(len(poses)), np.full((64, 64), 2.0),
-                                                             DEFAULT_GRID, forecast, 0.0, 0.0, p))
-
-    late = np.zeros((TAU, 64, 64))
-    late[TAU - 1, 5, 32] = 1.0  # cell centre (0.55, 0.05), where pose 10 is at t = 1.0 s
-    chk = check(poses, dts, late, p)
-    assert chk.hit and chk.first_hit == 9 and chk.layer[9] == 9
-    assert chk.penetration == pytest.approx(p.robot_radius + p.forecast_check_margin + 0.05)  # same cell
-    early = np.zeros((TAU, 64, 64))
-    early[0, 5, 32] = 1.0  # the same cell at k = 1: the band is 0.5 m short of it then
-    assert not check(poses, dts, early, p).hit
-    # pose 11 (t = 1.1 s) is past the 1 s horizon: not checked
-    assert not np.isfinite(check(poses, dts, late, p).clearance[10])
-
-
-def _walled_context(blocked: bool) -> PlanContext:
-    fc = np.zeros((TAU, 64, 64))
-    if blocked:  # predicted occupancy across the path, 0.6-0.7 m ahead, |y| <= 0.4 m, all the horizon
-        fc[:, 6, 28:37] = 1.0
-    return PlanContext(o_t=np.zeros((64, 64)), forecast=fc, goal=np.array([3.0, 0.0]), v=0.3, omega=0.0)
-
-
-def test_teb_with_fallback_drives_dwa_when_the_band_meets_the_forecast():
-    from forte_gym.planning.protocol import Guidance
-    from forte_gym.planning.registry import TEBWithFallback, make_local
-    from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
-
-    path = np.column_stack([np.linspace(0, 3, 31), np.zeros(31)])
-    guid = Guidance(path)
-
-    def planners():
-        teb = make_local("teb", {}, DEFAULT_ROBOT, CONTROL_DT, TAU)
-        dwa = make_local("dwa", {"forecast_margin": 0.1}, DEFAULT_ROBOT, CONTROL_DT, TAU)
-        return TEBWithFallback(teb, dwa), make_local("teb", {}, DEFAULT_ROBOT, CONTROL_DT, TAU), \
-            make_local("dwa", {"forecast_margin": 0.1}, DEFAULT_ROBOT, CONTROL_DT, TAU)
-
-    wrapped, teb, dwa = planners()
-    clear = wrapped.plan(_walled_context(False), guid)
-    alone = teb.plan(_walled_context(False), guid)
-    assert clear.result.status == "ok" and clear.result.fallback is None
-    assert (clear.v, clear.omega) == (alone.v, alone.omega)  # a free band drives itself
-
-    wrapped, teb, dwa = planners()
-    ctx = _walled_context(True)
-    cmd = wrapped.plan(ctx, guid)
-    assert cmd.result.status == "fallback" and cmd.result.fallback["band_check"].hit
-    ref = dwa.plan(ctx, guid)
-    assert (cmd.v, cmd.omega) == (ref.v, ref.omega)  # DWA's command, forecast check included
-    assert cmd.result.fallback["dwa"].status == ref.result.status
-
-
-def test_teb_fallback_switch_builds_the_wrapper():
-    from forte_gym.planning.registry import TEBWithFallback
-
-    pol = make_policy("forte-teb", predictor="copy-last", teb_fallback=True)
-    assert isinstance(pol._states[0].local, TEBWithFallback)
-    assert not isinstance(make_policy("forte-teb", predictor="copy-last")._states[0].local, TEBWithFallback)
-
-
-def test_teb_risk_speed_lowers_the_bands_speed_limit():
-    from forte_gym.planning.protocol import Guidance
-    from forte_gym.planning.registry import make_local
-    from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
-
-    path = np.column_stack([np.linspace(0, 3, 31), np.zeros(31)])
-    v_t = 0.3  # the window reaches 0.3 +- acc_v * dt from here
-
-    def speed(span, risk, cycles=6):
-        ctx = PlanContext(o_t=np.zeros((64, 64)), forecast=np.zeros((TAU, 64, 64)), goal=np.array([3.0, 0.0]),
-                          v=v_t, omega=0.0)
-        teb = make_local("teb", {}, DEFAULT_ROBOT, CONTROL_DT, TAU, risk_speed_span=span)
-        for _ in range(cycles):
-            cmd = teb.plan(ctx, Guidance(path, risk=risk))
-        return cmd.v
-
-    step = DEFAULT_ROBOT.acc_v * CONTROL_DT
-    cut = TEBParams().risk_speed_cut
-    v_free = speed(None, 10.0)  # no span: the band speeds up on a free path
-    assert v_free == pytest.approx(v_t + step, abs=1e-6)
-    assert speed(10.0, -1.0) == pytest.approx(v_free)  # J_risk under eta: no slowing
-    # r = 0.5: limit v_max (1 - 0.8 * 0.5) = 0.3 m/s; r = 1: 0.1 m/s, braking as fast as allowed
-    assert speed(10.0, 5.0) == pytest.approx(min(v_t + step, DEFAULT_ROBOT.v_max * (1 - cut * 0.5)), abs=1e-6)
-    assert speed(10.0, 20.0) == pytest.approx(max(v_t - step, DEFAULT_ROBOT.v_max * (1 - cut)), abs=1e-6)
-    # the switch: only teb_risk_speed hands the TEB-like band the span
-    assert make_policy("forte-teb", predictor="copy-last")._states[0].local.risk_speed_span is None
-    assert make_policy("forte-teb", predictor="copy-last", teb_risk_speed=True)._states[0].local.risk_speed_span == 10.0
+    assert p.forecast.margin == p.min_obstacle_dist == 0.12 and p.forecast.beyond_horizon == "hold"
+    ref = np.column_stack([np.linspace(0, 2, p.n_poses), np.zeros(p.n_poses)])
+    args = (ref, np.zeros(p.n_poses), np.full((64, 64), 2.0), DEFAULT_GRID, np.zeros((TAU, 64, 64)), 0.0, 0.0)
+    pb = build_problem(*args, p)
+    assert pb.d_forecast == pb.d_min == pytest.approx(p.robot_radius + 0.12)
+    wide = build_problem(*args, TEBParams(forecast={"margin": 0.3}))
+    assert wide.d_forecast == pytest.approx(p.robot_radius + 0.3) and wide.d_min == pb.d_min
+    assert wide.dynamic.max() == pytest.approx(2 * (p.robot_radius + 0.3))  # an empty layer: the cap
+    assert wide.clearance.max() == pytest.approx(2 * pb.d_min)
+    with pytest.raises(ValueError, match="beyond_horizon"):
+        TEBParams(forecast={"beyond_horizon": "extrapolate"})

@@ -292,12 +292,12 @@ def test_cvtrack_base_is_the_cv_track_forecast():
     assert float(base[0, 4, 24:26, 30:32].sum()) == 4 and float(base[0, 4].sum()) == 4
 
 
-def test_with_base_adds_the_zero_residual_sample_to_the_aggregate():
-    """Known answer: with_base pools the N_s samples with the residual base's forecast (for
-    residual "cvtrack", cv-track's forecast of the same inputs): the max is max(samples, base)
-    cell by cell, so a blob the base moves on is never erased; the mean is (N_s mean + base) /
-    (N_s + 1). The samples returned are the drawn ones and then the base (a hypothesis for the
-    chance-constrained DWA); weights without a base refuse it."""
+def test_static_threshold_reaches_the_residual_base():
+    """Known answer: with a static-map probability of 0.7 under a moving blob (one hit, as for a
+    walker walking away from the sensor), the default threshold 0.5 masks it and the residual
+    base (cv-track's forecast) holds it still; ``LDMPredictor(static_threshold=0.85)`` leaves it
+    to cv-track, which moves it one row per step."""
+    from forte_gym.mapping.static_map import RECEDING_THRESHOLD
     from forte_gym.prediction.ldm import LDMPredictor
     from forte_gym.prediction.track import track_forecast
 
@@ -306,17 +306,13 @@ def test_with_base_adds_the_zero_residual_sample_to_the_aggregate():
     past = np.zeros((10, 64, 64), np.float32)
     for k in range(10):
         past[k, 10 + k : 12 + k, 30:32] = 1.0
-    static = np.zeros((64, 64), np.float32)
-    base = track_forecast(past, static > 0.5, 10)
-    assert base[4, 24:26, 30:32].sum() == 4  # the blob moved on at k = 5
-    for agg in ("max", "mean"):
-        plain, s0 = LDMPredictor(model=m, aggregate=agg).forecast_from_inputs(past, static, 4, torch.Generator().manual_seed(1))
-        pooled, s1 = LDMPredictor(model=m, aggregate=agg, with_base=True).forecast_from_inputs(
-            past, static, 4, torch.Generator().manual_seed(1))
-        assert s0.shape[0] == 4 and s1.shape[0] == 5
-        assert np.array_equal(s0, s1[:4]) and np.allclose(s1[4], base, atol=1e-6)
-        want = np.maximum(plain, base) if agg == "max" else (4 * plain + base) / 5
-        assert np.allclose(pooled, want, atol=1e-6)
-    assert np.all(pooled[4, 24:26, 30:32] >= 0.2)
-    with pytest.raises(ValueError, match="residual base"):
-        LDMPredictor(model=LatentDiffusionOGM(TINY).eval(), with_base=True)
+    static = np.where(past[-1] > 0, 0.7, 0.2).astype(np.float32)  # p_occ after one hit
+    bases = {}
+    for threshold in (None, RECEDING_THRESHOLD):
+        LDMPredictor(model=m, static_threshold=threshold).forecast_from_inputs(past, static, 1, torch.Generator())
+        bases[threshold] = m.residual_base_probs(torch.as_tensor(past)[None], torch.as_tensor(static)[None])[0].numpy()
+    held, moved = bases[None], bases[RECEDING_THRESHOLD]
+    assert np.array_equal(held, track_forecast(past, static > 0.5, 10))
+    assert np.array_equal(moved, track_forecast(past, static > RECEDING_THRESHOLD, 10))
+    assert held[9, 19:21, 30:32].sum() == 4  # the blob's last place (rows 19-20), kept
+    assert moved[9, 29:31, 30:32].sum() == 4  # ten rows on

@@ -3,12 +3,15 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from forte_gym.prediction.ldm import DEFAULT_WEIGHTS, LDMPredictor
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_shipped_weights_exist_and_are_small():
@@ -71,14 +74,16 @@ def test_shipped_ldm_moves_a_walking_arc():
 
 
 def test_committed_training_state_matches_the_shipped_weights():
-    """train-ldm --resume-from forte_gym/assets/train_state/ldm_ogm continues the shipped model:
+    """train-ldm --resume-from checkpoints/ldm_ogm continues the shipped model:
     the committed state's config is the shipped config (but for the DDIM steps, chosen after
     training) and its EMA is the shipped weights."""
     from safetensors import safe_open
 
     from forte_gym.prediction.ldm.checkpoint import read_config
 
-    state_dir = DEFAULT_WEIGHTS.parent / "train_state" / "ldm_ogm"
+    state_dir = REPO_ROOT / "checkpoints" / "ldm_ogm"  # outside the package: not in the wheel
+    if not state_dir.is_dir():
+        pytest.skip("the training state is in the repository, not in an installed package")
     state = json.loads((state_dir / "state.json").read_text())
     cfg, _ = read_config(DEFAULT_WEIGHTS)
     trained, shipped_cfg = state["model_config"], json.loads(json.dumps(cfg.to_dict()))

@@ -143,17 +143,29 @@ def test_a_registered_planner_is_configured_through_its_own_namespace(hold_plann
 def test_the_policy_hands_each_predictor_only_what_it_consumes():
     entries = available_predictors()
     assert set(entries["cv-track"].consumes) == {"tau", "grid"}
-    assert entries["ldm"].consumes == ("aggregate", "grid", "with_base", "keep_samples")
+    assert entries["ldm"].consumes == ("aggregate", "grid", "keep_samples")
     assert entries["scope"].consumes == ("tau",)
-    assert consumed_kwargs("scope", tau=6, grid="g", aggregate="max", with_base=True, keep_samples=True) == {"tau": 6}
-    # its own grid only, and no residual base (the VDT weights generate the latents themselves)
-    assert consumed_kwargs("vdt", tau=6, grid="g", aggregate="max", with_base=True,
-                           keep_samples=False) == {"aggregate": "max", "keep_samples": False}
-    assert make_policy("forte-dwa", predictor="ldm", sample_base=True)._state(0).predictor.with_base
+    assert consumed_kwargs("scope", tau=6, grid="g", aggregate="max", keep_samples=True) == {"tau": 6}
+    # its own grid only (a fixed position embedding)
+    assert consumed_kwargs("vdt", tau=6, grid="g", aggregate="max", keep_samples=False) == {
+        "aggregate": "max", "keep_samples": False}
     with pytest.raises(ConfigError, match="hands these to the predictor"):
         make_policy("forte-dwa", predictor="cv-track", predictor_kwargs={"tau": 20})
     with pytest.raises(ConfigError, match="hands these to the predictor"):
-        make_policy("forte-dwa", predictor="ldm", predictor_kwargs={"with_base": True})
+        make_policy("forte-dwa", predictor="ldm", predictor_kwargs={"keep_samples": True})
+
+
+def test_the_planners_declarations_decide_whether_the_predictor_keeps_its_samples():
+    """FORTE's DWA (chance_alpha) declares it reads the samples: the LDM keeps them; the TEB-like
+    band, MPPI, the lattice and DWA without chance_alpha declare nothing: it does not."""
+    from forte_gym.planning.forecast import FORECAST_SAMPLES
+
+    st = make_policy("forte-dwa", predictor="ldm")._state(0)
+    assert st.local.reads == {FORECAST_SAMPLES} == st.reads and st.predictor.keep_samples
+    for variant, kw in (("forte-teb", {}), ("forte-mppi", {}), ("forte-lattice", {}),
+                        ("forte-dwa", {"dwa": {"chance_alpha": None}})):
+        st = make_policy(variant, predictor="ldm", **kw)._state(0)
+        assert st.reads == frozenset() and not st.predictor.keep_samples, variant
 
 
 # -- one horizon --------------------------------------------------------------------------------
@@ -198,15 +210,15 @@ def test_fit_horizon_cuts_or_holds_the_last_layer():
     assert fit_horizon(fc, 3) is fc
 
 
-# -- forecast-closed-loop with every predictor --------------------------------------------------
+# -- predict-bench --closed-loop with every predictor --------------------------------------------
 
-def test_forecast_closed_loop_runs_every_registered_predictor(capsys):
+def test_predict_bench_closed_loop_runs_every_registered_predictor(capsys):
     from forte_gym.cli import main
 
     names = sorted(available_predictors())
-    assert main(["forecast-closed-loop", "--predictors", ",".join(names), "--envs", "ForteScenario1-v0",
-                 "--seeds", "1", "--steps", "11", "--every", "10", "--n-samples", "1", "--thresholds", "0.5",
-                 "--torch-threads", "1"]) == 0
+    assert main(["predict-bench", "--closed-loop", "--methods", ",".join(names), "--envs", "ForteScenario1-v0",
+                 "--episodes", "1", "--steps", "11", "--every", "10", "--n-samples", "1", "--motion-thresholds", "0.5",
+                 "--threads", "1"]) == 0
     out = capsys.readouterr().out
     assert "1 forecasts" in out
     for n in names:
@@ -222,6 +234,54 @@ def test_renamed_knobs_say_their_new_names():
         "v_cmd_min"] == -0.2
     with pytest.raises(ConfigError, match="below the robot's v_min"):
         make_policy("forte-dwa", predictor="copy-last", dwa={"v_cmd_min": -0.5})
+
+
+def test_renamed_forecast_knobs_and_removed_switches_say_so():
+    """The local planners' forecast knobs are one nested ``forecast`` namespace: an old key names
+    its new place; a removed experiment's switch says it was removed; a nested key is checked."""
+    for planner, knob, new in (("dwa", "forecast_margin", "forecast.margin"),
+                               ("dwa", "forecast_hold", "forecast.beyond_horizon"),
+                               ("dwa", "forecast_extrapolate", "forecast.beyond_horizon"),
+                               ("dwa", "extrapolate_lag", "forecast.extrapolate_lag"),
+                               ("mppi", "beyond_horizon", "forecast.beyond_horizon"),
+                               ("lattice", "forecast_threshold", "forecast.occupied_threshold"),
+                               ("teb", "forecast_threshold", "forecast.occupied_threshold")):
+        with pytest.raises(ConfigError, match=f"{knob} is now {new}"):
+            make_policy("forte-dwa", predictor="copy-last", **{planner: {knob: 1}})
+    for planner, knob in (("dwa", "chance_steps"), ("dwa", "n_ramp_v"), ("dwa", "fallback"),
+                          ("teb", "risk_speed_cut")):
+        with pytest.raises(ConfigError, match=rf"\['{knob}'\] removed in 0.2.0"):
+            make_policy("forte-dwa", predictor="copy-last", **{planner: {knob: 1}})
+    for field in ("sample_base", "teb_fallback", "teb_risk_speed"):
+        with pytest.raises(ConfigError, match=rf"\['{field}'\] removed in 0.2.0"):
+            make_policy("forte-teb", predictor="copy-last", **{field: True})
+    with pytest.raises(ConfigError, match="unknown key"):
+        make_policy("forte-dwa", predictor="copy-last", dwa={"forecast": {"margn": 0.2}})
+    with pytest.raises(ValueError, match="beyond_horizon"):
+        make_policy("forte-mppi", predictor="copy-last", mppi={"forecast": {"beyond_horizon": "ignore"}})
+
+
+def test_each_planner_keeps_its_own_forecast_reading_and_a_namespace_merges_into_it():
+    """Known answer: the defaults of before the merge, planner by planner (DWA: steps past the
+    forecast unchecked, no margin; TEB-like: held, 0.12 m; MPPI and the lattice: extrapolated,
+    0.1 m; all: threshold 0.5, lag 5, 0.9 m), FORTE's DWA on top, and a given key merged into
+    the variant's namespace."""
+    from forte_gym.planning.dwa import DWAParams
+    from forte_gym.planning.forecast import ForecastReading
+    from forte_gym.planning.lattice import LatticeParams
+    from forte_gym.planning.mppi import MPPIParams
+    from forte_gym.planning.teb import TEBParams
+
+    common = dict(extrapolate_lag=5, extrapolate_max_shift=0.9, occupied_threshold=0.5)
+    assert DWAParams().forecast == ForecastReading("ignore", margin=0.0, **common)
+    assert TEBParams().forecast == ForecastReading("hold", margin=0.12, **common)
+    assert MPPIParams().forecast == LatticeParams().forecast == ForecastReading("extrapolate", margin=0.1, **common)
+    assert not hasattr(MPPIParams(), "tau") and not hasattr(LatticeParams(), "tau")  # read from the forecast
+    dwa = make_policy("forte-dwa", predictor="copy-last")._state(0).local.planner.params
+    assert dwa.forecast == ForecastReading("extrapolate", margin=0.1, **common) and dwa.n_steps == 20
+    pol = make_policy("forte-dwa", predictor="copy-last", dwa={"forecast": {"margin": 0.2}})
+    assert pol.config.planners["dwa"]["forecast"] == {"beyond_horizon": "extrapolate", "margin": 0.2}
+    assert pol._state(0).local.planner.params.forecast.margin == 0.2
 
 
 def test_a_run_folder_from_before_the_planner_namespaces_resumes():

@@ -16,7 +16,7 @@ from forte_gym.commands.nav.draws import (
     pooled_stats,
     sign_test_p,
 )
-from forte_gym.commands.nav_compare import compare, parse_compare_row
+from forte_gym.commands.nav_report import combined_table, compare, parse_row
 from forte_gym.metrics.navigation import wilson_interval
 
 
@@ -97,7 +97,7 @@ def test_paired_comparison_counts_the_episodes_each_row_does_better(tmp_path):
     assert o["diff"] == pytest.approx(100 * (1 + 0.5 + 0 - 0.5) / 4)
     assert o["p_sign"] == pytest.approx(1.0)
     assert c["envs"][A]["a_better"] == 2 and c["envs"][B]["b_better"] == 1
-    table, stats = compare([parse_compare_row(f"a={tmp_path}/a"), parse_compare_row(f"b={tmp_path}/b:forte-dwa")])
+    table, stats = compare([parse_row(f"a={tmp_path}/a"), parse_row(f"b={tmp_path}/b:forte-dwa")])
     assert "| a | 2 |" in table and "| b vs a |" in table and stats["paired_with_first"]["b"]["overall"]["a_better"] == 1
     write_folder(tmp_path / "c", {(A, 0): 1})
     with pytest.raises(SystemExit, match="other episodes"):
@@ -125,9 +125,7 @@ def test_eval_nav_draws_run_draw_folders_and_pool_them(tmp_path):
     rows = [list(csv.DictReader((f / "episodes.csv").open()))[0] for f in (out / "draw0", plain)]
     assert rows[0]["outcome"] == rows[1]["outcome"] and rows[0]["steps"] == rows[1]["steps"]
     assert rows[0]["min_dist_pedestrian"] == rows[1]["min_dist_pedestrian"]
-    # nav-table reads the draws folder as one pooled row
-    from forte_gym.commands.nav_table import combined_table, parse_row
-
+    # nav-report reads the draws folder as one pooled row
     table = combined_table([parse_row(f"pooled={out}:forte-dwa"), parse_row(f"one={plain}:forte-dwa")])
     assert "| DWA | pooled |" in table and "2 draws pooled" in table and "Episodes per cell: [1]" in table
     with pytest.raises(SystemExit, match="take none"):

@@ -8,10 +8,10 @@ from forte_gym.mapping.grid import DEFAULT_GRID as G
 from forte_gym.planning.dwa import (
     DWAParams,
     DWAPlanner,
-    admissible_set,
     forecast_check,
     hypothesis_check,
 )
+from forte_gym.planning.forecast import FORECAST_SAMPLES
 from forte_gym.planning.grid_search import obstacle_clearance
 from forte_gym.planning.hypotheses import (
     disc_offsets,
@@ -74,7 +74,7 @@ def test_dwa_chance_constraint_admits_what_few_samples_block():
     walker(samples[3], 0.9, 0.0)
     agg = samples.max(axis=0)
     occ = np.zeros((64, 64))
-    base = dict(forecast_margin=0.1, n_steps=TAU)
+    base = dict(forecast={"margin": 0.1}, n_steps=TAU)
     plain = DWAPlanner(DWAParams(**base)).plan(occ, agg, straight_path(), 0.5, 0.0)
     loose = DWAPlanner(DWAParams(**base, chance_alpha=0.25)).plan(occ, agg, straight_path(), 0.5, 0.0,
                                                                   forecast_samples=samples)
@@ -92,54 +92,11 @@ def test_dwa_chance_constraint_admits_what_few_samples_block():
     assert (alone.v, alone.omega) == (plain.v, plain.omega) and np.array_equal(alone.admissible, plain.admissible)
 
 
-def test_chance_steps_constrain_the_early_steps_and_cost_the_whole_rollout():
-    """A walker (0.2 m disc) standing 1.2 m ahead in 4 of 8 samples. The straight 0.5 m/s rollout
-    of 20 steps reaches 0.5 m at step 10, 0.5 m from the disc (r_f = 0.33 m), and meets it later: P = 0.5 over the rollout,
-    0 over its first 10 steps. So with chance_steps = 10 it is admissible at alpha 0.25 (and still
-    costs 0.5), without it it is not."""
-    samples = np.zeros((8, TAU, 64, 64), np.float32)
-    for j in range(4):
-        walker(samples[j], 1.2, 0.0)
-    line = np.column_stack([0.05 * np.arange(1, 21), np.zeros(20)])[None]  # (1, 20, 2)
-    base = dict(forecast_margin=0.1, n_steps=20, forecast_hold=True)
-    whole = hypothesis_check(line, samples, DWAParams(**base, chance_alpha=0.25))
-    early = hypothesis_check(line, samples, DWAParams(**base, chance_alpha=0.25, chance_steps=10))
-    assert whole.p_collision[0] == whole.p_constrained[0] == pytest.approx(0.5)
-    assert early.p_collision[0] == pytest.approx(0.5) and early.p_constrained[0] == 0.0
-    ok = np.ones(1, bool)
-    agg = forecast_check(line, samples.max(axis=0), DWAParams(**base))
-    assert admissible_set(ok, agg, "least_penetration", whole, 0.25)[1] == "static_only"  # only the fallback's
-    assert admissible_set(ok, agg, "least_penetration", early, 0.25)[1] == "ok"
-    with pytest.raises(ValueError):
-        DWAParams(chance_steps=0)
-
-
-def test_a_hard_last_sample_blocks_what_it_meets_whatever_the_others_say():
-    """A walker straight ahead in the last of 8 samples only: P = 1/8, admissible at alpha 0.25;
-    with ``hard_last_sample`` (the last sample being cv-track's base under ``sample_base``) the
-    constraint counts it as meeting all 8, while the cost still reads 1/8. The same walker in
-    another sample is not hard."""
-    line = np.column_stack([0.05 * np.arange(1, 11), np.zeros(10)])[None]  # (1, 10, 2)
-    base = dict(forecast_margin=0.1, n_steps=TAU, chance_alpha=0.25)
-    last = np.zeros((8, TAU, 64, 64), np.float32)
-    walker(last[7], 0.4, 0.0)
-    soft = hypothesis_check(line, last, DWAParams(**base))
-    hard = hypothesis_check(line, last, DWAParams(**base, hard_last_sample=True))
-    assert soft.p_constrained[0] == hard.p_collision[0] == pytest.approx(1 / 8)
-    assert hard.p_constrained[0] == 1.0
-    ok = np.ones(1, bool)
-    agg = forecast_check(line, last.max(axis=0), DWAParams(**base))
-    assert admissible_set(ok, agg, "least_penetration", soft, 0.25)[1] == "ok"
-    assert admissible_set(ok, agg, "least_penetration", hard, 0.25)[1] == "static_only"
-    other = np.roll(last, -1, axis=0)  # the walker in sample 6, the last one empty
-    assert hypothesis_check(line, other, DWAParams(**base, hard_last_sample=True)).p_constrained[0] == pytest.approx(1 / 8)
-
-
 def test_alpha_zero_admits_exactly_what_the_max_aggregate_admits():
     """On random sample stacks the per-sample check at alpha = 0 agrees rollout by rollout with
     the max aggregate's forecast check (held and extrapolated past the horizon as well)."""
     rng = np.random.default_rng(1)
-    p = DWAParams(forecast_margin=0.1, n_steps=20, forecast_hold=True, forecast_extrapolate=True, chance_alpha=0.0)
+    p = DWAParams(forecast={"margin": 0.1, "beyond_horizon": "extrapolate"}, n_steps=20, chance_alpha=0.0)
     planner = DWAPlanner(p)
     for _ in range(3):
         samples = np.zeros((8, TAU, 64, 64), np.float32)
@@ -165,12 +122,12 @@ def test_dwa_without_a_free_rollout_takes_the_fewest_colliding_samples():
             y = 0.45 if j < 6 else -0.45
             samples[j, k - 1][np.hypot(c[..., 0] - (1.3 - 0.15 * k), c[..., 1] - y) < 0.2] = 1
     occ, agg = np.zeros((64, 64)), samples.max(axis=0)
-    res = DWAPlanner(DWAParams(forecast_margin=0.1, chance_alpha=0.1)).plan(
+    res = DWAPlanner(DWAParams(forecast={"margin": 0.1}, chance_alpha=0.1)).plan(
         occ, agg, straight_path(), 0.5, 0.0, forecast_samples=samples)
     p_col = res.cost_terms["collision_prob"]
     assert res.status == "static_only" and sorted(set(p_col.round(3))) == [0.25, 0.75]
     assert p_col[res.best_index] == pytest.approx(0.25) and res.omega < 0.0  # away from the likelier walker
-    plain = DWAPlanner(DWAParams(forecast_margin=0.1)).plan(occ, agg, straight_path(), 0.5, 0.0)
+    plain = DWAPlanner(DWAParams(forecast={"margin": 0.1})).plan(occ, agg, straight_path(), 0.5, 0.0)
     assert plain.status == "static_only" and p_col[plain.best_index] == pytest.approx(0.75)
     with pytest.raises(ValueError, match="chance_alpha"):
         DWAParams(chance_alpha=1.0)
@@ -191,9 +148,10 @@ def test_forte_hands_the_samples_to_a_chance_constrained_dwa():
     env = gym.make("ForteScenario1-v0", max_episode_steps=3)
     chance = {"dwa": {"chance_alpha": 0.25}}
     pol = make_policy("forte-dwa", predictor="ldm", n_samples=2, **chance).attach_env(env)
-    assert pol._states[0].predictor.keep_samples and pol._states[0].local.reads_samples
+    assert pol._states[0].predictor.keep_samples and FORECAST_SAMPLES in pol._states[0].local.reads
     off = {"dwa": {"chance_alpha": None}}
-    assert not make_policy("forte-dwa", predictor="ldm", n_samples=2, **off)._states[0].predictor.keep_samples
+    st_off = make_policy("forte-dwa", predictor="ldm", n_samples=2, **off)._states[0]
+    assert not st_off.predictor.keep_samples and not st_off.reads
     assert make_policy("forte-dwa").config.planners["dwa"]["chance_alpha"] == FORTE_CHANCE_ALPHA  # FORTE's default
     obs, _ = env.reset(seed=0)
     seen = []

@@ -34,7 +34,7 @@ GOAL = np.array([6.0, 0.0])
 
 
 def params(**kw) -> LatticeParams:
-    return LatticeParams.from_kwargs(tau=TAU, **kw)
+    return LatticeParams.from_kwargs(**kw)
 
 
 def plan(planner: LatticePlanner, forecast, path=None, v=0.5, w=0.0, o_t=None, goal=GOAL):
@@ -80,7 +80,7 @@ def test_primitives_are_the_robot_model():
 def test_forecast_cost_is_read_at_the_step_the_state_is_reached():
     """A state on a cell occupied only in layer k - 1 costs a collision at step k and nothing at
     steps k - 1 and k + 1; the collision is discounted by its step."""
-    p = params(n_steps=20, forecast_clearance=0.0, forecast_margin=0.0, w_static_margin=0.0)
+    p = params(n_steps=20, forecast_clearance=0.0, forecast={"margin": 0.0}, w_static_margin=0.0)
     planner = LatticePlanner(p)
     X = np.array([[1.05, 0.55, 0.0, 0.5, 0.0]])  # a cell centre
     cell = WIDE_GRID.point_to_cell(X[0, :2])

@@ -181,16 +181,17 @@ def _dot(f: np.ndarray, x: float, y: float, layers) -> np.ndarray:
 
 
 def test_dwa_forecast_hold_checks_rollout_steps_past_the_horizon():
-    """With n_steps > tau and forecast_hold, steps past the forecast meet its last layer."""
+    """With n_steps > tau and beyond_horizon "hold", steps past the forecast meet its last layer;
+    with "ignore" (DWA's default) they meet nothing."""
     occ = np.zeros((64, 64))
     f = _dot(np.zeros((TAU, 64, 64)), 0.85, 0.0, [TAU - 1])  # appears at t + 1 s, 0.85 m ahead
     short = DWAPlanner(DWAParams(n_steps=10)).plan(occ, f, straight_path(), 0.5, 0.0)
     assert short.status == "ok" and short.v == pytest.approx(0.5)  # 1 s at 0.5 m/s stops short
-    held = DWAPlanner(DWAParams(n_steps=20, forecast_hold=True)).plan(occ, f, straight_path(), 0.5, 0.0)
+    held = DWAPlanner(DWAParams(n_steps=20, forecast={"beyond_horizon": "hold"})).plan(occ, f, straight_path(), 0.5, 0.0)
     traj = held.best_trajectory
     assert held.status == "ok"
     assert np.hypot(traj[10:, 0] - 0.85, traj[10:, 1]).min() >= 0.18 + 0.05
-    no_hold = DWAPlanner(DWAParams(n_steps=20, forecast_hold=False)).plan(occ, f, straight_path(), 0.5, 0.0)
+    no_hold = DWAPlanner(DWAParams(n_steps=20)).plan(occ, f, straight_path(), 0.5, 0.0)
     assert no_hold.v == pytest.approx(0.5) and abs(no_hold.omega) < 1e-9
 
 
@@ -201,7 +202,7 @@ def test_dwa_forecast_margin_widens_the_time_matched_check():
         block(f[k], 0.0, 1.0, 0.33, 0.37)  # cell centres at y = 0.35
     plain = DWAPlanner(DWAParams()).plan(occ, f, straight_path(), 0.3, 0.0)
     assert plain.admissible[np.argmin(np.abs(plain.samples[:, 1]) + np.abs(plain.samples[:, 0] - 0.4))]
-    wide = DWAPlanner(DWAParams(forecast_margin=0.15)).plan(occ, f, straight_path(), 0.3, 0.0)
+    wide = DWAPlanner(DWAParams(forecast={"margin": 0.15})).plan(occ, f, straight_path(), 0.3, 0.0)
     straight = (np.abs(wide.samples[:, 1]) < 1e-9) & (wide.samples[:, 0] > 0.1)
     assert not wide.admissible[straight].any()
 
@@ -259,9 +260,9 @@ def test_dwa_extrapolated_forecast_sees_a_crosser_past_the_horizon():
     f = np.zeros((TAU, 64, 64))
     for k in range(TAU):  # crossing from the right at 1 m/s toward y = 0 at x = 0.9 m
         block(f[k], 0.85, 0.95, -1.95 + 0.1 * (k + 1), -1.85 + 0.1 * (k + 1))
-    kw = dict(n_steps=20, forecast_hold=True)
-    held = DWAPlanner(DWAParams(**kw)).plan(occ, f, straight_path(), 0.5, 0.0)
-    ext = DWAPlanner(DWAParams(forecast_extrapolate=True, **kw)).plan(occ, f, straight_path(), 0.5, 0.0)
+    held = DWAPlanner(DWAParams(n_steps=20, forecast={"beyond_horizon": "hold"})).plan(occ, f, straight_path(), 0.5, 0.0)
+    ext = DWAPlanner(DWAParams(n_steps=20, forecast={"beyond_horizon": "extrapolate"})).plan(
+        occ, f, straight_path(), 0.5, 0.0)
     fast_straight = lambda r: (np.abs(r.samples[:, 1]) < 1e-9) & (r.samples[:, 0] > 0.45)  # noqa: E731
     assert held.admissible[fast_straight(held)].any()
     assert not ext.admissible[fast_straight(ext)].any()
@@ -304,8 +305,8 @@ def test_dwa_path_distance_matches_projection():
 def test_dwa_least_penetration_fallback():
     """A pedestrian-sized occupancy comes head-on, offset 0.3 m to the left, fast enough that
     every rollout (braking included) meets the inflated forecast: status static_only. The
-    default fallback picks the rollout of least worst-case overlap (it veers right, away
-    from the occupancy); "latest_hit" keeps the rollouts hit last and follows the path."""
+    recovery picks the rollout of least worst-case overlap (it veers right, away from the
+    occupancy)."""
     f = np.zeros((TAU, 64, 64))
     c = G.cell_centers()
     for k in range(1, TAU + 1):
@@ -313,14 +314,11 @@ def test_dwa_least_penetration_fallback():
     occ = np.zeros((64, 64))
     base = dict(v_cmd_min=0.0, n_steps=TAU)
     least = DWAPlanner(DWAParams(**base)).plan(occ, f, straight_path(), 0.5, 0.0)
-    latest = DWAPlanner(DWAParams(**base, fallback="latest_hit")).plan(occ, f, straight_path(), 0.5, 0.0)
-    assert least.status == "static_only" and latest.status == "static_only"
+    assert least.status == "static_only"
     pen = least.cost_terms["penetration"]
     assert pen[least.best_index] == pytest.approx(pen[least.admissible].min())
-    assert pen[least.best_index] < pen[latest.best_index]
+    assert pen[least.best_index] < pen[least.admissible].max()
     assert least.omega < 0.0  # away from the occupancy on the left
-    with pytest.raises(ValueError):
-        DWAParams(fallback="nope")
 
 
 def test_dwa_risk_speed_prefers_slow_rollouts():

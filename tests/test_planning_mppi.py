@@ -38,7 +38,7 @@ def disc_layers(centres: np.ndarray, grid=WIDE_GRID, radius: float = R_WALKER) -
 
 
 def params(**kw) -> MPPIParams:
-    return MPPIParams.from_kwargs(tau=TAU, **kw)
+    return MPPIParams.from_kwargs(**kw)
 
 
 def test_rollout_matches_the_env_robot():
@@ -95,8 +95,8 @@ def test_forecast_layers_past_the_horizon():
     """Past the forecast: held (the last layer) or extrapolated (the last layers' motion continued)."""
     centres = np.column_stack([np.full(TAU, 2.0), 1.0 - 0.1 * np.arange(TAU)])  # 1 m/s toward -y
     f = disc_layers(centres)
-    p_hold = params(n_steps=25, beyond_horizon="hold")
-    p_ext = params(n_steps=25, beyond_horizon="extrapolate")
+    p_hold = params(n_steps=25, forecast={"beyond_horizon": "hold"})
+    p_ext = params(n_steps=25)  # MPPI's default reading extrapolates
     occ_h, layer_h, beyond = forecast_layers(f, p_hold, WIDE_GRID)
     assert beyond == 5 and list(layer_h[-6:]) == [19] * 6
     occ_e, layer_e, _ = forecast_layers(f, p_ext, WIDE_GRID)

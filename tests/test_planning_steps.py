@@ -71,27 +71,24 @@ def test_dwa_forecast_blob_on_one_rollout_makes_only_that_one_inadmissible():
     # centre (0.35, 0.05), 0.224 m from (0.55, -0.05)) is the first within r_f; step 4 (0.316 m) not
     assert chk.first_hit.tolist() == [5, TAU]
     assert chk.penetration[0] > 0.0 and chk.penetration[1] == 0.0
-    adm, status = admissible_set(np.array([True, True]), chk, p.fallback)
+    adm, status = admissible_set(np.array([True, True]), chk)
     assert adm.tolist() == [False, True] and status == "ok"
 
 
-def test_dwa_admissible_set_relaxes_to_static_and_latest_hit():
+def test_dwa_admissible_set_relaxes_to_static():
     p = DWAParams()
     pts = _straight_and_turning(p)
     fc = np.repeat((disc((0.3, 0.0), 0.25) + disc((0.3, 0.3), 0.25)).clip(0, 1)[None], TAU, axis=0)
     chk = forecast_check(pts, fc, p)
     assert chk.hit.all()
     ok_static = np.array([True, True])
-    adm, status = admissible_set(ok_static, chk, "least_penetration")
+    adm, status = admissible_set(ok_static, chk)
     assert status == "static_only" and adm.tolist() == [True, True]
-    adm, status = admissible_set(ok_static, chk, "latest_hit")
-    latest = chk.first_hit == chk.first_hit.max()
-    assert status == "static_only" and adm.tolist() == latest.tolist()
-    assert admissible_set(ok_static, None, "latest_hit") == (ok_static, "ok")
+    assert admissible_set(ok_static, None) == (ok_static, "ok")
 
 
 def test_dwa_forecast_hold_checks_steps_past_the_horizon_against_the_last_layer():
-    p = DWAParams(n_steps=14, forecast_hold=True)
+    p = DWAParams(n_steps=14, forecast={"beyond_horizon": "hold"})
     occ, layer = forecast_occupancy(np.zeros((TAU, 64, 64)), p)
     assert occ.shape == (TAU, 64, 64)
     assert layer.tolist() == list(range(TAU)) + [TAU - 1] * 4

@@ -194,3 +194,34 @@ def test_sample_aggregate_reaches_the_sampling_predictor():
     assert not hasattr(make_policy("forte-dwa", predictor="cv-track")._new_predictor(), "aggregate")
     with pytest.raises(ConfigError, match="sample_aggregate"):
         make_policy("forte-dwa", sample_aggregate="median")
+
+
+@pytest.mark.parametrize("key, bad", [("pose", np.nan), ("velocity", np.inf), ("goal", -np.inf)])
+def test_a_non_finite_pose_velocity_or_goal_is_a_clear_error(key, bad):
+    """Known answer: a NaN or infinite entry of pose, velocity or goal is a ValueError naming the
+    key (and the batch index), raised before the policy's state changes."""
+    policy = _fast("forte-dwa")
+    obs = _obs(2)
+    policy.predict(obs, episode_start=np.array([True, True]))
+    obs[key][1, 0] = bad
+    with pytest.raises(ValueError, match=rf"observation\['{key}'\]\[1\] must be finite, got \[.*{bad}"):
+        policy.predict(obs)
+    assert [len(s.history) for s in policy._states] == [1, 1]  # nothing was pushed
+    single = {k: v[1] for k, v in obs.items()}
+    with pytest.raises(ValueError, match=rf"observation\['{key}'\] must be finite"):
+        policy.predict(single)
+
+
+def test_nan_inf_and_zero_beams_drive_as_no_return():
+    """Known answer: the corridor's no-return beams (at the 20 m maximum range) given as NaN, inf
+    or 0 give the clean scan's actions, cycle by cycle."""
+    clean = _obs(1)
+    far = clean["scan"][0] >= 20.0
+    assert far.any()
+    for value in (np.nan, np.inf, 0.0):
+        obs = {k: v.copy() for k, v in clean.items()}
+        obs["scan"][0, far] = value
+        a, b = _fast("forte-dwa"), _fast("forte-dwa")
+        for k in range(3):
+            start = np.array([k == 0])
+            assert np.array_equal(a.predict(obs, episode_start=start)[0], b.predict(clean, episode_start=start)[0])

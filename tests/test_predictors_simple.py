@@ -157,7 +157,7 @@ def test_predict_bench_writes_tables_and_figure(tmp_path):
 def test_bench_mapping_runs(capsys):
     from forte_gym.cli import main
 
-    assert main(["bench-mapping", "--repeats", "5", "--loader-windows", "200", "--synthetic-frames", "60"]) == 0
+    assert main(["bench", "mapping", "--repeats", "5", "--loader-windows", "200", "--synthetic-frames", "60"]) == 0
     out = capsys.readouterr().out
     assert "static map" in out and "grid transform" in out and "windows/s" in out and "load avg" in out
 

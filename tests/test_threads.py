@@ -81,20 +81,21 @@ def test_ldm_predictor_thread_choice(restore_threads, tmp_path):
 
 
 def test_measure_step_reports_every_stage():
-    from forte_gym.commands.bench_step import measure_step
+    from forte_gym.commands.bench.step import measure_step
 
     t = measure_step(predictor="copy-last", steps=3, warmup=1)
     assert set(t) >= {"prediction", "transform", "guidance", "local_planner", "total"}
-    assert all(np.isfinite(v) and v > 0 for v in t.values())
+    assert all(np.isfinite(v[k]) and v[k] > 0 for v in t.values() for k in ("median", "p95"))
+    assert all(v["p95"] >= v["median"] for v in t.values())
 
 
-@pytest.mark.slow
-def test_bench_step_command_runs_both_kinds(capfd):
+def test_bench_step_prints_median_and_p95_per_stage_with_the_machine(capsys):
     from forte_gym.cli import main
 
-    assert main(["bench-step", "--predictor", "copy-last", "--steps", "3", "--warmup", "1", "--repeats", "1"]) == 0
-    out = capfd.readouterr().out
-    assert out.startswith("script  prediction") and "\ncli     prediction" in out and "ratio" in out
+    assert main(["bench", "step", "--predictor", "copy-last", "--steps", "3", "--warmup", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "machine:" in out and "thread(s)" in out and "| stage | median ms | p95 ms |" in out
+    assert all(f"| {s} |" in out for s in ("prediction", "transform", "guidance", "local_planner", "total"))
 
 
 def test_bf16_on_a_cpu_that_emulates_it_warns(monkeypatch):

@@ -59,6 +59,7 @@ from baselines.height.observation import (
 from baselines.height.reward import HeightReward
 from forte_gym.config import ConfigError
 from forte_gym.spec import DEFAULT_ROBOT, RobotSpec
+from policies.observation import check_finite
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 DEFAULT_WEIGHTS = ASSETS / "height_ppo.zip"
@@ -258,9 +259,11 @@ class HeightPolicy:
     def predict(self, observation: dict[str, np.ndarray], state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """(B, 2) actions (v m/s, omega rad/s) for a batched Forte observation (an unbatched one,
-        ``scan`` of shape (n_beams,), gives (2,))."""
+        ``scan`` of shape (n_beams,), gives (2,)). A NaN or infinite ``velocity`` or ``goal`` is
+        a ``ValueError`` naming the key."""
         t0 = time.perf_counter()
         obs = {k: np.asarray(v) for k, v in observation.items()}
+        check_finite(obs, ("velocity", "goal"))  # the keys the agent reads besides the scan and the humans
         single = obs["scan"].ndim == 1
         if single:
             obs = {k: v[None] for k, v in obs.items()}

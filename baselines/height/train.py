@@ -34,7 +34,7 @@ previous ``progress.csv`` is kept as ``progress_until_<steps>.csv``). ``init_fro
 fresh run from the policy weights of an agent zip (fine-tuning: this run's hyperparameters and a
 fresh optimizer; the step count starts at 0 and the first evaluation is the loaded policy).
 
-``arch`` (``--arch``) picks the agent: ``"recurrent"`` (the default since issue 26) is
+``arch`` (``--arch``) picks the agent: ``"recurrent"`` (the default) is
 sb3-contrib's ``RecurrentPPO`` with the HEIGHT extractor followed by an LSTM of 128 (actor and
 critic one each; HEIGHT has one GRU of 128: sb3-contrib has no GRU, and its shared LSTM would
 take no value gradient) and HEIGHT's PPO settings scaled to one core: 30-step rollouts (HEIGHT's

@@ -227,6 +227,26 @@ def export_name(method: str) -> str:
     return DEFAULT_WEIGHTS[method].name
 
 
+def _networks(cfg: ScopeTrainConfig, model_cfg: ScopeConfig) -> tuple[Any, dict[str, Any], Any]:
+    """``(network, the meta of its --init weights ({} without), the frozen SCOPE teacher of SO-SCOPE
+    or None)`` of a run."""
+    net = build_network(model_cfg)
+    init_meta: dict[str, Any] = {}
+    if cfg.init:
+        init_net, init_meta = load_network(cfg.init, cfg.method)
+        if init_net.cfg != model_cfg:
+            raise ValueError(f"--init {cfg.init} is a {init_net.cfg} network, not {model_cfg}")
+        net.load_state_dict(init_net.state_dict(), strict=True)
+    teacher = None
+    if cfg.method == "so-scope":
+        if not cfg.teacher:
+            raise ValueError("SO-SCOPE is distilled from a SCOPE teacher: pass teacher= (e.g. runs/scope/scope.safetensors)")
+        teacher, _ = load_network(cfg.teacher, "scope")
+        for p in teacher.parameters():
+            p.requires_grad_(False)
+    return net, init_meta, teacher
+
+
 def train_scope(cfg: ScopeTrainConfig, train_ds: Any, val_ds: Any, val_roll_ds: Any | None = None,
                 sensor: SensorSpec = DEFAULT_SENSOR, model_cfg: ScopeConfig | None = None, command: str = "") -> Path | None:
     """Train ``cfg.method`` on ``train_ds`` (``get_batch`` with ``past_ogm``/``future_ogm``), validate
@@ -236,21 +256,8 @@ def train_scope(cfg: ScopeTrainConfig, train_ds: Any, val_ds: Any, val_roll_ds: 
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     model_cfg = model_cfg or ScopeConfig(method=cfg.method)
-    net = build_network(model_cfg)
-    init_meta: dict[str, Any] = {}
-    if cfg.init:
-        init_net, init_meta = load_network(cfg.init, cfg.method)
-        if init_net.cfg != model_cfg:
-            raise ValueError(f"--init {cfg.init} is a {init_net.cfg} network, not {model_cfg}")
-        net.load_state_dict(init_net.state_dict(), strict=True)
+    net, init_meta, teacher = _networks(cfg, model_cfg)
     with_static = model_cfg.static_map
-    teacher = None
-    if cfg.method == "so-scope":
-        if not cfg.teacher:
-            raise ValueError("SO-SCOPE is distilled from a SCOPE teacher: pass teacher= (e.g. runs/scope/scope.safetensors)")
-        teacher, _ = load_network(cfg.teacher, "scope")
-        for p in teacher.parameters():
-            p.requires_grad_(False)
     rs = np.random.default_rng(cfg.seed + 12345)
     nv = min(cfg.val_windows, len(val_ds))
     val_idx = np.sort(rs.choice(len(val_ds), nv, replace=False))

@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="for methods that use one: default (ldm-occ, else ldm, whichever weights ship, else copy-last) | ldm-occ | ldm | "
                              "cv-track | copy-last | oracle | ...")
     parser.add_argument("--overrides", default="{}",
-                        help='JSON dict of the method\'s config overrides, as eval-nav\'s (e.g. \'{"sample_base": true}\')')
+                        help='JSON dict of the method\'s config overrides, as eval-nav\'s (e.g. \'{"n_samples": 4}\')')
     parser.add_argument("--compile", action="store_true",
                         help="torch.compile the LDM's networks (LDMPredictor(compile=True)): the first control "
                              "step compiles (about a minute); on the 2-core AMD EPYC steadier, not reliably faster (docs/timings.md)")
@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed+1, ...)")
     parser.add_argument("--gif", default="runs/demo/demo.gif", help="GIF of the first episode ('' to skip)")
     parser.add_argument("--fps", type=int, default=10, help="GIF frame rate (10 = real time)")
+    parser.add_argument("--px-per-m", type=float, default=64.0,
+                        help="GIF scale in pixels per metre (64: the corridor's frames are 1,044 px wide)")
     parser.add_argument("--torch-threads", type=int, default=2, help="torch.set_num_threads for the predictor")
 
 
@@ -44,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
 
     set_torch_threads(args.torch_threads)
     env = gym.make(args.env_id, render_mode="rgb_array" if args.gif else None)
+    if args.gif:
+        env.unwrapped.set_render_scale(args.px_per_m)
     from policies import get_method
 
     method = get_method(args.policy)
@@ -84,6 +88,12 @@ def run(args: argparse.Namespace) -> int:
     if args.gif and frames:
         path = Path(args.gif)
         path.parent.mkdir(parents=True, exist_ok=True)
+        if hasattr(policy, "draw_overlay"):  # the overlay's colours, explained under every frame
+            from policies.overlay import legend_strip
+
+            tau = int(getattr(getattr(policy, "config", None), "tau", 10))
+            legend = legend_strip(frames[0].shape[1], tau=tau, dt=float(env.unwrapped.dt))
+            frames = [np.vstack([f, legend]) for f in frames]
         imageio.mimsave(path, frames[::2], duration=2.0 / args.fps, loop=0)
         print(f"wrote {path} ({len(frames[::2])} frames, episode 0)")
     return 0

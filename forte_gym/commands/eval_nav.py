@@ -30,8 +30,7 @@ Draws: ``--draws N`` runs the methods N times, draw k with ``ForteConfig.seed`` 
 (the LDM's sampling noise), into ``OUT/draw0`` .. ``OUT/draw{N-1}`` (each a run folder as above;
 draw 0 is the run without ``--draws``), and pools them per method in ``OUT/draws.json`` and
 ``OUT/draws.md`` (:mod:`forte_gym.commands.nav.draws`). One draw of a sampling predictor moved a
-60-episode success rate by 12-13 points; ``nav-table`` and ``nav-compare`` read a draws folder
-as one pooled row.
+60-episode success rate by 12-13 points; ``nav-report`` reads a draws folder as one pooled row.
 
 Backends: ``--backend local`` (``--workers`` processes) or ``--backend ray`` (Ray tasks on a
 local instance with ``--workers`` CPUs, or on the cluster at ``--ray-address``); both give

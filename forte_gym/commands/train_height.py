@@ -1,5 +1,6 @@
 """``forte-gym train-height``: train the HEIGHT-style DRL baseline (stable-baselines3 PPO) on a
-randomized mix of the registered scenarios, evaluating on held-out seeds.
+randomized mix of the registered scenarios, evaluating on held-out seeds (``baselines.height.train``,
+reached through the command hooks of :mod:`forte_gym.commands.hooks`).
 
 The run folder (``--out``) gets ``config.json``, ``progress.csv`` (SB3's logger), ``eval_log.csv``
 (held-out success rate and return per evaluation; the first row is the untrained policy),
@@ -25,9 +26,9 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from baselines.height.train import TrainConfig
+    from forte_gym.commands.hooks import hook
 
-    d = TrainConfig()
+    d = hook("height.train_config")()
     p.add_argument("--out", default=d.out, help="run folder (logs, checkpoints, best model)")
     p.add_argument("--init-from", default=d.init_from,
                    help="agent zip whose policy weights start this (fresh) run: fine-tuning with these settings")
@@ -66,9 +67,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from baselines.height.train import TrainConfig, train
+    from forte_gym.commands.hooks import hook
 
-    cfg = TrainConfig(
+    cfg = hook("height.train_config")(
         out=args.out, arch=args.arch, lstm_hidden_size=args.lstm_hidden, vec_env=args.vec_env,
         clip_range_vf=args.clip_range_vf, action=args.action, log_std_init=args.log_std_init, obstacles=args.obstacles,
         total_steps=args.total_steps, minutes=args.minutes, n_envs=args.n_envs, n_steps=args.n_steps,
@@ -77,5 +78,5 @@ def run(args: argparse.Namespace) -> int:
         env_ids=tuple(e for e in args.envs.split(",") if e), torch_threads=args.torch_threads,
         progress=not args.no_progress, init_from=args.init_from,
     )
-    train(cfg, resume=args.resume)
+    hook("height.train")(cfg, resume=args.resume)
     return 0

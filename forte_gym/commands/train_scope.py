@@ -8,7 +8,9 @@ copy-last), checkpoints its full state as safetensors + JSON every ``--ckpt-ever
 resumes when started again with the same ``--out``. SO-SCOPE is distilled from a frozen SCOPE
 teacher (``--teacher``). The result is ``<out>/{scope,scope_plus_plus,so_scope}.safetensors`` + ``.json``.
 
-The optimisation follows ``--recipe`` (``baselines.scope.train.SCOPE_RECIPES``): "reference",
+The training itself is the baselines' (``baselines.scope.train``, reached through the command
+hooks of :mod:`forte_gym.commands.hooks`). The optimisation follows ``--recipe``
+(``baselines.scope.train.SCOPE_RECIPES``): "reference",
 the default, is the published one (Adam, weight decay 1e-3, lr 1e-4 held, batch 128, 50 epochs,
 float32, no EMA); "project" is the one the project used before (lr 1e-3, warm-up + cosine,
 batch 64, EMA 0.995, bf16). ``--lr``, ``--batch``, ``--epochs`` and ``--bf16/--no-bf16`` override
@@ -27,17 +29,16 @@ import sys
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from baselines.scope.model import METHODS
-    from baselines.scope.train import SCOPE_RECIPES, ScopeTrainConfig
+    from forte_gym.commands.hooks import hook
 
-    d = ScopeTrainConfig()
-    p.add_argument("--method", choices=METHODS, required=True)
+    d = hook("scope.train_config")()
+    p.add_argument("--method", choices=hook("scope.methods"), required=True)
     p.add_argument("--data", required=True, help="dataset root (OGM-Turtlebot2 layout)")
     p.add_argument("--out", default=d.out, help="run folder; resumes if it holds a training state")
     p.add_argument("--teacher", default="", help="SO-SCOPE: the SCOPE teacher's .safetensors")
     p.add_argument("--init", default="", help="start from these weights of the same method (fine-tune), "
                    "e.g. baselines/assets/scope.safetensors")
-    p.add_argument("--recipe", choices=sorted(SCOPE_RECIPES), default=d.recipe,
+    p.add_argument("--recipe", choices=sorted(hook("scope.recipes")), default=d.recipe,
                    help="optimisation recipe: 'reference' (published: Adam wd 1e-3, lr 1e-4 held, batch 128, "
                    "50 epochs, float32, no EMA) or 'project' (lr 1e-3 warm-up + cosine, batch 64, EMA, bf16)")
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-clock budget")
@@ -58,12 +59,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from baselines.scope.train import ScopeTrainConfig, train_scope
+    from forte_gym.commands.hooks import hook
     from forte_gym.data.dataset import OGMWindowDataset
     from forte_gym.threads import set_torch_threads, warn_if_bf16_emulated
 
     set_torch_threads(args.threads)
-    cfg = ScopeTrainConfig.from_recipe(
+    train_scope = hook("scope.train")
+    cfg = hook("scope.train_config").from_recipe(
         args.recipe, method=args.method, out=args.out, seed=args.seed, minutes=args.minutes, max_steps=args.max_steps,
         epochs=args.epochs, batch=args.batch, lr=args.lr, bf16=args.bf16, teacher=args.teacher, init=args.init,
         val_windows=args.val_windows, val_every_s=args.val_every, ckpt_every_s=args.ckpt_every,

@@ -61,7 +61,7 @@ RECEDING_THRESHOLD = 0.85
 3 logit(0.7) = 2.54 > logit(0.85) = 1.73 > 2 logit(0.7)), where the default 0.5 takes one.
 The cells a walker moves into when it walks away from the sensor lie in its own shadow, so no
 beam frees them before it arrives: at 0.5 its first hit makes them static, and the walker with
-them (``static_params``; stop 41, ``docs/prediction.md``)."""
+them (``static_params``; measured in ``docs/prediction.md``, "Walkers that walk away")."""
 
 
 def static_params(threshold: float | None = None) -> StaticMapParams:

@@ -7,13 +7,13 @@ that and corrects it:
   truth of every cell in fine probability bins (per layer k), and gives the **Brier score**
   (mean squared error of p against the 0/1 truth), the **expected calibration error** (ECE:
   the bin-count-weighted mean |observed frequency - mean p|) and the **reliability curve**
-  (observed frequency against mean p per bin), which ``forecast-closed-loop --reliability``
+  (observed frequency against mean p per bin), which ``predict-bench --closed-loop --reliability``
   draws.
 * :func:`fit_temperature` (one scalar T on the logit: p' = sigmoid(logit(p) / T), by maximum
   likelihood) and :func:`fit_isotonic` (a monotone map, pool-adjacent-violators through
   ``scipy.optimize.isotonic_regression``) fit a :class:`Calibrator` from (p, truth) pairs or
-  from the bins of a :class:`ReliabilityStats` (``from_stats``): what the LDM issue calls
-  "temperature or isotonic on validation windows".
+  from the bins of a :class:`ReliabilityStats` (``from_stats``): temperature or isotonic
+  scaling on validation windows or drives.
 
 A calibrator is a JSON file (``Calibrator.save`` / ``load``); the FORTE policy applies one to
 the forecast the planners read (``ForteConfig.forecast_calibration``). Fit it on windows or

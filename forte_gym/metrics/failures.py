@@ -1,46 +1,46 @@
-"""Why did a FORTE episode fail? A missed walker, a late forecast, or a phantom that blocked.
+"""Why did a FORTE episode fail? The rules that name it: a missed walker, a late forecast, or a
+phantom that blocked; and how often a forecast covered the walkers the robot passed close to.
 
-``trace_episode`` reruns one episode of a FORTE policy and, cycle by cycle, keeps the forecast
-the planners read (the policy's own, aged as they read it, in the current robot frame) beside
-the true future occupancy (the privileged oracle on the same history, the same grid). It then
-names the failure:
+The rerun that feeds these rules (``forte_gym.commands.trace.episode.trace_episode``, behind
+``forte-gym trace-failures``) keeps, cycle by cycle, the forecast the planners read (the
+policy's own, aged as they read it, in the current robot frame) beside the true future
+occupancy (the privileged oracle on the same history, the same grid). The rules:
 
 * a **pedestrian collision** at step T with walker j is classed by the earliest *lead* L
   (steps before T) at which a forecast showed j's footprint at its collision position in its
-  layer L: ``"seen"`` when some forecast made at least ``lead_min`` steps (0.3 s) ahead
-  covered it (the forecast was right; the planner did not get out of the way), ``"late"``
-  when only forecasts made closer than that did, ``"off-grid"`` when none did and the spot
-  lay outside the grids of the last forecasts before the contact (beside or behind the robot
-  on the forward grid), and ``"missed"`` when none did although the spot was on their grid
-  (a false negative);
+  layer L (:func:`classify_collision`): ``"seen"`` when some forecast made at least
+  ``lead_min`` steps (0.3 s) ahead covered it (the forecast was right; the planner did not get
+  out of the way), ``"late"`` when only forecasts made closer than that did, ``"off-grid"``
+  when none did and the spot lay outside the grids of the last forecasts before the contact
+  (beside or behind the robot on the forward grid), and ``"missed"`` when none did although
+  the spot was on their grid (a false negative);
 * along every episode, **phantom blocking**: the seconds the robot stood (|v| < 0.05 m/s)
   while the forecast marked cells in its way (the corridor ``reach`` m ahead, its width plus
   a margin, layers 1-5) that the truth left free (not within one cell of a true occupied
   cell) and the truth had nothing in that corridor; a timeout with at least
-  ``phantom_timeout_s`` of it is classed ``"phantom"``.
+  ``phantom_timeout_s`` of it is classed ``"phantom"``;
+* with ``compare`` predictors, **conflict coverage** (:func:`conflicts_of_drive`,
+  :func:`coverage_summary`): for every instant t + k (k = 1 .. tau) at which a walker comes
+  within ``conflict_margin`` (0.3 m) of the robot's footprint at the position the robot
+  actually had then, the probability that each forecast made at t gave that walker's true
+  footprint in its layer k (the max over the footprint; the planners' forecast and each
+  compared predictor's, all on the same history and grid). A collision's class reads one spot;
+  this reads every close pass of a drive, so it says which forecast showed the walkers the
+  robot actually had to get out of the way of, and how far ahead.
 
-* with ``compare`` predictors, **conflict coverage**: for every instant t + k (k = 1 .. tau) at
-  which a walker comes within ``conflict_margin`` (0.3 m) of the robot's footprint at the
-  position the robot actually had then, the probability that each forecast made at t gave that
-  walker's true footprint in its layer k (the max over the footprint; the planners' forecast
-  and each compared predictor's, all on the same history and grid). A collision's class reads
-  one spot; this reads every close pass of a drive, so it says which forecast showed the walkers
-  the robot actually had to get out of the way of, and how far ahead (``coverage_summary``).
-
-The class names are what issue 25 asks to count (false negative, false positive of the
-per-cell max, late forecast). ``classify_collision`` is the pure rule, tested on hand-made
-coverage.
+The classes count false negatives (``missed``), false positives of the forecast (``phantom``)
+and late forecasts (``late``). Everything here is a pure function of recorded forecasts,
+tested on hand-made coverage.
 """
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-__all__ = ["EpisodeTrace", "Conflict", "classify_collision", "conflicts_of_drive", "coverage_summary", "trace_episode",
+__all__ = ["EpisodeTrace", "Conflict", "classify_collision", "conflicts_of_drive", "coverage_summary", "footprint_max",
            "COLLISION_CLASSES"]
 
 COLLISION_CLASSES = ("seen", "late", "missed", "off-grid")
@@ -102,7 +102,7 @@ def conflicts_of_drive(forecasts: list[tuple[np.ndarray, dict[str, np.ndarray]] 
             gap = np.linalg.norm(hum[:, :2] - robot_xy[t + k], axis=1) - hum[:, 4] - robot_radius
             for j in np.nonzero(gap < margin)[0]:
                 xy = inverse_transform_points(pose, hum[j, :2][None])[0]
-                ps = {name: _footprint_max(np.asarray(f[k - 1], dtype=np.float32), grid, xy,
+                ps = {name: footprint_max(np.asarray(f[k - 1], dtype=np.float32), grid, xy,
                                            float(hum[j, 4]) + 0.5 * grid.resolution) for name, f in fcs.items()}
                 if any(v is None for v in ps.values()):
                     continue
@@ -153,13 +153,7 @@ class EpisodeTrace:
                 "steps": self.steps, "covered_by_lead": leads}
 
 
-def _corridor(grid: Any, reach: float, half_width: float) -> np.ndarray:
-    """(H, W) bool: the cells ahead of the robot (x in (0, reach], |y| <= half_width) in ``grid``."""
-    c = grid.cell_centers()
-    return (c[..., 0] > 0) & (c[..., 0] <= reach) & (np.abs(c[..., 1]) <= half_width)
-
-
-def _footprint_max(prob: np.ndarray, grid: Any, xy_robot: np.ndarray, radius: float) -> float | None:
+def footprint_max(prob: np.ndarray, grid: Any, xy_robot: np.ndarray, radius: float) -> float | None:
     """Max of ``prob`` (H, W) over the cells within ``radius`` of ``xy_robot`` (robot frame);
     None when that point is off the grid."""
     if not grid.in_bounds(grid.point_to_cell(np.asarray(xy_robot)[None]))[0]:
@@ -167,93 +161,3 @@ def _footprint_max(prob: np.ndarray, grid: Any, xy_robot: np.ndarray, radius: fl
     c = grid.cell_centers()
     near = (c[..., 0] - xy_robot[0]) ** 2 + (c[..., 1] - xy_robot[1]) ** 2 <= radius ** 2
     return float(prob[near].max()) if near.any() else float(prob[tuple(grid.point_to_cell(np.asarray(xy_robot)[None])[0])])
-
-
-def trace_episode(policy: Any, env: Any, seed: int, threshold: float = 0.5, lead_min: int = 3,
-                  reach: float = 1.0, phantom_timeout_s: float = 3.0, compare: Mapping[str, Any] | None = None,
-                  conflict_margin: float = 0.3) -> EpisodeTrace:
-    """Run ``policy`` (a ``FortePolicy``) on ``env`` from ``env.reset(seed=seed)`` and trace it
-    (module docstring). The oracle runs beside it on the same history and grid. ``compare``
-    (name -> predictor on the policy's forecast grid, attached to nothing yet) adds the conflict
-    coverage of the planners' forecast (named after the policy's predictor) and of each of them."""
-    import torch
-    from scipy import ndimage
-
-    from forte_gym.geometry import inverse_transform_points
-    from forte_gym.mapping.history import HistoryBuffer
-    from forte_gym.mapping.transform import transform_grids
-    from forte_gym.prediction.base import make_predictor
-    from forte_gym.rollout import rollout
-    from policies.forte import FORECAST_GRIDS, aged_forecast, fit_horizon
-
-    cfg = policy.config
-    grid = FORECAST_GRIDS[cfg.forecast_grid]
-    oracle = make_predictor("oracle", tau=cfg.tau, grid=grid)
-    policy.attach_env(env)
-    oracle.attach_env(env)
-    compare = dict(compare or {})
-    for pred in compare.values():
-        if hasattr(pred, "attach_env"):
-            pred.attach_env(env)
-    generator = torch.Generator().manual_seed(int(seed))
-    drive: list[tuple[np.ndarray, dict[str, np.ndarray]] | None] = []  # with compare: every forecast of the drive
-    dt = float(policy.dt)
-    robot_r = float(policy.robot.radius)
-    ahead = _corridor(grid, reach, robot_r + 0.1)
-    recent: deque = deque(maxlen=cfg.tau)  # (pose at t, the planners' forecast in F_t)
-    stats = {"phantom": 0, "standing": 0}
-    hist = HistoryBuffer(max(cfg.tau, 10), dt, policy.sensor)
-    now: dict[str, Any] = {}
-
-    def before(obs, env) -> None:  # the env at time t: the oracle's true future from here
-        hist.push(obs["scan"], obs["pose"], obs["velocity"])
-        now["pose"] = pose = np.asarray(obs["pose"], dtype=np.float64)
-        tf = fit_horizon(oracle.forecast(hist.as_history(), n_samples=1), cfg.tau)
-        now["truth"] = transform_grids(tf.probs, tf.frames, pose, grid) >= 0.5
-        now["side"] = {}
-        for name, pred in compare.items():
-            f = fit_horizon(pred.forecast(hist.as_history(), n_samples=cfg.n_samples, generator=generator), cfg.tau)
-            now["side"][name] = transform_grids(f.probs, f.frames, pose, grid).astype(np.float16)
-
-    def after(obs, action, reward, info) -> None:  # the forecast the planners read at time t
-        st = policy._state(0)
-        if st.forecast is None:
-            if compare:
-                drive.append(None)
-            return
-        probs, frames = aged_forecast(st.forecast, st.forecast_age - 1)
-        fc = transform_grids(probs, frames, now["pose"], grid)
-        recent.append((now["pose"], fc))
-        if compare:
-            drive.append((now["pose"], {policy.predictor_name: fc.astype(np.float16), **now["side"]}))
-        truth = now["truth"]
-        free = ~ndimage.binary_dilation(truth, structure=np.ones((1, 3, 3), bool))
-        phantom = bool(((fc[:5] >= threshold) & free[:5] & ahead[None]).any())
-        truly = bool((truth[:5] & ahead[None]).any())
-        standing = abs(float(obs["velocity"][0])) < 0.05
-        stats["standing"] += standing
-        stats["phantom"] += standing and phantom and not truly
-
-    hist.reset()
-    ro = rollout(env, policy, seed, before_step=before, on_step=after)
-    failure, covered = None, {}
-    if ro.outcome == "collision_pedestrian" and len(ro.humans):
-        hum = ro.humans[-1]  # the walkers at the collision (after step T)
-        d = np.linalg.norm(hum[:, :2] - ro.xy[-1], axis=1) - hum[:, 4]
-        j = int(np.argmin(d))
-        spot, r_j = hum[j, :2], float(hum[j, 4])
-        for lead, (pose_t, fc_t) in enumerate(reversed(recent), start=1):
-            if lead > len(fc_t):
-                break
-            p_local = inverse_transform_points(pose_t, spot[None])[0]
-            m = _footprint_max(fc_t[lead - 1], grid, p_local, r_j + 0.5 * grid.resolution)
-            covered[lead] = None if m is None else m >= threshold
-        failure = classify_collision(covered, lead_min)
-    elif ro.outcome == "timeout":
-        failure = "phantom" if stats["phantom"] * dt >= phantom_timeout_s else "timeout"
-    elif ro.outcome != "success":
-        failure = ro.outcome
-    conflicts = (conflicts_of_drive(drive, np.asarray(ro.xy), ro.humans, robot_r, grid, conflict_margin)
-                 if compare else [])
-    return EpisodeTrace(str(getattr(env.spec, "id", "")), int(seed), ro.outcome, failure, covered,
-                        stats["phantom"] * dt, stats["standing"] * dt, ro.steps, conflicts)

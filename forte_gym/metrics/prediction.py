@@ -19,12 +19,24 @@ from skimage.metrics import normalized_mutual_information, structural_similarity
 METRICS = ("iou", "ssim", "nmi")
 
 
+def occupied(x: np.ndarray, threshold: float = 0.5, inclusive: bool = False) -> np.ndarray:
+    """The cells of ``x`` that count as occupied: above ``threshold`` (``inclusive``: at or above)."""
+    x = np.asarray(x)
+    return x >= threshold if inclusive else x > threshold
+
+
+def occupancy_counts(pred: np.ndarray, target: np.ndarray, threshold: float = 0.5,
+                     inclusive: bool = False) -> np.ndarray:
+    """(2, ...) [intersection, union] of the occupied cells of the forecast (``threshold``) and of
+    the ground truth (0.5) over the last two axes; ``inclusive`` as :func:`occupied`."""
+    p = occupied(pred, threshold, inclusive)
+    g = occupied(target, 0.5, inclusive)
+    return np.stack([(p & g).sum(axis=(-2, -1)), (p | g).sum(axis=(-2, -1))]).astype(np.float64)
+
+
 def iou(pred: np.ndarray, target: np.ndarray, threshold: float = 0.5) -> np.ndarray:
     """IoU over the last two axes: (..., H, W) -> (...). Empty-vs-empty gives 1."""
-    p = np.asarray(pred) > threshold
-    g = np.asarray(target) > 0.5
-    inter = (p & g).sum(axis=(-2, -1))
-    union = (p | g).sum(axis=(-2, -1))
+    inter, union = occupancy_counts(pred, target, threshold)
     return np.where(union > 0, inter / np.maximum(union, 1), 1.0)
 
 
@@ -95,9 +107,11 @@ class MetricAccumulator:
 # walls and by people standing still, so a forecast that copies o_t scores well on them. These
 # score only the cells that become occupied *away from* o_t: a cell is "new" at t+k when it is
 # occupied then and farther than ``dilation`` cells (4-neighbourhood steps) from every cell
-# occupied in o_t. The dilation (1 by default, as in ``forte-gym forecast-closed-loop``) keeps
-# the sub-cell jitter of walls under ego-motion out of the count: without it, a forecast that
-# only blurs o_t by one cell scores a high "new-cell recall" without predicting any motion.
+# occupied in o_t. The dilation (1 by default) keeps the sub-cell jitter of walls under
+# ego-motion out of the count: without it, a forecast that only blurs o_t by one cell scores a
+# high "new-cell recall" without predicting any motion. ``forte-gym predict-bench`` reports them
+# on a dataset (``--data``) and along simulated drives (``--closed-loop``), both through
+# :func:`motion_counts` and :func:`motion_scores`.
 
 MOTION_METRICS = ("change_iou", "new_recall", "new_precision")
 
@@ -112,8 +126,15 @@ def _dilate(o: np.ndarray, dilation: int) -> np.ndarray:
     return ndimage.binary_dilation(o, structure=structure, iterations=dilation)
 
 
+def away_from(last: np.ndarray, dilation: int = 1, inclusive: bool = False) -> np.ndarray:
+    """The cells farther than ``dilation`` cells (4-neighbourhood steps, per grid) from every
+    occupied cell of o_t (``last``, (..., H, W); occupied as :func:`occupied` at 0.5)."""
+    return ~_dilate(np.ascontiguousarray(occupied(last, 0.5, inclusive)), dilation)
+
+
 def motion_counts(
-    pred: np.ndarray, target: np.ndarray, last: np.ndarray, threshold: float = 0.5, dilation: int = 1
+    pred: np.ndarray, target: np.ndarray, last: np.ndarray, threshold: float = 0.5, dilation: int = 1,
+    inclusive: bool = False,
 ) -> np.ndarray:
     """Counts over the last two axes, (..., H, W) -> (5, ...): [moved intersection, moved union,
     new hits, new truth, new forecast], all over the cells outside o_t dilated by ``dilation``.
@@ -121,11 +142,12 @@ def motion_counts(
     ``last`` is o_t in the forecast's frame (broadcastable to ``target``). Summing the counts
     over windows and dividing (:func:`motion_scores`) gives dataset-level ratios: the change
     IoU (IoU of forecast and truth away from o_t), the new-cell recall and the new-cell precision.
+    A cell is occupied above ``threshold`` (forecast) or 0.5 (truth and o_t); ``inclusive``
+    counts the threshold itself as occupied (:func:`occupied`).
     """
-    p = np.asarray(pred) > threshold
-    g = np.asarray(target) > 0.5
-    o = np.broadcast_to(np.asarray(last) > 0.5, g.shape)
-    away = ~_dilate(np.ascontiguousarray(o), dilation)
+    p = occupied(pred, threshold, inclusive)
+    g = occupied(target, 0.5, inclusive)
+    away = np.broadcast_to(away_from(last, dilation, inclusive), g.shape)
     new = g & away
     pa = p & away
     ax = (-2, -1)

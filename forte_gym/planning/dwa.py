@@ -15,51 +15,38 @@ rollout of lowest cost wins, the cost being a weighted sum of
   obstacle clearance (m, beyond the robot radius) on o_t;
 * ``speed``: (v_max - v) / v_max.
 
-Forecast options (all off by default, i.e. plain DWA; the FORTE variants switch them on,
-see ``policies.forte.FORTE_DWA``):
+Forecast reading (``forecast``, a :class:`~forte_gym.planning.forecast.ForecastReading`;
+``DWA_FORECAST`` by default, the FORTE variants set ``margin`` and ``beyond_horizon``, see
+``policies.forte.FORTE_DWA``):
 
-* ``forecast_margin``: forecast layers are inflated by ``robot_radius + forecast_margin``
-  (a LiDAR-style forecast marks only the visible arc of a pedestrian, so the bare robot
-  radius leaves no room for the body behind the arc or for the 0.1 m cells);
-* ``w_forecast_clearance``: cost ``1 - min(c_k, max) / max`` with c_k the clearance of
-  rollout pose k to forecast layer k (``forecast_clearance`` in ``cost_terms``);
-* ``forecast_hold``: rollouts longer than the forecast (``n_steps > tau``) check the steps
-  past the horizon against the last layer (TSR's clipping k = min(tau, ...));
-  ``forecast_extrapolate`` instead continues the last layer's cell-wise motion
-  (:func:`forte_gym.mapping.extrapolate.extrapolate_layers`), so a 2 s rollout sees where a crossing occupancy heads.
+* ``margin``: forecast layers are inflated by ``robot_radius + margin`` (a LiDAR-style forecast
+  marks only the visible arc of a pedestrian, so the bare robot radius leaves no room for the
+  body behind the arc or for the 0.1 m cells);
+* ``beyond_horizon``: rollouts longer than the forecast (``n_steps`` > its layers) check the
+  steps past the horizon against nothing (``"ignore"``, the default), the last layer
+  (``"hold"``, TSR's clipping k = min(tau, ...)) or the last layer's cell-wise motion continued
+  (``"extrapolate"``, :func:`forte_gym.mapping.extrapolate.extrapolate_layers`), so a 2 s
+  rollout sees where a crossing occupancy heads.
+
+``w_forecast_clearance`` (0 by default) adds the cost ``1 - min(c_k, max) / max`` with c_k the
+clearance of rollout pose k to forecast layer k (``forecast_clearance`` in ``cost_terms``).
 
 Forecast samples as hypotheses (``chance_alpha``, off by default here; the FORTE variants set
-it, ``policies.forte.FORTE_CHANCE_ALPHA``; our extension, not in the paper): given the predictor's N_s samples beside the aggregate (``plan(forecast_samples=...)``),
-each rollout is checked against every sample on its own and its collision probability is the
-fraction of samples it meets (:mod:`forte_gym.planning.hypotheses`); a rollout is admissible
-when that is at most ``chance_alpha`` (a chance constraint; 0 is the max aggregate's check), and
-it costs ``w_collision_prob`` times it. When no rollout meets the constraint, the
-``static_only`` set is the rollouts free on o_t that meet the fewest samples, ranked by the
-fallback below. The aggregate still gives the forecast-clearance cost; without samples (a
-deterministic predictor) the aggregate's check is the only one, as before. ``chance_steps``
-(None, off, by default) applies the constraint to a rollout's first ``chance_steps`` steps only
-and still costs the samples met over all of them (measured and not adopted:
-docs/navigation.md).
+it, ``policies.forte.FORTE_CHANCE_ALPHA``; our extension, not in the paper): given the
+predictor's N_s samples beside the aggregate (``plan(forecast_samples=...)``), each rollout is
+checked against every sample on its own and its collision probability is the fraction of
+samples it meets (:mod:`forte_gym.planning.hypotheses`); a rollout is admissible when that is
+at most ``chance_alpha`` (a chance constraint; 0 is the max aggregate's check), and it costs
+``w_collision_prob`` times it. When no rollout meets the constraint, the ``static_only`` set is
+the rollouts free on o_t that meet the fewest samples, ranked by the recovery below. The
+aggregate still gives the forecast-clearance cost; without samples (a deterministic predictor)
+the aggregate's check is the only one.
 
 Besides the constant-(v, omega) lattice, one *braking* rollout per omega sample is checked:
 the command is the window's lowest v and the rollout keeps decelerating at ``acc_v`` to
 ``v_cmd_min`` (what the robot does if it keeps braking), so that "stop and let it pass" is an
 admissible choice even when every constant-speed arc would run into the forecast
 (``braking_rollouts``, on by default).
-
-*Ramped* rollouts (``n_ramp_v`` > 0; off by default; our extension of the paper's DWA after
-Nav2 DWB's standard trajectory generator): the lattice spans only what one control period
-reaches, so a robot that has stopped sees only arcs of at most ``acc_v * dt`` m/s, and every one
-of them may end inside a walker's forecast path while "turn away and speed up" would clear it.
-These rollouts sample target velocities over the whole velocity range (``n_ramp_v`` speeds
-from ``v_cmd_min`` to ``v_max`` times ``n_ramp_omega`` turn rates in [-omega_max, omega_max],
-those inside the dynamic window left to the lattice) and approach them at the acceleration
-limits, step by step; the command is the first step's velocity, which lies in the dynamic
-window, and the next cycle re-plans from there. With ``ramp_when="blocked"`` (the default)
-they are rolled out only when no lattice or braking rollout is admissible, and used only when
-one of them is (an escape; ``DWAResult.escape``); otherwise the cycle is the lattice's. With
-``"always"`` they join every cycle's candidates, where they outscore the constant arcs of the
-same command on progress (they travel further), which biases the robot to speed up.
 
 Static layer: by default the o_t checks (collision and clearance) use o_t itself, the
 forward 64 x 64 grid. When the caller passes ``local_map``, a robot-*centred* occupancy grid
@@ -70,17 +57,14 @@ inside the LiDAR's 270 deg) is rejected; the forecast checks stay on the forward
 
 Recovery, in order: when no rollout survives the forecast check, the forecast check is
 relaxed (status ``"static_only"``) to the rollout free on o_t that violates the forecast
-least: ``fallback="least_penetration"`` (default) takes the smallest worst penetration depth
-max_k max(0, r_f - c_k) of rollout pose k into the inflated forecast layer k (r_f the
-forecast inflation radius, c_k the distance to the nearest occupied cell of layer k), ties
-going to the later first hit and then to the usual cost: the robot steps out of the
-predicted occupancy's way (a smaller overlap) rather than driving on or stopping in it (a
-summed depth would instead favour rushing through quickly);
-``fallback="latest_hit"`` keeps those whose first forecast hit comes latest and ranks them by
-the usual cost. When none survives o_t either, the robot decelerates as hard as
-allowed and turns in place toward the path (status ``"recovery"``, ``best_index = -1``).
-A guidance path that is a single point (TSR ``no_path``) gives status ``"no_path"`` and a
-braking command.
+least: the smallest worst penetration depth max_k max(0, r_f - c_k) of rollout pose k into the
+inflated forecast layer k (r_f the forecast inflation radius, c_k the distance to the nearest
+occupied cell of layer k), ties going to the later first hit and then to the usual cost: the
+robot steps out of the predicted occupancy's way (a smaller overlap) rather than driving on or
+stopping in it (a summed depth would instead favour rushing through quickly). When none
+survives o_t either, the robot decelerates as hard as allowed and turns in place toward the
+path (status ``"recovery"``, ``best_index = -1``). A guidance path that is a single point (TSR
+``no_path``) gives status ``"no_path"`` and a braking command.
 """
 from __future__ import annotations
 
@@ -90,23 +74,26 @@ import numpy as np
 
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
-from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
-from forte_gym.planning.forecast import planner_forecast
+from forte_gym.planning.forecast import ForecastReading, as_reading, planner_forecast, read_layers
 from forte_gym.planning.grid_search import obstacle_clearance
 from forte_gym.planning.hypotheses import MAX_HYPOTHESES, hypothesis_hits, inflated_hypotheses
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
-__all__ = ["DWAParams", "DWAResult", "DWAPlanner", "ForecastCheck", "dynamic_window", "rollout_arcs",
-           "rollout_profile", "rollouts", "braking_rollouts", "ramp_rollouts", "static_check", "forecast_occupancy", "sample_occupancy",
-           "forecast_check", "HypothesisCheck", "hypothesis_check", "admissible_set", "forecast_clearance_term", "cost_terms", "weighted_cost",
-           "least_penetration_cost", "recovery_command", "project_on_path", "path_distance", "LOCAL_GRID"]
+__all__ = ["DWAParams", "DWAResult", "DWAPlanner", "DWA_FORECAST", "ForecastCheck", "dynamic_window", "rollout_arcs",
+           "rollout_profile", "rollouts", "braking_rollouts", "static_check", "forecast_occupancy", "sample_occupancy",
+           "forecast_check", "HypothesisCheck", "hypothesis_check", "admissible_set", "forecast_clearance_term", "cost_terms",
+           "weighted_cost", "least_penetration_cost", "recovery_command", "project_on_path", "path_distance", "LOCAL_GRID"]
+
+# DWA's forecast reading: steps past the forecast unchecked, inflated by the robot radius alone
+DWA_FORECAST = ForecastReading(beyond_horizon="ignore", margin=0.0)
 
 
 @dataclass(frozen=True)
 class DWAParams:
-    """Parameters of the DWA local planner."""
+    """Parameters of the DWA local planner. ``forecast`` may be given as a dict of overrides of
+    :data:`DWA_FORECAST`."""
 
     v_cmd_min: float = 0.0  # m/s, lowest commanded speed (the robot allows -0.2; DWA drives forward)
     v_max: float = DEFAULT_ROBOT.v_max  # m/s
@@ -115,18 +102,13 @@ class DWAParams:
     acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2
     dt: float = CONTROL_DT  # s, control period (dynamic window width = acc * dt)
     sim_dt: float = 0.1  # s, rollout step
-    n_steps: int = 10  # rollout steps (tau)
+    n_steps: int = 10  # rollout steps
     n_v: int = 11  # velocity samples
     n_omega: int = 21  # angular velocity samples
     robot_radius: float = DEFAULT_ROBOT.radius  # m
     occupancy_threshold: float = 0.5  # o_t cells >= this are occupied
     use_forecast: bool = True  # reject rollouts against the time-matched forecast layer
-    forecast_threshold: float = 0.5  # forecast cells >= this are occupied
-    forecast_hold: bool = False  # rollout steps past the forecast horizon meet its last layer
-    forecast_extrapolate: bool = False  # with forecast_hold: extrapolate the last layer instead
-    extrapolate_lag: int = 5  # layers between the two layers the per-cell motion is read from
-    extrapolate_max_shift: float = 0.9  # m, a cell moving more than this over the lag is static
-    forecast_margin: float = 0.0  # m, extra inflation of the forecast layers beyond robot_radius
+    forecast: ForecastReading = DWA_FORECAST  # how the forecast is read (module docstring)
     w_forecast_clearance: float = 0.0  # weight of the time-matched clearance to the forecast
     forecast_clearance_max: float = 0.8  # m, forecast clearance beyond which that cost is 0
     w_path: float = 1.0
@@ -138,39 +120,21 @@ class DWAParams:
     path_horizon: float = 2.0  # m, only this much of the guidance path is followed
     w_risk_speed: float = 1.5  # weight of the risk-scaled speed cost (see ``plan(risk_speed=...)``)
     braking_rollouts: bool = True  # also check decelerate-to-v_cmd_min rollouts (one per omega sample)
-    n_ramp_v: int = 0  # ramped rollouts (module docstring): target speeds over [v_cmd_min, v_max]; 0: off
-    n_ramp_omega: int = 11  # their target turn rates over [-omega_max, omega_max]
-    ramp_when: str = "blocked"  # "blocked": only when no lattice rollout is admissible | "always"
-    fallback: str = "least_penetration"  # static_only choice: "least_penetration" | "latest_hit"
     # forecast samples as hypotheses (module docstring): admissible when the fraction of the N_s
     # samples a rollout meets is at most chance_alpha; None: off (the aggregate's check alone)
     chance_alpha: float | None = None
-    # the chance constraint over the first chance_steps rollout steps only (None: all of them);
-    # the cost still counts the samples met over the whole rollout
-    chance_steps: int | None = None
     w_collision_prob: float = 1.0  # weight of that fraction in the cost (with chance_alpha)
-    # the last sample as a hard hypothesis: a rollout meeting it counts as meeting every sample in
-    # the constraint (not in the cost). With ForteConfig.sample_base the last sample is the LDM's
-    # residual base, cv-track's forecast, so the samples may add to it but not overrule it
-    hard_last_sample: bool = False
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "forecast", as_reading(self.forecast, DWA_FORECAST))
         if not (self.v_max > self.v_cmd_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
             raise ValueError("DWAParams: need v_max > v_cmd_min, omega_max, acc_v, acc_omega > 0")
-        if self.fallback not in ("least_penetration", "latest_hit"):
-            raise ValueError(f"DWAParams: fallback must be 'least_penetration' or 'latest_hit', got {self.fallback!r}")
         if self.chance_alpha is not None and not 0.0 <= self.chance_alpha < 1.0:
             raise ValueError(f"DWAParams: chance_alpha must be in [0, 1) or None, got {self.chance_alpha!r}")
         if self.n_v < 1 or self.n_omega < 1 or self.n_steps < 1 or not self.dt > 0 or not self.sim_dt > 0:
             raise ValueError("DWAParams: n_v, n_omega, n_steps >= 1 and dt, sim_dt > 0")
-        if self.chance_steps is not None and not 1 <= self.chance_steps:
-            raise ValueError(f"DWAParams: chance_steps must be >= 1 or None, got {self.chance_steps!r}")
-        if self.n_ramp_v < 0 or self.n_ramp_omega < 1:
-            raise ValueError("DWAParams: n_ramp_v >= 0 and n_ramp_omega >= 1")
-        if self.ramp_when not in ("blocked", "always"):
-            raise ValueError(f"DWAParams: ramp_when must be 'blocked' or 'always', got {self.ramp_when!r}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> DWAParams:
@@ -190,7 +154,6 @@ class DWAResult:
     costs: np.ndarray  # (S,) total cost, inf where not admissible
     cost_terms: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (S,) unweighted
     best_index: int = -1  # index into samples, -1 for recovery / no_path
-    escape: bool = False  # the lattice was blocked and a ramped rollout (ramp_when="blocked") was admissible
 
     @property
     def best_trajectory(self) -> np.ndarray | None:
@@ -294,13 +257,10 @@ class ForecastCheck:
     n_checked: int  # n, rollout steps checked
 
 
-def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams,
-             omega_t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
     """The sampled commands and their rollouts: ``(samples (S, 2) (v m/s, omega rad/s),
     trajectories (S, n_steps + 1, 3))``, the constant-(v, omega) lattice over the dynamic
-    window (omega = 0 added when inside it), then the braking rollouts (:func:`braking_rollouts`)
-    and, with ``ramp_when="always"``, the ramped ones (:func:`ramp_rollouts`, from the current
-    ``(v_t, omega_t)``)."""
+    window (omega = 0 added when inside it), then the braking rollouts (:func:`braking_rollouts`)."""
     v_lo, v_hi, w_lo, w_hi = window
     vs = np.linspace(v_lo, v_hi, p.n_v) if p.n_v > 1 else np.array([v_hi])
     ws = np.linspace(w_lo, w_hi, p.n_omega) if p.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
@@ -313,32 +273,7 @@ def rollouts(v_t: float, window: tuple[float, float, float, float], p: DWAParams
         b_samples, b_traj = braking_rollouts(v_t, ws, v_lo, v_hi, p)
         samples = np.vstack([samples, b_samples])
         traj = np.concatenate([traj, b_traj], axis=0)
-    if p.n_ramp_v > 0 and p.ramp_when == "always":
-        r_samples, r_traj = ramp_rollouts(v_t, omega_t, window, p)
-        samples = np.vstack([samples, r_samples])
-        traj = np.concatenate([traj, r_traj], axis=0)
     return samples, traj
-
-
-def ramp_rollouts(v_t: float, omega_t: float, window: tuple[float, float, float, float],
-                  p: DWAParams) -> tuple[np.ndarray, np.ndarray]:
-    """Rollouts toward target velocities beyond the dynamic window, approached at the
-    acceleration limits (module docstring): ``(samples (R, 2), trajectories (R, n_steps + 1, 3))``,
-    each sample the first step's (v, omega) clipped to the window. The targets are the
-    ``n_ramp_v x n_ramp_omega`` lattice over the velocity limits less those inside the window
-    (the constant lattice has them); R may be 0."""
-    v_lo, v_hi, w_lo, w_hi = window
-    vt = np.linspace(p.v_cmd_min, p.v_max, p.n_ramp_v) if p.n_ramp_v > 1 else np.array([p.v_max])
-    wt = np.linspace(-p.omega_max, p.omega_max, p.n_ramp_omega) if p.n_ramp_omega > 1 else np.array([0.0])
-    vv, ww = (a.ravel() for a in np.meshgrid(vt, wt, indexing="ij"))
-    tol = 1e-9
-    outside = (vv < v_lo - tol) | (vv > v_hi + tol) | (ww < w_lo - tol) | (ww > w_hi + tol)
-    vv, ww = vv[outside], ww[outside]
-    t_end = np.arange(1, p.n_steps + 1)[None, :] * p.sim_dt  # velocity over step k: reached at its end
-    v_prof = float(v_t) + np.clip(vv[:, None] - float(v_t), -p.acc_v * t_end, p.acc_v * t_end)
-    w_prof = float(omega_t) + np.clip(ww[:, None] - float(omega_t), -p.acc_omega * t_end, p.acc_omega * t_end)
-    first = np.stack([np.clip(v_prof[:, 0], v_lo, v_hi), np.clip(w_prof[:, 0], w_lo, w_hi)], axis=1)
-    return first, rollout_profile(v_prof, w_prof, p.sim_dt)
 
 
 def braking_rollouts(v_t: float, ws: np.ndarray, v_lo: float, v_hi: float,
@@ -366,9 +301,9 @@ def static_check(pts: np.ndarray, o_t: np.ndarray, local_map: np.ndarray | None,
 def forecast_occupancy(forecast: np.ndarray, p: DWAParams, grid: GridSpec | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Occupied forecast layers and the layer each rollout step is checked against:
     ``(occupied (L, H, W) bool, layer (n,) int)``. Step k (time k * sim_dt) meets layer k;
-    with ``forecast_hold`` the steps past the horizon meet its last layer (TSR's clipping
-    k = min(tau, ...)), or with ``forecast_extrapolate`` layers continued by
-    :func:`extrapolate_layers`. ``grid``: the forecast's geometry (None: ``p.grid``)."""
+    steps past the horizon as ``p.forecast.beyond_horizon`` says
+    (:func:`~forte_gym.planning.forecast.read_layers`). ``grid``: the forecast's geometry
+    (None: ``p.grid``)."""
     occ, layer = sample_occupancy(planner_forecast(forecast)[None], p, grid)
     return occ[0], layer
 
@@ -380,20 +315,13 @@ def sample_occupancy(samples: np.ndarray, p: DWAParams, grid: GridSpec | None = 
     g = p.grid if grid is None else grid
     f = np.asarray(samples)
     n_layers = min(p.n_steps, f.shape[1])
-    n = p.n_steps if p.forecast_hold else n_layers
-    layer = np.minimum(np.arange(n), n_layers - 1)
-    occ_f = f[:, :n_layers] >= np.float64(p.forecast_threshold)  # as the float64 aggregate is compared
-    if p.forecast_hold and p.forecast_extrapolate and n > n_layers and n_layers > p.extrapolate_lag:
-        occ_f = np.concatenate([occ_f, extrapolate_layers(
-            occ_f[:, -1 - p.extrapolate_lag], occ_f[:, -1], p.extrapolate_lag, n - n_layers,
-            p.extrapolate_max_shift / g.resolution)], axis=1)
-        layer = np.arange(n)
-    return occ_f, layer
+    occ_f = f[:, :n_layers] >= np.float64(p.forecast.occupied_threshold)  # as the float64 aggregate is compared
+    return read_layers(occ_f, np.arange(p.n_steps), p.forecast, g.resolution)
 
 
 def forecast_check(pts: np.ndarray, forecast: np.ndarray, p: DWAParams, grid: GridSpec | None = None) -> ForecastCheck:
     """Rollout poses (S, T, 2) m against the time-matched forecast layers inflated by
-    r_f = robot_radius + forecast_margin + half a cell (:func:`forecast_occupancy`); ``grid`` is
+    r_f = robot_radius + forecast.margin + half a cell (:func:`forecast_occupancy`); ``grid`` is
     the forecast's geometry (None: the forward grid ``p.grid``; e.g. ``WIDE_GRID``, which also
     covers the robot's sides and rear). Poses off the forecast grid are free of it."""
     g = p.grid if grid is None else grid
@@ -402,7 +330,7 @@ def forecast_check(pts: np.ndarray, forecast: np.ndarray, p: DWAParams, grid: Gr
     # distance (m) of every cell to the nearest occupied cell of each forecast layer;
     # "blocked" (the disc footprint of radius r_f, as in inflate_layers) is c < r_f
     dyn = np.stack([obstacle_clearance(lay, g.resolution) for lay in occ_f])
-    r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
+    r_f = p.robot_radius + p.forecast.margin + 0.5 * g.resolution
     cells = g.point_to_cell(pts[:, :n])
     inb = g.in_bounds(cells)
     ci = np.clip(cells, 0, g.size - 1)
@@ -419,58 +347,44 @@ class HypothesisCheck:
     """Rollouts against each of the N_s forecast samples (``chance_alpha``)."""
 
     hits: np.ndarray  # (S, N) bool, rollout i meets sample j (some pose inside its inflated layer)
-    p_collision: np.ndarray  # (S,) fraction of the samples it meets (the cost)
-    p_constrained: np.ndarray  # (S,) the same over its first chance_steps steps (the constraint)
+    p_collision: np.ndarray  # (S,) fraction of the samples it meets (the constraint and the cost)
 
 
 def hypothesis_check(pts: np.ndarray, samples: np.ndarray, p: DWAParams,
                      grid: GridSpec | None = None) -> HypothesisCheck:
     """Rollout poses (S, T, 2) m against each sample (N, tau, H, W) of the forecast, each
-    thresholded, held / extrapolated past its horizon and inflated by r_f as
-    :func:`forecast_check` treats the aggregate (:func:`forecast_occupancy`)."""
+    thresholded, read past its horizon and inflated by r_f as :func:`forecast_check` treats
+    the aggregate (:func:`forecast_occupancy`)."""
     g = p.grid if grid is None else grid
     samples = np.asarray(samples)
     if samples.ndim != 4 or not 1 <= len(samples) <= MAX_HYPOTHESES:
         raise ValueError(f"forecast samples must be (N, tau, H, W) with 1 <= N <= {MAX_HYPOTHESES}, "
                          f"got {samples.shape}")
     occ, layer = sample_occupancy(samples, p, g)
-    r_f = p.robot_radius + p.forecast_margin + 0.5 * g.resolution
+    r_f = p.robot_radius + p.forecast.margin + 0.5 * g.resolution
     packed = inflated_hypotheses(occ, r_f, g.resolution)
     hits = hypothesis_hits(pts, layer, packed, len(samples), g)
-    p_col = hits.mean(axis=1)
-    if p.chance_steps is None or p.chance_steps >= len(layer):
-        early = hits
-    else:
-        m = p.chance_steps
-        early = hypothesis_hits(pts[:, :m], layer[:m], packed, len(samples), g)
-    p_con = early.mean(axis=1)
-    if p.hard_last_sample:
-        p_con = np.where(early[:, -1], 1.0, p_con)
-    return HypothesisCheck(hits=hits, p_collision=p_col, p_constrained=p_con)
+    return HypothesisCheck(hits=hits, p_collision=hits.mean(axis=1))
 
 
-def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None, fallback: str,
+def admissible_set(ok_static: np.ndarray, check: ForecastCheck | None,
                    hypotheses: HypothesisCheck | None = None,
                    alpha: float | None = None) -> tuple[np.ndarray, str]:
     """``(admissible (S,) bool, status)``: free on o_t and on the forecast (``"ok"``); when no
-    rollout is, the forecast check is relaxed (``"static_only"``) to those free on o_t, with
-    ``fallback="latest_hit"`` only those whose first forecast hit comes latest.
+    rollout is, the forecast check is relaxed (``"static_only"``) to those free on o_t.
 
     With ``hypotheses`` and ``alpha`` (the chance constraint) "free on the forecast" is "meets at
-    most a fraction alpha of the samples" (over its first ``chance_steps`` steps,
-    ``HypothesisCheck.p_constrained``), and the relaxed set is first cut to the rollouts free on
+    most a fraction alpha of the samples", and the relaxed set is cut to the rollouts free on
     o_t that meet the fewest samples."""
     if check is None:
         return ok_static, "ok"
     chance = hypotheses is not None and alpha is not None
-    p_col = hypotheses.p_constrained if chance else None
+    p_col = hypotheses.p_collision if chance else None
     ok_dyn = ok_static & (p_col <= alpha + 1e-9 if chance else ~check.hit)
     if ok_dyn.any():
         return ok_dyn, "ok"
     if chance and ok_static.any():
         ok_static = ok_static & (p_col <= p_col[ok_static].min() + 1e-9)
-    if ok_static.any() and fallback == "latest_hit":
-        return ok_static & (check.first_hit == check.first_hit[ok_static].max()), "static_only"
     return ok_static, "static_only"
 
 
@@ -520,7 +434,7 @@ def weighted_cost(terms: dict[str, np.ndarray], p: DWAParams) -> np.ndarray:
 
 
 def least_penetration_cost(check: ForecastCheck, cost: np.ndarray) -> np.ndarray:
-    """The ``static_only`` ranking of ``fallback="least_penetration"``, lexicographic: worst
+    """The ``static_only`` ranking, lexicographic: worst
     penetration depth (m, in 1 mm steps), then later first hit, then the usual cost."""
     late = 1.0 - check.first_hit / max(check.n_checked, 1)
     return np.round(check.penetration, 3) + 1e-4 * late + 1e-7 * np.minimum(cost, 10.0)
@@ -572,25 +486,13 @@ class DWAPlanner:
         of, on its grid and frame; read only with ``chance_alpha`` (module docstring)."""
         p = self.params
         window = v_lo, v_hi, w_lo, w_hi = dynamic_window(v_t, omega_t, p)
-        samples, traj = rollouts(v_t, window, p, omega_t)
-
-        def evaluate(traj: np.ndarray):
-            pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
-            c_pts, ok_static = static_check(pts, o_t, local_map, p)
-            check = forecast_check(pts, forecast, p, forecast_grid) if p.use_forecast and forecast is not None else None
-            hyp = (hypothesis_check(pts, forecast_samples, p, forecast_grid)
-                   if check is not None and p.chance_alpha is not None and forecast_samples is not None else None)
-            return (c_pts, check, hyp) + admissible_set(ok_static, check, p.fallback, hyp, p.chance_alpha)
-
-        c_pts, check, hyp, admissible, status = evaluate(traj)
-        escape = False
-        if status != "ok" and p.n_ramp_v > 0 and p.ramp_when == "blocked":
-            r_samples, r_traj = ramp_rollouts(v_t, omega_t, window, p)
-            if len(r_samples):  # an escape: used only when some rollout of the union is admissible
-                both = np.vstack([samples, r_samples]), np.concatenate([traj, r_traj], axis=0)
-                ev = evaluate(both[1])
-                if ev[-1] == "ok":
-                    (samples, traj), (c_pts, check, hyp, admissible, status), escape = both, ev, True
+        samples, traj = rollouts(v_t, window, p)
+        pts = traj[:, 1:, :2]  # (S, T, 2), pose 0 is where the robot already is
+        c_pts, ok_static = static_check(pts, o_t, local_map, p)
+        check = forecast_check(pts, forecast, p, forecast_grid) if p.use_forecast and forecast is not None else None
+        hyp = (hypothesis_check(pts, forecast_samples, p, forecast_grid)
+               if check is not None and p.chance_alpha is not None and forecast_samples is not None else None)
+        admissible, status = admissible_set(ok_static, check, hyp, p.chance_alpha)
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
         S = len(samples)
         if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
@@ -603,10 +505,10 @@ class DWAPlanner:
         if not admissible.any():
             v_cmd, w_cmd = recovery_command(path, window, p)
             return DWAResult(v_cmd, w_cmd, "recovery", samples, traj, admissible, np.full(S, np.inf), terms, -1)
-        if status == "static_only" and check is not None and p.fallback == "least_penetration":
+        if status == "static_only" and check is not None:
             terms["penetration"] = check.penetration
             cost = least_penetration_cost(check, cost)
         costs = np.where(admissible, cost, np.inf)
         best = int(np.argmin(costs))
         return DWAResult(float(samples[best, 0]), float(samples[best, 1]), status, samples, traj,
-                         admissible, costs, terms, best, escape)
+                         admissible, costs, terms, best)

@@ -57,7 +57,9 @@ from scipy import ndimage
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
+from forte_gym.planning.forecast import ForecastReading, as_reading
 from forte_gym.planning.mppi import (
+    SPACE_TIME_MODES,
     CostMaps,
     MPPIParams,
     MPPIPlanner,
@@ -68,17 +70,22 @@ from forte_gym.planning.mppi import (
 )
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
-__all__ = ["LatticeParams", "LatticeResult", "LatticePlanner", "children", "step_costs", "cost_to_go",
+__all__ = ["LatticeParams", "LatticeResult", "LatticePlanner", "LATTICE_FORECAST", "children", "step_costs", "cost_to_go",
            "select_beam", "lattice_keys", "diversity_keys", "advance", "forecast_clearance_at", "path_progress",
            "braking_risk", "commands", "moving_clearance",
            "PaddedLayers", "SearchMaps"]
 
 
+# the lattice's forecast reading: MPPI's (steps past the forecast meet its extrapolated motion)
+LATTICE_FORECAST = ForecastReading(beyond_horizon="extrapolate", margin=0.1)
+
+
 @dataclass(frozen=True)
 class LatticeParams:
-    """Parameters of the space-time lattice search (the robot's limits, ``dt`` and ``tau`` come
-    from the robot spec and the policy through ``registry.derived_limits``). The forecast,
-    static and path fields mean what MPPI's of the same name mean (:class:`MPPIParams`)."""
+    """Parameters of the space-time lattice search (the robot's limits and ``dt`` come from the
+    robot spec and the policy through ``registry.derived_limits``). The forecast, static and
+    path fields mean what MPPI's of the same name mean (:class:`MPPIParams`); ``forecast`` may
+    be given as a dict of overrides of :data:`LATTICE_FORECAST`."""
 
     # robot and time
     v_cmd_min: float = -0.15  # m/s, lowest command (a small reverse)
@@ -88,7 +95,6 @@ class LatticeParams:
     acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2
     robot_radius: float = DEFAULT_ROBOT.radius  # m
     dt: float = CONTROL_DT  # s, control period = forecast layer spacing
-    tau: int = 10  # forecast layers
     substeps: int = 2  # velocity-smoother substeps per model step
     model_dt: float = 0.1  # s, one layer of the search
     n_steps: int = 25  # layers (2.5 s)
@@ -106,12 +112,8 @@ class LatticeParams:
     xy_res: float = 0.05  # m, duplicate lattice
     heading_res: float = 0.0873  # rad (5 deg), duplicate lattice
     # forecast costs (MPPI's critics)
-    forecast_threshold: float = 0.5
-    forecast_margin: float = 0.1  # m beyond robot_radius (+ half a cell)
-    forecast_clearance: float = 0.6  # m, soft margin beyond it
-    beyond_horizon: str = "extrapolate"  # "extrapolate" | "hold"
-    extrapolate_lag: int = 5
-    extrapolate_max_shift: float = 0.9  # m
+    forecast: ForecastReading = LATTICE_FORECAST  # how the forecast is read (threshold, margin, past the horizon)
+    forecast_clearance: float = 0.6  # m, soft margin beyond forecast.margin
     collision_discount: float = 0.97  # per step
     w_forecast_collision: float = 20.0  # s per step inside the inflated forecast
     w_forecast_margin: float = 1.0  # s per step at full intrusion of the margin band
@@ -133,6 +135,8 @@ class LatticeParams:
     local_grid: GridSpec = LOCAL_GRID
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "forecast", as_reading(self.forecast, LATTICE_FORECAST))
+        self.forecast.check("LatticeParams", SPACE_TIME_MODES)
         if not (self.v_max > 0 >= self.v_cmd_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
             raise ValueError("LatticeParams: need v_max > 0 >= v_cmd_min and omega_max, acc_v, acc_omega > 0")
         if (self.n_steps < 1 or self.beam_width < 1 or self.substeps < 1 or self.segment_steps < 1
@@ -144,8 +148,6 @@ class LatticeParams:
                 and 0.0 <= self.greedy_share <= 1.0):
             raise ValueError("LatticeParams: model_dt, dt, xy_res, heading_res and the diversity_* sizes > 0, "
                              "greedy_share in [0, 1]")
-        if self.beyond_horizon not in ("extrapolate", "hold"):
-            raise ValueError(f"LatticeParams: beyond_horizon must be 'extrapolate' or 'hold', got {self.beyond_horizon!r}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> LatticeParams:
@@ -293,11 +295,10 @@ def step_costs(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams) -> tuple
 
     Against the forecast, with c the clearance to the layer's nearest occupied cell centre:
     c < r_c = robot_radius + half a cell is a collision (the footprint meets a forecast cell):
-    ``w_forecast_collision`` s, discounted by ``collision_discount`` ** (k - 1); below r_c +
-    ``forecast_margin`` + ``forecast_clearance`` a penalty ``w_forecast_margin`` * ((r_c +
-    forecast_margin + forecast_clearance - c) / (forecast_margin + forecast_clearance))^2, so the
-    deeper a state cuts into the margin, the more it costs. ``forecast_hit`` is c < r_c +
-    forecast_margin (MPPI's inflated occupancy). With ``sm.moving`` (:func:`moving_clearance`)
+    ``w_forecast_collision`` s, discounted by ``collision_discount`` ** (k - 1); below r_c + b,
+    b = ``forecast.margin`` + ``forecast_clearance``, a penalty ``w_forecast_margin`` * ((r_c +
+    b - c) / b)^2, so the deeper a state cuts into the margin, the more it costs.
+    ``forecast_hit`` is c < r_c + forecast.margin (MPPI's inflated occupancy). With ``sm.moving`` (:func:`moving_clearance`)
     the margin is measured to the moving cells only: walls keep the static margin, so a doorway
     is no wider a detour than it is. Against the static map (MPPI's ``static_step_cost``):
     closer than robot_radius + half a cell is a collision (``w_static_collision``), then a soft
@@ -311,8 +312,8 @@ def step_costs(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams) -> tuple
         layer = sm.layer[k - 1]
         c = sm.forecast.at(fi, layer)
         r_c = p.robot_radius + 0.5 * sm.forecast.res
-        band = p.forecast_margin + p.forecast_clearance
-        f_hit = c < r_c + p.forecast_margin
+        band = p.forecast.margin + p.forecast_clearance
+        f_hit = c < r_c + p.forecast.margin
         cost += (p.w_forecast_collision * p.collision_discount ** (k - 1)) * (c < r_c)
         if band > 0:
             cm = c if sm.moving is None else sm.moving.at(fi, layer)
@@ -470,38 +471,43 @@ class LatticePlanner:
                 return self._hold(v_t, omega_t, "no_path")
             path = np.stack([np.zeros(2), np.asarray(goal[:2], dtype=np.float64)])
         sm, beyond = self.search_maps(o_t, forecast, path, goal, local_map, forecast_grid)
-        maps = sm.maps
-        guide = truncate_path(path, p.path_horizon)  # the path of maps.path
+        guide = truncate_path(path, p.path_horizon)  # the path of sm.maps.path
         s_guide = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(guide, axis=0).T))])
         goal_beyond = 0.0 if goal is None else float(np.hypot(*(np.asarray(goal[:2], dtype=np.float64) - guide[-1])))
+        layers, arrival, last_f, n_expanded = self.search(sm, guide, s_guide, goal_beyond, v_t, omega_t)
+        cost, states, f_hits, s_hits, arrived = _chosen_plan(layers, arrival, last_f, p.n_steps // p.segment_steps)
+        if arrived and status == "ok":
+            status = "arrived"
+        S = np.array(states)
+        controls = S[:, 3:5]
+        trajectory = np.concatenate([np.zeros((1, 3)), S[:, :3]], axis=0)
+        if any(s_hits):
+            status = "brake"
+            if sm.static is not None and not step_costs(np.zeros((1, 5)), 1, sm, p)[2][0]:
+                return self._hold(v_t, omega_t, "brake", n_expanded, beyond, cost)
+        elif any(f_hits) and status in ("ok", "arrived"):
+            status = "forecast_hit"
+        return LatticeResult(float(controls[0, 0]), float(controls[0, 1]), status, controls, trajectory, cost,
+                             n_expanded, beyond)
 
+    def search(self, sm: SearchMaps, guide: np.ndarray, s_guide: np.ndarray, goal_beyond: float, v_t: float,
+               omega_t: float) -> tuple[list, tuple | None, np.ndarray | None, int]:
+        """The beam search from (v_t, omega_t) along ``guide`` (its arc lengths ``s_guide``, the
+        goal ``goal_beyond`` m past its end): ``(layers, arrival, last_f, n_expanded)``, ``layers``
+        the beam of each segment ``(states (N, seg, 5), parent, f_hit, s_hit)``, ``arrival`` the
+        cheapest arrival ``(cost, its layer, step in the segment, (states, parent, f_hit,
+        s_hit))`` or None, ``last_f`` the f of the last beam (None when none was kept)."""
+        p = self.params
         X = np.array([[0.0, 0.0, 0.0, float(v_t), float(omega_t)]])
         g = np.zeros(1)
         cmds = commands(p)
-        seg = p.segment_steps
-        layers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (states, parent, f_hit, s_hit)
-        arrival = None  # the cheapest arrival: (cost, its layer, step in the segment, (states, parent, f_hit, s_hit))
+        n_layers = p.n_steps // p.segment_steps
+        layers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        arrival = None
         n_expanded, last_f = 0, None
-        for layer in range(p.n_steps // seg):
-            Y, parent = children(X, p, cmds)
+        for layer in range(n_layers):
+            Y, parent, gy, f_hit, s_hit, arrived_at = self._expand(X, g, layer, sm, cmds)
             n_expanded += len(X)
-            M = len(Y)
-            gy = g[parent].copy()
-            f_hit = np.zeros((M, seg), dtype=bool)
-            s_hit = np.zeros((M, seg), dtype=bool)
-            live = np.ones(M, dtype=bool)  # not yet at the goal
-            arrived_at = np.full(M, -1)
-            for j in range(seg):
-                k = layer * seg + j + 1
-                c, f_hit[:, j], s_hit[:, j] = step_costs(Y[:, j], k, sm, p)
-                gy += np.where(live, c, 0.0)
-                if maps.goal is not None:  # a state at the goal ends the episode: later steps cost nothing
-                    at = live & (np.hypot(Y[:, j, 0] - maps.goal[0], Y[:, j, 1] - maps.goal[1]) <= p.goal_tolerance)
-                    arrived_at[at] = j
-                    live &= ~at
-            until = np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None]  # steps up to arrival
-            f_hit &= until
-            s_hit &= until
             done = arrived_at >= 0
             if done.any():
                 i = int(np.flatnonzero(done)[np.argmin(gy[done])])
@@ -515,33 +521,35 @@ class LatticePlanner:
             if arrival is not None and f.min() >= arrival[0]:  # nothing left can arrive sooner
                 break
             foresight = None
-            if p.braking_weight > 0 and layer + 1 < p.n_steps // seg:
-                foresight = partial(braking_risk, k=(layer + 1) * seg, sm=sm, p=p)
+            if p.braking_weight > 0 and layer + 1 < n_layers:
+                foresight = partial(braking_risk, k=(layer + 1) * p.segment_steps, sm=sm, p=p)
             sel = select_beam(Y[:, -1], f, p, foresight)
             layers.append((Y[sel], parent[sel], f_hit[sel], s_hit[sel]))
             X, g, last_f = Y[sel, -1], gy[sel], f[sel]
-        if arrival is not None and (last_f is None or len(layers) < p.n_steps // seg or arrival[0] <= last_f.min()):
-            cost, at_layer, j, (Yi, par, fh, sh) = arrival
-            states, f_hits, s_hits = _backtrack(layers, at_layer - 1, par)
-            states += list(Yi[:j + 1])
-            f_hits += list(fh[:j + 1])
-            s_hits += list(sh[:j + 1])
-            status = "arrived" if status == "ok" else status
-        else:
-            i = int(np.argmin(last_f))
-            cost = float(last_f[i])
-            states, f_hits, s_hits = _backtrack(layers, len(layers) - 1, i)
-        S = np.array(states)
-        controls = S[:, 3:5]
-        trajectory = np.concatenate([np.zeros((1, 3)), S[:, :3]], axis=0)
-        if any(s_hits):
-            status = "brake"
-            if sm.static is not None and not step_costs(np.zeros((1, 5)), 1, sm, p)[2][0]:
-                return self._hold(v_t, omega_t, "brake", n_expanded, beyond, cost)
-        elif any(f_hits) and status in ("ok", "arrived"):
-            status = "forecast_hit"
-        return LatticeResult(float(controls[0, 0]), float(controls[0, 1]), status, controls, trajectory, cost,
-                             n_expanded, beyond)
+        return layers, arrival, last_f, n_expanded
+
+    def _expand(self, X: np.ndarray, g: np.ndarray, layer: int, sm: SearchMaps, cmds: np.ndarray):
+        """The children of the beam states ``X`` (time so far ``g``) over segment ``layer``:
+        ``(states (M, seg, 5), parent (M,), time so far (M,), f_hit (M, seg), s_hit (M, seg),
+        arrived_at (M,))``, ``arrived_at`` the step in the segment a child reached the goal (-1:
+        not), its hits counted up to that step."""
+        p, maps, seg = self.params, sm.maps, self.params.segment_steps
+        Y, parent = children(X, p, cmds)
+        M = len(Y)
+        gy = g[parent].copy()
+        f_hit = np.zeros((M, seg), dtype=bool)
+        s_hit = np.zeros((M, seg), dtype=bool)
+        live = np.ones(M, dtype=bool)  # not yet at the goal
+        arrived_at = np.full(M, -1)
+        for j in range(seg):
+            c, f_hit[:, j], s_hit[:, j] = step_costs(Y[:, j], layer * seg + j + 1, sm, p)
+            gy += np.where(live, c, 0.0)
+            if maps.goal is not None:  # a state at the goal ends the episode: later steps cost nothing
+                at = live & (np.hypot(Y[:, j, 0] - maps.goal[0], Y[:, j, 1] - maps.goal[1]) <= p.goal_tolerance)
+                arrived_at[at] = j
+                live &= ~at
+        until = np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None]  # steps up to arrival
+        return Y, parent, gy, f_hit & until, s_hit & until, arrived_at
 
     def _hold(self, v_t: float, omega_t: float, status: str, n_expanded: int = 0, beyond: int = 0,
               cost: float = float("nan")) -> LatticeResult:
@@ -555,6 +563,19 @@ class LatticePlanner:
         S = np.array(states)
         return LatticeResult(0.0, 0.0, status, S[:, 3:5], np.concatenate([np.zeros((1, 3)), S[:, :3]]), cost,
                              n_expanded, beyond)
+
+
+def _chosen_plan(layers: list, arrival: tuple | None, last_f: np.ndarray | None,
+                 n_layers: int) -> tuple[float, list, list, list, bool]:
+    """The least f among the last beam and the cheapest arrival (:meth:`LatticePlanner.search`):
+    ``(cost, states, forecast hits, static hits, arrived)`` of every step of that plan."""
+    if arrival is not None and (last_f is None or len(layers) < n_layers or arrival[0] <= last_f.min()):
+        cost, at_layer, j, (Yi, par, fh, sh) = arrival
+        states, f_hits, s_hits = _backtrack(layers, at_layer - 1, par)
+        return cost, states + list(Yi[:j + 1]), f_hits + list(fh[:j + 1]), s_hits + list(sh[:j + 1]), True
+    i = int(np.argmin(last_f))
+    states, f_hits, s_hits = _backtrack(layers, len(layers) - 1, i)
+    return float(last_f[i]), states, f_hits, s_hits, False
 
 
 def _backtrack(layers: list, i: int, j: int) -> tuple[list, list, list]:

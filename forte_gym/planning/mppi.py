@@ -23,12 +23,13 @@ warm start), written for this package's robot and forecast. Per cycle:
 
    * ``forecast``: the state reached at step k (time t + k * model_dt) against the forecast
      layer of that instant (:func:`forecast_layers`, :func:`forecast_step_cost`): inside the
-     layer's occupancy inflated by r_f = robot_radius + forecast_margin + half a cell costs
+     layer's occupancy inflated by r_f = robot_radius + forecast.margin + half a cell costs
      ``w_forecast_collision`` per step (discounted by ``collision_discount`` ** k), a soft
      margin ``forecast_clearance`` m beyond r_f costs up to ``w_forecast_margin``. Beyond the
      forecast's horizon the last layer's cell-wise motion is continued
-     (``beyond_horizon="extrapolate"``, :func:`forte_gym.mapping.extrapolate.extrapolate_layers`)
-     or the last layer is held (``"hold"``);
+     (``forecast.beyond_horizon="extrapolate"``, :data:`MPPI_FORECAST`,
+     :func:`forte_gym.mapping.extrapolate.extrapolate_layers`) or the last layer is held
+     (``"hold"``);
    * ``static``: the states against the robot-centred local map of the current scan (or o_t)
      (:func:`static_occupancy`, :func:`static_step_cost`): a state closer than robot_radius +
      half a cell to an occupied cell costs ``w_static_collision`` per step and is never chosen
@@ -69,28 +70,31 @@ from scipy import ndimage
 
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
-from forte_gym.mapping.extrapolate import extrapolate_layers
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
 from forte_gym.planning.collision import lookup
-from forte_gym.planning.forecast import planner_forecast
+from forte_gym.planning.forecast import ForecastReading, as_reading, planner_forecast, read_layers
 from forte_gym.planning.grid_search import obstacle_clearance
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
-__all__ = ["MPPIParams", "MPPIResult", "MPPIPlanner", "PathField", "rollout", "forecast_layers",
+__all__ = ["MPPIParams", "MPPIResult", "MPPIPlanner", "MPPI_FORECAST", "SPACE_TIME_MODES", "PathField", "rollout", "forecast_layers",
            "layer_clearance", "forecast_step_cost", "static_occupancy", "static_step_cost", "cost_terms",
            "weighted_cost", "mppi_weights", "window_grid", "crop_to_window", "sample_noise", "shift_controls", "speed_profiles",
            "structured_controls", "truncate_path", "COST_TERMS"]
 
 COST_TERMS = ("forecast", "static", "path", "path_angle", "progress", "goal_progress", "goal", "goal_heading",
               "forward", "smooth")
+# MPPI's forecast reading: steps past the forecast meet its extrapolated motion, 0.1 m margin
+MPPI_FORECAST = ForecastReading(beyond_horizon="extrapolate", margin=0.1)
+SPACE_TIME_MODES = ("hold", "extrapolate")  # forecast.beyond_horizon values MPPI and the lattice implement
 
 
 @dataclass(frozen=True)
 class MPPIParams:
-    """Parameters of the MPPI local planner (the robot's limits, ``dt`` and ``tau`` come from the
-    robot spec and the policy through ``registry.derived_limits``)."""
+    """Parameters of the MPPI local planner (the robot's limits and ``dt`` come from the robot
+    spec and the policy through ``registry.derived_limits``). ``forecast`` may be given as a
+    dict of overrides of :data:`MPPI_FORECAST`."""
 
-    # robot and time (filled from the RobotSpec, the control period and the forecast horizon)
+    # robot and time (filled from the RobotSpec and the control period)
     v_cmd_min: float = -0.15  # m/s, lowest command (small reverse; the robot allows -0.2)
     v_max: float = DEFAULT_ROBOT.v_max  # m/s
     omega_max: float = DEFAULT_ROBOT.omega_max  # rad/s, |omega| limit
@@ -98,7 +102,6 @@ class MPPIParams:
     acc_omega: float = DEFAULT_ROBOT.acc_omega  # rad/s^2, velocity smoother's angular limit
     robot_radius: float = DEFAULT_ROBOT.radius  # m
     dt: float = CONTROL_DT  # s, control period = forecast layer spacing
-    tau: int = 10  # forecast layers
     substeps: int = 2  # velocity-smoother substeps per model step (the env's physics_substeps)
     # horizon and sampling
     model_dt: float = 0.1  # s, one step of a control sequence
@@ -115,12 +118,8 @@ class MPPIParams:
     lookahead: float = 0.6  # m, pure-pursuit lookahead of the structured sequences
     heading_gain: float = 2.5  # 1/s, their omega = gain * heading error to the lookahead point
     # forecast critic
-    forecast_threshold: float = 0.5  # forecast cells >= this are occupied
-    forecast_margin: float = 0.1  # m, inflation beyond robot_radius (+ half a cell)
+    forecast: ForecastReading = MPPI_FORECAST  # how the forecast is read (threshold, margin, past the horizon)
     forecast_clearance: float = 0.35  # m, soft margin beyond the inflated occupancy
-    beyond_horizon: str = "extrapolate"  # steps past the forecast: "extrapolate" | "hold"
-    extrapolate_lag: int = 5  # layers between the two the per-cell motion is read from
-    extrapolate_max_shift: float = 0.9  # m, a cell moving more than this over the lag is static
     collision_discount: float = 0.97  # per-step factor of the collision costs (later = less sure)
     w_forecast_collision: float = 60.0  # per step inside the inflated forecast
     w_forecast_margin: float = 3.0  # soft margin (mean over steps of the squared intrusion)
@@ -148,14 +147,14 @@ class MPPIParams:
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional local_map
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "forecast", as_reading(self.forecast, MPPI_FORECAST))
+        self.forecast.check("MPPIParams", SPACE_TIME_MODES)
         if not (self.v_max > 0 >= self.v_cmd_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
             raise ValueError("MPPIParams: need v_max > 0 >= v_cmd_min and omega_max, acc_v, acc_omega > 0")
         if self.n_steps < 1 or self.batch_size < 1 or self.iterations < 1 or self.substeps < 1 or self.knot_steps < 1:
             raise ValueError("MPPIParams: n_steps, batch_size, iterations, substeps, knot_steps >= 1")
         if not (self.model_dt > 0 and self.dt > 0 and self.temperature > 0):
             raise ValueError("MPPIParams: model_dt, dt and temperature must be > 0")
-        if self.beyond_horizon not in ("extrapolate", "hold"):
-            raise ValueError(f"MPPIParams: beyond_horizon must be 'extrapolate' or 'hold', got {self.beyond_horizon!r}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> MPPIParams:
@@ -339,22 +338,16 @@ def crop_to_window(layers: np.ndarray, grid: GridSpec, window: GridSpec) -> np.n
 def forecast_layers(forecast: np.ndarray, p: MPPIParams, grid: GridSpec | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """The occupied forecast layers and the layer each step's state meets.
 
-    Step k (k = 1 .. n_steps, the state at t + k * model_dt) meets layer round(k * model_dt /
-    dt) - 1 (layer 0 is o~_{t+1}). Steps past the forecast's L layers meet layers continued by
-    the cell-wise motion of its last ``extrapolate_lag`` layers (``beyond_horizon=
-    "extrapolate"``, when L > lag), else its last layer (held). Returns ``(occupied (L', H, W)
-    bool, layer (n_steps,) int, beyond)``, ``beyond`` the number of steps past the horizon."""
+    Step k (k = 1 .. n_steps, the state at t + k * model_dt) wants layer round(k * model_dt /
+    dt) - 1 (layer 0 is o~_{t+1}); steps past the forecast's L layers meet what
+    ``p.forecast.beyond_horizon`` says (:func:`~forte_gym.planning.forecast.read_layers`).
+    Returns ``(occupied (L', H, W) bool, layer (n_steps,) int, beyond)``, ``beyond`` the number
+    of steps past the horizon."""
     g = p.grid if grid is None else grid
     f = planner_forecast(forecast)
-    L = f.shape[0]
-    occ = f >= p.forecast_threshold
     want = np.maximum(np.rint(np.arange(1, p.n_steps + 1) * p.model_dt / p.dt).astype(np.int64) - 1, 0)
-    beyond = int((want >= L).sum())
-    n_more = int(want.max()) + 1 - L
-    if n_more > 0 and p.beyond_horizon == "extrapolate" and L > p.extrapolate_lag:
-        occ = np.concatenate([occ, extrapolate_layers(occ[L - 1 - p.extrapolate_lag], occ[L - 1], p.extrapolate_lag,
-                                                      n_more, p.extrapolate_max_shift / g.resolution)])
-    layer = np.minimum(want, len(occ) - 1)
+    beyond = int((want >= f.shape[0]).sum())
+    occ, layer = read_layers(f >= p.forecast.occupied_threshold, want, p.forecast, g.resolution)
     return occ, layer, beyond
 
 
@@ -372,14 +365,14 @@ def forecast_step_cost(xy: np.ndarray, clearance: np.ndarray, layer: np.ndarray,
                        p: MPPIParams) -> tuple[np.ndarray, np.ndarray]:
     """Per-step forecast costs of states (S, T, 2), state k (k = 1..T, index k - 1) against
     ``clearance[layer[k - 1]]`` (:func:`layer_clearance` of :func:`forecast_layers`), off the
-    grid free. Returns ``(collision (S, T) bool: inside r_f = robot_radius + forecast_margin +
+    grid free. Returns ``(collision (S, T) bool: inside r_f = robot_radius + forecast.margin +
     half a cell, margin (S, T) in [0, 1]: ((r_f + forecast_clearance - c) / forecast_clearance)^2
     outside r_f, 1 inside)``."""
     cells = grid.point_to_cell(xy)
     inb = grid.in_bounds(cells)
     ci = np.clip(cells, 0, grid.size - 1)
     c = np.where(inb, clearance[layer[None, :], ci[..., 0], ci[..., 1]], np.inf)
-    r_f = p.robot_radius + p.forecast_margin + 0.5 * grid.resolution
+    r_f = p.robot_radius + p.forecast.margin + 0.5 * grid.resolution
     hit = c < r_f
     if p.forecast_clearance > 0:
         margin = np.clip((r_f + p.forecast_clearance - c) / p.forecast_clearance, 0.0, 1.0) ** 2
@@ -597,7 +590,7 @@ class MPPIPlanner:
         fg = p.grid if forecast_grid is None else forecast_grid
         # the critics read the maps only where a state can be: crop them to that window (their
         # clearances are exact there up to the margins) before the distance transforms
-        half = p.reach + p.robot_radius + p.forecast_margin + p.forecast_clearance + 0.1
+        half = p.reach + p.robot_radius + p.forecast.margin + p.forecast_clearance + 0.1
         f_clear = f_layer = occ_f = None
         beyond = 0
         if forecast is not None:

@@ -43,7 +43,7 @@ class PlanContext:
     local_forecast_grid: the geometry of ``local_forecast``
     local_forecast_samples: (N_s, tau, H'', W'') the predictor's individual samples that the local
         planner's forecast aggregates, on its grid and in this frame, or None (a deterministic
-        predictor, or a local planner that does not read them: ``reads_samples``)
+        predictor, or no planner declares ``FORECAST_SAMPLES`` in its ``reads``)
     """
 
     o_t: np.ndarray
@@ -104,7 +104,9 @@ class GuidancePlanner(Protocol):
 @runtime_checkable
 class LocalPlanner(Protocol):
     """Follows a guidance path under the robot's dynamics. ``local_grid`` is the geometry of the
-    ``PlanContext.local_map`` it reads (None: it does not read one)."""
+    ``PlanContext.local_map`` it reads (None: it does not read one). Optionally ``reads``: what
+    else it reads (:data:`~forte_gym.planning.forecast.FORECAST_SAMPLES`); the policy builds
+    only what its planners declare (none without the attribute)."""
 
     local_grid: GridSpec | None
 

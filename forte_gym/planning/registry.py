@@ -11,12 +11,18 @@ flattened forecast, the w/o-TSR ablation and the SCOPE pipeline's global planner
 ``straight`` (the straight line robot -> goal). Local planners: ``dwa``, ``teb``, ``mppi`` and ``lattice``.
 Add one with :func:`register_guidance` / :func:`register_local`: its parameter dataclass is
 its own namespace, ``ForteConfig.planners[name]`` (``make_policy("forte-dwa",
-local_planner="mine", planners={"mine": {...}})``), validated key by key.
+local_planner="mine", planners={"mine": {...}})``), validated key by key; a field whose default
+is a dataclass (the local planners' ``forecast``,
+:class:`~forte_gym.planning.forecast.ForecastReading`) is a nested namespace, validated the same way.
+
+A local planner declares what it reads beyond o_t, the forecast and the guidance in ``reads``
+(:data:`~forte_gym.planning.forecast.FORECAST_SAMPLES`: the forecast's individual samples); the
+policy builds its predictor and ``PlanContext`` from the declarations of its planners.
 """
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, is_dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -24,17 +30,18 @@ import numpy as np
 from forte_gym.config import ConfigError, from_kwargs
 from forte_gym.planning.astar import AStarParams, AStarReferencePlanner
 from forte_gym.planning.dwa import DWAParams, DWAPlanner
+from forte_gym.planning.forecast import FORECAST_SAMPLES
 from forte_gym.planning.lattice import LatticeParams, LatticePlanner
 from forte_gym.planning.mppi import MPPIParams, MPPIPlanner
 from forte_gym.planning.protocol import Guidance, LocalCommand, PlanContext
-from forte_gym.planning.teb import TEBParams, TEBPlanner, band_forecast_check
+from forte_gym.planning.teb import TEBParams, TEBPlanner
 from forte_gym.planning.tsr import TSRParams, TSRPlanner
 from forte_gym.spec import RobotSpec
 
 __all__ = ["make_guidance", "make_local", "check_planner_keys", "check_planner_name", "LIMIT_FIELDS",
            "derived_limits", "register_guidance", "register_local", "planner_names", "local_planner_label",
-           "PlannerEntry", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "TEBWithFallback",
-           "risk_speed_weight"]
+           "PlannerEntry", "GUIDANCE_PLANNERS", "LOCAL_PLANNERS", "straight_path", "risk_speed_weight",
+           "RENAMED_KNOBS", "REMOVED_KNOBS", "upgrade_knobs"]
 
 
 # ParamsDataclass fields that are the robot's limits, the control period or the forecast horizon:
@@ -135,21 +142,17 @@ class StraightGuidance:
 class DWALocal:
     """DWA on the guidance path. With ``risk_speed_span`` (our extension, see
     ``policies.forte.DEFAULT_RISK_SPEED_SPAN``) a risky guidance path (``Guidance.risk`` > 0)
-    makes DWA prefer slow rollouts by r = clip(risk / span, 0, 1)."""
+    makes DWA prefer slow rollouts by r = clip(risk / span, 0, 1). With
+    ``DWAParams.chance_alpha`` it reads the forecast's samples (``reads``)."""
 
     def __init__(self, params: DWAParams, risk_speed_span: float | None = None) -> None:
         self.planner = DWAPlanner(params)
         self.local_grid = params.local_grid
         self.risk_speed_span = risk_speed_span
+        self.reads = frozenset({FORECAST_SAMPLES}) if params.chance_alpha is not None else frozenset()
 
     def reset(self) -> None:
         self.planner.reset()
-
-    @property
-    def reads_samples(self) -> bool:
-        """Whether it checks the forecast's individual samples (``DWAParams.chance_alpha``): the
-        policy then hands them over in ``PlanContext.local_forecast_samples``."""
-        return self.planner.params.chance_alpha is not None
 
     def risk_speed(self, guidance: Guidance) -> float:
         """r in [0, 1], the weight of DWA's slow-rollout preference for this guidance."""
@@ -172,13 +175,13 @@ def risk_speed_weight(guidance: Guidance, span: float | None) -> float:
 
 class TEBLocal:
     """The TEB-like band on the guidance path, warm-started through ``PlanContext.delta_pose``.
-    With ``risk_speed_span`` (the FORTE policy passes it only with its ``teb_risk_speed`` switch)
-    a risky guidance path lowers the band's speed limit (``TEBPlanner.plan(risk_speed=r)``)."""
+    ``risk_speed_span`` is accepted and not used: the band times its speed on its own."""
+
+    reads: frozenset[str] = frozenset()
 
     def __init__(self, params: TEBParams, risk_speed_span: float | None = None) -> None:
         self.planner = TEBPlanner(params)
         self.local_grid = params.local_grid
-        self.risk_speed_span = risk_speed_span
 
     def reset(self) -> None:
         self.planner.reset()
@@ -186,45 +189,8 @@ class TEBLocal:
     def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
         forecast, forecast_grid = ctx.local_planner_forecast()
         res = self.planner.plan(ctx.o_t, forecast, guidance.path, ctx.v, ctx.omega, delta_pose=ctx.delta_pose,
-                                local_map=ctx.local_map, forecast_grid=forecast_grid,
-                                risk_speed=risk_speed_weight(guidance, self.risk_speed_span))
+                                local_map=ctx.local_map, forecast_grid=forecast_grid)
         return LocalCommand(res.v, res.omega, res)
-
-
-class TEBWithFallback:
-    """The TEB-like band, with DWA as its least-overlap fallback (our extension; the FORTE
-    policy's ``teb_fallback`` switch): when the band is infeasible on o_t, or meets the
-    time-matched forecast (:func:`~forte_gym.planning.teb.band_forecast_check`), the cycle's
-    command is DWA's on the same guidance (forecast check, least-penetration fallback and
-    risk-aware speed included). The band keeps its warm start either way. The result is the
-    band's ``TEBResult`` with ``status`` ``"fallback"``, the DWA command and ``fallback`` set to
-    DWA's result and the band's forecast check."""
-
-    def __init__(self, primary: TEBLocal, fallback: DWALocal) -> None:
-        self.primary, self.fallback = primary, fallback
-        self.local_grid = primary.local_grid
-
-    @property
-    def reads_samples(self) -> bool:
-        return self.fallback.reads_samples
-
-    def reset(self) -> None:
-        self.primary.reset()
-        self.fallback.reset()
-
-    def plan(self, ctx: PlanContext, guidance: Guidance) -> LocalCommand:
-        cmd = self.primary.plan(ctx, guidance)
-        band = cmd.result
-        if band.status == "no_path":
-            return cmd
-        check = band_forecast_check(band.poses, band.dts, self.primary.planner.problem)
-        if band.status == "ok" and (check is None or not check.hit):
-            return cmd
-        dwa = self.fallback.plan(ctx, guidance)
-        band.v, band.omega, band.status = dwa.v, dwa.omega, "fallback"
-        band.fallback = {"dwa": dwa.result, "band_check": check}
-        self.primary.planner.note_command(dwa.v, dwa.omega)  # the band's warm start follows what was driven
-        return LocalCommand(dwa.v, dwa.omega, band)
 
 
 class _SpaceTimeLocal:
@@ -232,6 +198,8 @@ class _SpaceTimeLocal:
     and reads the goal (MPPI, the lattice search): ``planner.plan(o_t, forecast, path, v, omega,
     local_map=, forecast_grid=, goal=)``. ``risk_speed_span`` is accepted and not used: these
     planners time their speed on the forecast."""
+
+    reads: frozenset[str] = frozenset()
 
     def __init__(self, planner: Any, local_grid: Any) -> None:
         self.planner = planner
@@ -309,12 +277,54 @@ def _register(registry: dict[str, PlannerEntry], other: dict[str, PlannerEntry],
     registry[name] = entry
 
 
-# knobs renamed so that each name means one thing: (planner, old) -> new. v_min is the robot's
-# reverse limit (RobotSpec); the planners' floors are the lowest commanded speed (DWA, TEB) and
-# the floor of TSR's arrival-time speed v_bar
-RENAMED_KNOBS: dict[tuple[str, str], str] = {("tsr", "v_min"): "v_bar_min", ("dwa", "v_min"): "v_cmd_min",
-                                             ("teb", "v_min"): "v_cmd_min", ("mppi", "v_min"): "v_cmd_min",
-                                             ("lattice", "v_min"): "v_cmd_min"}
+# knobs renamed so that each name means one thing: (planner, old) -> new (a dotted name is a key
+# of a nested namespace). v_min is the robot's reverse limit (RobotSpec); the planners' floors are
+# the lowest commanded speed (DWA, TEB) and the floor of TSR's arrival-time speed v_bar. The
+# local planners' forecast knobs are one ForecastReading, ``forecast``
+_FORECAST_KNOBS = {"forecast_threshold": "forecast.occupied_threshold", "forecast_margin": "forecast.margin",
+                   "extrapolate_lag": "forecast.extrapolate_lag",
+                   "extrapolate_max_shift": "forecast.extrapolate_max_shift"}
+_BEYOND_HORIZON_KNOBS = {"dwa": ("forecast_hold", "forecast_extrapolate"), "mppi": ("beyond_horizon",),
+                         "lattice": ("beyond_horizon",)}
+RENAMED_KNOBS: dict[tuple[str, str], str] = {
+    ("tsr", "v_min"): "v_bar_min", ("dwa", "v_min"): "v_cmd_min", ("teb", "v_min"): "v_cmd_min",
+    ("mppi", "v_min"): "v_cmd_min", ("lattice", "v_min"): "v_cmd_min",
+    ("teb", "forecast_threshold"): "forecast.occupied_threshold",
+    **{(p, k): v for p in ("dwa", "mppi", "lattice") for k, v in _FORECAST_KNOBS.items()},
+    **{(p, k): "forecast.beyond_horizon" for p, ks in _BEYOND_HORIZON_KNOBS.items() for k in ks},
+}
+# knobs of experiments measured and not adopted, removed in 0.2.0: (planner, knob) -> the value
+# that gives the behaviour without it (the off value)
+REMOVED_KNOBS: dict[tuple[str, str], Any] = {
+    ("dwa", "chance_steps"): None, ("dwa", "hard_last_sample"): False, ("dwa", "n_ramp_v"): 0,
+    ("dwa", "n_ramp_omega"): 11, ("dwa", "ramp_when"): "blocked", ("dwa", "fallback"): "least_penetration",
+    ("teb", "risk_speed_cut"): 0.8, ("teb", "forecast_check_margin"): 0.1,
+}
+
+
+def upgrade_knobs(name: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """Planner ``name``'s namespace ``overrides`` with its renamed knobs (``RENAMED_KNOBS``) under
+    today's names, e.g. a run folder's ``{"forecast_hold": True, "forecast_extrapolate": True,
+    "forecast_margin": 0.1}`` as ``{"forecast": {"beyond_horizon": "extrapolate", "margin": 0.1}}``.
+    Removed knobs are kept as they are."""
+    out: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for k, v in overrides.items():
+        new = RENAMED_KNOBS.get((name, k))
+        if new is None:
+            out[k] = v
+        elif "." in new:
+            outer, inner = new.split(".", 1)
+            nested.setdefault(outer, {})[inner] = v
+        else:
+            out[new] = v
+    if name == "dwa" and ("forecast_hold" in overrides or "forecast_extrapolate" in overrides):  # two switches, one mode
+        mode = ("extrapolate" if overrides.get("forecast_extrapolate") else "hold") if overrides.get("forecast_hold") \
+            else "ignore"
+        nested.setdefault("forecast", {})["beyond_horizon"] = mode
+    for outer, values in nested.items():
+        out[outer] = {**(out.get(outer) or {}), **values}
+    return out
 
 
 def planner_names() -> set[str]:
@@ -339,20 +349,41 @@ def check_planner_name(kind: str, name: str) -> None:
 
 
 def check_planner_keys(name: str, overrides: dict[str, Any]) -> None:
-    """Raise ``ConfigError`` for an unregistered planner, a knob its parameter dataclass lacks, or
-    a robot limit / control period / horizon among ``overrides`` (values are checked when the
-    planner is built with the robot it drives)."""
+    """Raise ``ConfigError`` for an unregistered planner, a knob its parameter dataclass lacks
+    (naming a renamed or removed knob as such), a key a nested namespace lacks, or a robot
+    limit / control period / horizon among ``overrides`` (values are checked when the planner
+    is built with the robot it drives)."""
     entry = GUIDANCE_PLANNERS.get(name) or LOCAL_PLANNERS.get(name)
     if entry is None:
         raise ConfigError(f"planners: unknown planner {name!r}; registered: {sorted(planner_names())}")
-    known = {f.name for f in fields(entry.params_cls)}
+    owner = f"planners[{name!r}]"
+    known = {f.name: f for f in fields(entry.params_cls)}
     renamed = sorted(k for k in overrides if k not in known and (name, k) in RENAMED_KNOBS)
     if renamed:
-        raise ConfigError(f"planners[{name!r}]: " + ", ".join(f"{k} is now {RENAMED_KNOBS[name, k]}" for k in renamed))
-    unknown = sorted(set(overrides) - known)
+        raise ConfigError(f"{owner}: " + ", ".join(_renamed(name, k) for k in renamed))
+    removed = sorted(k for k in overrides if k not in known and (name, k) in REMOVED_KNOBS)
+    if removed:
+        raise ConfigError(f"{owner}: {removed} removed in 0.2.0 (experiments measured and not adopted, "
+                          f"docs/navigation.md 'Tried and removed'; their off value is today's behaviour)")
+    unknown = sorted(set(overrides) - set(known))
     if unknown:
-        raise ConfigError(f"planners[{name!r}]: unknown key(s) {unknown}; valid: {sorted(known)}")
-    _check_no_limits(f"planners[{name!r}]", overrides, entry.params_cls)
+        raise ConfigError(f"{owner}: unknown key(s) {unknown}; valid: {sorted(known)}")
+    for k, value in overrides.items():
+        default = known[k].default
+        if is_dataclass(default) and isinstance(value, dict):
+            inner = {f.name for f in fields(default)}
+            if set(value) - inner:
+                raise ConfigError(f"{owner}[{k!r}]: unknown key(s) {sorted(set(value) - inner)}; valid: {sorted(inner)}")
+    _check_no_limits(owner, overrides, entry.params_cls)
+
+
+def _renamed(name: str, knob: str) -> str:
+    new = RENAMED_KNOBS[name, knob]
+    if "." not in new:
+        return f"{knob} is now {new}"
+    outer, inner = new.split(".", 1)
+    hint = " ('ignore' | 'hold' | 'extrapolate')" if inner == "beyond_horizon" else ""
+    return f"{knob} is now {new}{hint}: {{{outer!r}: {{{inner!r}: ...}}}}"
 
 
 def make_guidance(name: str, overrides: dict[str, Any], robot: RobotSpec, dt: float, tau: int):

@@ -7,10 +7,12 @@ inequalities):
 
 * path following: s_i toward reference points spread evenly (in arc length) along the
   guidance path, the last pose toward the path end (``w_path``, ``w_goal``);
-* obstacle clearance on o_t: ``max(0, d_min - D(x_i, y_i))``, D the bilinearly interpolated
-  distance field (m) of o_t (``w_obstacle``);
-* time-indexed clearance on the forecast: the same against the distance field of the layer
-  o~_{t+k}, k = clip(round(t_i / dt), 1, tau), t_i the band's time at s_i (``w_dynamic``);
+* obstacle clearance on o_t: ``max(0, d_min - D(x_i, y_i))``, d_min = robot_radius +
+  ``min_obstacle_dist``, D the bilinearly interpolated distance field (m) of o_t (``w_obstacle``);
+* time-indexed clearance on the forecast: the same hinge with d_min = robot_radius +
+  ``forecast.margin`` against the distance field of the layer o~_{t+k}, k = clip(round(t_i /
+  dt), 1, tau), t_i the band's time at s_i (``w_dynamic``; poses past the horizon meet the last
+  layer, ``forecast.beyond_horizon="hold"``);
 * velocity limits v_i in [v_cmd_min, v_max], |omega_i| <= omega_max (``w_velocity``);
 * acceleration limits, the first one against the current (v_t, omega_t) (``w_acceleration``);
 * differential-drive kinematics (non-holonomic arc condition, ``w_kinematics``);
@@ -24,18 +26,11 @@ frame; it re-initialises from the guidance path when the path's end moved by mor
 segment's (v_0, omega_0), clipped to the velocity limits and to the dynamic window reachable
 from (v_t, omega_t) in one control period. When the first ``n_check`` poses of the band
 collide with o_t the planner brakes (status ``"infeasible"``).
-
-:func:`band_forecast_check` reads a solved band against the time-matched forecast: pose i, at
-the band's time t_i, against layer k = clip(round(t_i / dt), 1, tau), inflated by
-``robot_radius + forecast_check_margin`` (poses past the horizon are not checked). The FORTE
-policy's ``teb_fallback`` switch (``forte_gym.planning.registry.TEBWithFallback``) hands the
-cycle to DWA, with its least-penetration fallback, when the band meets the forecast there or is
-infeasible: the soft forecast term alone lets the band run through predicted occupancy.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -52,13 +47,12 @@ from forte_gym.planning.teb_problem import (
     TEBParams,
     TEBProblem,
     band_index,
-    forecast_layer,
     unpack_band,
 )
 
 __all__ = ["TEBParams", "TEBState", "TEBResult", "TEBPlanner", "init_band_from_path", "teb_sparsity", "warm_start",
            "static_layer", "forecast_clearance", "build_problem", "initial_guess", "solve_band", "band_velocities",
-           "collides_ahead", "BandForecastCheck", "band_forecast_check"]
+           "collides_ahead"]
 
 
 @dataclass
@@ -74,7 +68,7 @@ class TEBState:
 class TEBResult:
     v: float  # m/s command
     omega: float  # rad/s command
-    status: str  # ok | infeasible | no_path | fallback (TEBWithFallback drove DWA's command)
+    status: str  # ok | infeasible | no_path
     poses: np.ndarray  # (n, 3) optimised band
     dts: np.ndarray  # (n - 1,) s
     velocities: np.ndarray  # (n - 1, 2) band (v_i, omega_i)
@@ -82,7 +76,6 @@ class TEBResult:
     nfev: int
     cost: float
     timings: dict[str, float] = field(default_factory=dict)
-    fallback: dict | None = None  # TEBWithFallback: DWA's result and the band's forecast check
 
 
 def _resample(path: np.ndarray, n: int, horizon: float) -> tuple[np.ndarray, np.ndarray]:
@@ -199,23 +192,25 @@ def static_layer(o_t: np.ndarray, local_map: np.ndarray | None, p: TEBParams) ->
 
 
 def forecast_clearance(forecast: np.ndarray, cap: float, p: TEBParams) -> np.ndarray:
-    """(L, H, W) m: clearance to each forecast layer's occupied cells (>= ``forecast_threshold``),
-    capped at ``cap`` m, for the first L = min(tau, layers) layers."""
+    """(L, H, W) m: clearance to each forecast layer's occupied cells (>=
+    ``forecast.occupied_threshold``), capped at ``cap`` m, for the first L = min(tau, layers) layers."""
     f = planner_forecast(forecast)
-    return np.stack([np.minimum(obstacle_clearance(f[k] >= p.forecast_threshold, p.grid.resolution), cap)
+    return np.stack([np.minimum(obstacle_clearance(f[k] >= p.forecast.occupied_threshold, p.grid.resolution), cap)
                      for k in range(min(p.tau, f.shape[0]))])
 
 
 def build_problem(ref: np.ndarray, ref_yaw: np.ndarray, static_clearance: np.ndarray, static_grid: GridSpec,
                   forecast: np.ndarray | None, v_t: float, omega_t: float, p: TEBParams,
                   forecast_grid: GridSpec | None = None) -> TEBProblem:
-    """The fixed part of one cycle's band optimisation; clearance fields are capped at 2 d_min.
-    ``forecast_grid``: the forecast's geometry (None: the forward grid ``p.grid``)."""
+    """The fixed part of one cycle's band optimisation; clearance fields are capped at twice their
+    wanted clearance. ``forecast_grid``: the forecast's geometry (None: the forward grid ``p.grid``)."""
     d_min = p.robot_radius + p.min_obstacle_dist
-    dyn = forecast_clearance(forecast, 2.0 * d_min, p) if p.use_forecast and forecast is not None else None
+    d_forecast = p.robot_radius + p.forecast.margin
+    dyn = forecast_clearance(forecast, 2.0 * d_forecast, p) if p.use_forecast and forecast is not None else None
     return TEBProblem(
         ref=ref, ref_yaw=ref_yaw, clearance=np.minimum(static_clearance, 2.0 * d_min), static_grid=static_grid,
-        dynamic=dyn, grid=p.grid if forecast_grid is None else forecast_grid, d_min=d_min, v_t=v_t, omega_t=omega_t, params=p,
+        dynamic=dyn, grid=p.grid if forecast_grid is None else forecast_grid, d_min=d_min, d_forecast=d_forecast,
+        v_t=v_t, omega_t=omega_t, params=p,
         sqrt_weights={k: np.sqrt(getattr(p, k)) for k in WEIGHTS}, index=band_index(p.n_poses - 1),
     )
 
@@ -252,42 +247,6 @@ def collides_ahead(poses: np.ndarray, static_clearance: np.ndarray, static_grid:
     return bool(np.any(c_at < p.robot_radius + 0.5 * static_grid.resolution))
 
 
-@dataclass(frozen=True)
-class BandForecastCheck:
-    """A band against the time-matched forecast layers (see :func:`band_forecast_check`)."""
-
-    clearance: np.ndarray  # (m,) m, pose i's distance to the nearest occupied cell of its layer (inf: unchecked)
-    layer: np.ndarray  # (m,) int, the layer each free pose meets (0-based)
-    hit: bool  # some checked pose lies within robot_radius + forecast_check_margin of its layer
-    penetration: float  # m, worst depth max_i max(0, r_f - c_i)
-    first_hit: int  # index of the first free pose that hits (m if none)
-
-
-def band_forecast_check(poses: np.ndarray, dts: np.ndarray, problem: TEBProblem) -> BandForecastCheck | None:
-    """Free poses s_1..s_m (``poses[1:]``, robot frame) of a band with intervals ``dts`` against the
-    forecast clearance fields of the cycle's ``problem`` (``build_problem``; None when it has no
-    forecast): pose i at t_i = sum(dT_0..dT_{i-1}) meets layer k = clip(round(t_i / dt), 1, L) - 1
-    (the same rule as the band's forecast term); poses with t_i past the horizon L * dt are not
-    checked. r_f = robot_radius + forecast_check_margin + half a cell, as DWA's inflation; off
-    the grid is free. The fields are capped at 2 d_min >= r_f (``TEBParams`` checks it), so
-    the hit test and the depth are exact."""
-    if problem.dynamic is None:
-        return None
-    p, g, fields = problem.params, problem.grid, problem.dynamic
-    dts = np.asarray(dts, dtype=np.float64)
-    k = forecast_layer(dts, len(fields), p.dt)
-    checked = np.cumsum(dts) <= len(fields) * p.dt + 1e-9
-    cells = g.point_to_cell(np.asarray(poses, dtype=np.float64)[1:, :2])
-    inb = g.in_bounds(cells) & checked
-    ci = np.clip(cells, 0, g.size - 1)
-    c = np.where(inb, fields[k, ci[:, 0], ci[:, 1]], np.inf)
-    r_f = p.robot_radius + p.forecast_check_margin + 0.5 * g.resolution
-    hits = c < r_f
-    return BandForecastCheck(clearance=c, layer=k, hit=bool(hits.any()),
-                             penetration=float(np.clip(r_f - c, 0.0, None).max()) if len(c) else 0.0,
-                             first_hit=int(hits.argmax()) if hits.any() else len(c))
-
-
 class TEBPlanner:
     """TEB-like planner; keeps the last band for warm starting (``reset`` drops it)."""
 
@@ -311,27 +270,19 @@ class TEBPlanner:
         delta_pose: np.ndarray | None = None,
         local_map: np.ndarray | None = None,
         forecast_grid: GridSpec | None = None,
-        risk_speed: float = 0.0,
     ) -> TEBResult:
         """One cycle. ``delta_pose`` (3,) is the current robot pose in the previous cycle's
         robot frame (odometry); None assumes the last command was executed for ``dt``.
         ``local_map`` (on ``params.local_grid``, robot-centred, as in DWA) replaces o_t in the
         static clearance term and the final feasibility check when given. ``forecast_grid`` is the
-        forecast's geometry when it is not the forward grid (e.g. ``WIDE_GRID``).
-
-        ``risk_speed`` r in [0, 1] (0: off; the policy derives it from TSR's J_risk as for DWA)
-        lowers the band's speed limit to ``v_max * (1 - risk_speed_cut * r)`` for this cycle (the
-        soft velocity residual and the command clip), so the band approaches a risky passage slowly."""
+        forecast's geometry when it is not the forward grid (e.g. ``WIDE_GRID``)."""
         p = self.params
-        r = float(np.clip(risk_speed, 0.0, 1.0))
-        if r > 0.0:
-            p = replace(p, v_max=max(p.v_cmd_min + 1e-3, p.v_max * (1.0 - p.risk_speed_cut * r)))
         t0 = time.perf_counter()
         n = p.n_poses
         path = np.asarray(path_robot_frame, dtype=np.float64).reshape(-1, 2)
         if len(path) < 2 or np.hypot(*(path[-1] - path[0])) < 1e-6:
             self.state = None
-            v, w = self._window(0.0, 0.0, v_t, omega_t, p)
+            v, w = self._window(0.0, 0.0, v_t, omega_t)
             self._last_cmd = (v, w)
             return TEBResult(v, w, "no_path", np.zeros((n, 3)), np.full(n - 1, p.dT_max),
                              np.zeros((n - 1, 2)), False, 0, np.nan)
@@ -341,7 +292,7 @@ class TEBPlanner:
         clearance, sgrid = static_layer(o_t, local_map, p)
         objective = BandObjective(build_problem(ref, ref_yaw, clearance, sgrid, forecast, v_t, omega_t, p, forecast_grid))
         z0, bounds = initial_guess(st, p)
-        self.last_problem = (objective, z0.copy(), bounds)  # residuals+Jacobian: the fallback check, tests
+        self.last_problem = (objective, z0.copy(), bounds)  # the cycle's problem, for analysis and tests
         t1 = time.perf_counter()
         sol = solve_band(objective, z0, bounds, p)
         t2 = time.perf_counter()
@@ -352,32 +303,20 @@ class TEBPlanner:
         status = "ok"
         if collides_ahead(poses, clearance, sgrid, p):
             status = "infeasible"
-            v, w = self._window(0.0, 0.0, v_t, omega_t, p)
+            v, w = self._window(0.0, 0.0, v_t, omega_t)
             self.state = None
         else:
-            v, w = self._window(float(vel[0, 0]), float(vel[0, 1]), v_t, omega_t, p)
+            v, w = self._window(float(vel[0, 0]), float(vel[0, 1]), v_t, omega_t)
         self._last_cmd = (v, w)
         return TEBResult(v, w, status, poses, dts, vel, warm is not None, int(sol.nfev), float(sol.cost),
                          {"setup": t1 - t0, "solve": t2 - t1, "total": time.perf_counter() - t0})
 
-    @property
-    def problem(self) -> TEBProblem | None:
-        """The last cycle's band problem (its clearance fields), None before the first solve."""
-        return None if self.last_problem is None else self.last_problem[0].problem
-
-    def note_command(self, v: float, w: float) -> None:
-        """The command actually driven this cycle when another planner issued it (a fallback),
-        for the next warm start without odometry."""
-        self._last_cmd = (float(v), float(w))
-
-    def _window(self, v: float, w: float, v_t: float, omega_t: float,
-                p: TEBParams | None = None) -> tuple[float, float]:
-        """Clip a command to the limits (``p``, default this planner's) and to what one period of
-        acceleration reaches."""
-        p = self.params if p is None else p
+    def _window(self, v: float, w: float, v_t: float, omega_t: float) -> tuple[float, float]:
+        """Clip a command to the limits and to what one period of acceleration reaches."""
+        p = self.params
 
         def clip(x: float, x_t: float, a: float, lo: float, hi: float) -> float:
-            # a limit outside the reachable window (e.g. a risk-lowered v_max): as close as reachable
+            # a limit outside the reachable window: as close as reachable
             r_lo, r_hi = max(lo, x_t - a), min(hi, x_t + a)
             return float(np.clip(x, r_lo, r_hi)) if r_lo <= r_hi else (r_hi if x_t < lo else r_lo)
 

@@ -27,14 +27,22 @@ from scipy.sparse import csr_matrix
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
+from forte_gym.planning.forecast import ForecastReading, as_reading
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
-__all__ = ["TEBParams", "TEBProblem", "BandIndex", "band_index", "unpack_band", "forecast_layer", "interpolate_field", "band_residuals",
+__all__ = ["TEBParams", "TEB_FORECAST", "TEBProblem", "BandIndex", "band_index", "unpack_band", "forecast_layer", "interpolate_field", "band_residuals",
            "BandObjective", "WEIGHTS"]
+
+# the band's forecast reading: poses past the horizon meet the last layer (the only mode the
+# band's forecast term implements), kept robot_radius + 0.12 m from forecast occupancy
+TEB_FORECAST = ForecastReading(beyond_horizon="hold", margin=0.12)
+
 
 @dataclass(frozen=True)
 class TEBParams:
-    """Parameters of the TEB-like planner."""
+    """Parameters of the TEB-like planner. ``forecast`` may be given as a dict of overrides of
+    :data:`TEB_FORECAST`; its ``margin`` is the forecast term's wanted clearance beyond the
+    robot radius, as ``min_obstacle_dist`` is o_t's."""
 
     n_poses: int = 12  # band poses including the robot's
     horizon: float = 1.5  # m, guidance path length the band covers
@@ -48,10 +56,10 @@ class TEBParams:
     dT_min: float = 0.02  # s, bounds of each band interval
     dT_max: float = 1.0  # s
     robot_radius: float = DEFAULT_ROBOT.radius  # m
-    min_obstacle_dist: float = 0.12  # m, wanted clearance beyond the robot radius
+    min_obstacle_dist: float = 0.12  # m, wanted clearance from o_t beyond the robot radius
     occupancy_threshold: float = 0.5
-    forecast_threshold: float = 0.5
     use_forecast: bool = True
+    forecast: ForecastReading = TEB_FORECAST  # how the forecast is read (threshold, margin)
     w_path: float = 0.3
     w_goal: float = 3.0
     w_goal_heading: float = 0.2
@@ -66,21 +74,18 @@ class TEBParams:
     sparse_jacobian: bool = True  # analytic Jacobian as scipy.sparse CSR + LSMR; False: dense + exact
     reinit_distance: float = 0.3  # m, path-end jump that discards the warm start
     n_check: int = 5  # poses checked against o_t before the command is issued
-    forecast_check_margin: float = 0.1  # m beyond robot_radius, band_forecast_check's inflation
-    risk_speed_cut: float = 0.8  # plan(risk_speed=r): the band's v_max becomes v_max * (1 - cut * r)
     grid: GridSpec = DEFAULT_GRID
     local_grid: GridSpec = LOCAL_GRID  # geometry of the optional ``local_map`` passed to plan()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "forecast", as_reading(self.forecast, TEB_FORECAST))
+        self.forecast.check("TEBParams", ("hold",))
         if self.n_poses < 3:
             raise ValueError("TEBParams.n_poses must be >= 3")
         if not (self.v_max > self.v_cmd_min and self.omega_max > 0 and self.acc_v > 0 and self.acc_omega > 0):
             raise ValueError("TEBParams: need v_max > v_cmd_min and positive omega_max, acc_v, acc_omega")
         if not 0 < self.dT_min < self.dT_max:
             raise ValueError("TEBParams: need 0 < dT_min < dT_max")
-        if self.forecast_check_margin + 0.5 * self.grid.resolution > self.robot_radius + 2 * self.min_obstacle_dist:
-            raise ValueError("TEBParams: forecast_check_margin + half a cell must stay within the forecast fields' "
-                             "cap 2 (robot_radius + min_obstacle_dist) - robot_radius")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> TEBParams:
@@ -136,9 +141,10 @@ class TEBProblem:
     ref_yaw: np.ndarray  # (n,) rad, path tangent at the reference points
     clearance: np.ndarray  # (H, W) m, o_t clearance capped at 2 d_min, on ``static_grid``
     static_grid: GridSpec
-    dynamic: np.ndarray | None  # (L, H, W) m, per forecast layer clearance capped at 2 d_min, or None
+    dynamic: np.ndarray | None  # (L, H, W) m, per forecast layer clearance capped at 2 d_forecast, or None
     grid: GridSpec  # grid of the forecast layers
-    d_min: float  # m, wanted clearance: robot radius + min_obstacle_dist
+    d_min: float  # m, wanted clearance from o_t: robot radius + min_obstacle_dist
+    d_forecast: float  # m, wanted clearance from the forecast: robot radius + forecast.margin
     v_t: float  # m/s, current speed (first acceleration)
     omega_t: float  # rad/s
     params: TEBParams
@@ -240,15 +246,15 @@ def _path_residuals(xy: np.ndarray, th_end: float, pb: TEBProblem, J: _Triplets)
     return r_path, r_gh
 
 
-def _clearance_residuals(field: np.ndarray, xy: np.ndarray, k: np.ndarray | None, g: GridSpec, weight: str,
-                         row0: int, pb: TEBProblem, J: _Triplets) -> np.ndarray:
+def _clearance_residuals(field: np.ndarray, xy: np.ndarray, k: np.ndarray | None, g: GridSpec, d_min: float,
+                         weight: str, row0: int, pb: TEBProblem, J: _Triplets) -> np.ndarray:
     """Hinge ``max(0, d_min - D(x_i, y_i))`` (m) on a clearance field, one row per free pose."""
     ix, sq = pb.index, pb.sqrt_weights[weight]
     dval, gx, gy = interpolate_field(field, xy, k, g)
-    act = (pb.d_min - dval > 0).astype(np.float64)
+    act = (d_min - dval > 0).astype(np.float64)
     J.put(row0 + ix.seg, 3 * ix.seg, -sq * act * gx)
     J.put(row0 + ix.seg, 3 * ix.seg + 1, -sq * act * gy)
-    return sq * np.maximum(0.0, pb.d_min - dval)
+    return sq * np.maximum(0.0, d_min - dval)
 
 
 def forecast_layer(dts: np.ndarray, n_layers: int, dt: float) -> np.ndarray:
@@ -354,10 +360,10 @@ def band_residuals(z: np.ndarray, pb: TEBProblem) -> tuple[np.ndarray, np.ndarra
     xy = poses[1:, :2]
     J = _Triplets()
     r_path, r_gh = _path_residuals(xy, poses[-1, 2], pb, J)
-    r_obs = _clearance_residuals(pb.clearance, xy, None, pb.static_grid, "w_obstacle", ix.r_obs0, pb, J)
+    r_obs = _clearance_residuals(pb.clearance, xy, None, pb.static_grid, pb.d_min, "w_obstacle", ix.r_obs0, pb, J)
     if pb.dynamic is not None:
         k = forecast_layer(dts, len(pb.dynamic), pb.params.dt)
-        r_dyn = _clearance_residuals(pb.dynamic, xy, k, pb.grid, "w_dynamic", ix.r_dyn0, pb, J)
+        r_dyn = _clearance_residuals(pb.dynamic, xy, k, pb.grid, pb.d_forecast, "w_dynamic", ix.r_dyn0, pb, J)
     else:
         r_dyn = np.zeros(ix.m)
     sg = _segments(poses, dts)

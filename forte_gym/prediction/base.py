@@ -61,10 +61,10 @@ class Predictor(Protocol):
 #   "tau"       -- the planners' horizon, as ``tau=`` (predictors that forecast any horizon)
 #   "grid"      -- the forecast grid, as ``grid=`` (predictors that build their grids from the scans)
 #   "aggregate" -- how N_s samples become the forecast, as ``aggregate=`` (sampling predictors)
-#   "with_base" -- a residual LDM's base joins the aggregate, as ``with_base=``
 #   "keep_samples" -- also return the N_s samples (``Forecast.samples``), as ``keep_samples=``:
-#                  the policy asks for them when its local planner reads them (DWA's chance_alpha)
-CONSUMABLE = ("tau", "grid", "aggregate", "with_base", "keep_samples")
+#                  the policy asks for them when one of its planners declares it reads them
+#                  (``reads``, forte_gym.planning.forecast.FORECAST_SAMPLES: DWA's chance_alpha)
+CONSUMABLE = ("tau", "grid", "aggregate", "keep_samples")
 ENTRY_POINT_GROUP = "forte_gym.predictors"
 
 
@@ -100,7 +100,7 @@ class PredictorEntry:
 
 
 _SCAN_GRID = ("tau", "grid")
-_SAMPLING_LDM = ("aggregate", "grid", "with_base", "keep_samples")  # the LDM family (sampling, any grid)
+_SAMPLING_LDM = ("aggregate", "grid", "keep_samples")  # the LDM family (sampling, any grid)
 PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
     "copy-last": PredictorEntry("forte_gym.prediction.simple:CopyLastPredictor", _SCAN_GRID,
                                 "the current OGM held over the horizon"),

@@ -24,7 +24,7 @@ quadtree returns the agents of the leaves that touch that circle, a superset); t
 is the env's physics substep (0.05 s by default; pedsim_ros runs at 25 Hz, 0.04 s); the
 pedsim_simulator extras outside libpedsim (group, random and along-wall forces) are left out.
 ``contact_constraints`` (on by default) adds this package's speculative non-penetration of
-walls and of pedestrian pairs (:func:`forte_gym.sim.crowd.wall_constraint`), which libpedsim
+walls and of pedestrian pairs (:func:`forte_gym.sim.agents.wall_constraint`), which libpedsim
 does not have (its agents are points that may overlap); it only acts within a contact skin.
 """
 from __future__ import annotations
@@ -37,7 +37,7 @@ import numpy as np
 import pymunk
 
 from forte_gym.config import ConfigError
-from forte_gym.sim.crowd import (
+from forte_gym.sim.agents import (
     Crowd,
     PedestrianSpec,
     pedestrian_constraint,
@@ -52,7 +52,7 @@ class PedsimConfig:
     """libpedsim's parameters (TempleRAIL drl_vo settings) and the port's own choices."""
 
     force_desired: float = 1.0  # forceFactorDesired
-    force_social: float = 5.1  # forceFactorSocial (pedsim_simulator Config, TempleRAIL; libpedsim default 2.1)
+    force_social: float = 5.1  # forceFactorSocial: pedsim_simulator's own Config default (TempleRAIL keeps it); libpedsim's 2.1
     force_obstacle: float = 10.0  # forceFactorObstacle (pedsim_simulator Config)
     sigma_obstacle: float = 0.2  # m, forceSigmaObstacle (pedsim_simulator Config)
     relaxation_time: float = 0.5  # s, tau of desiredForce

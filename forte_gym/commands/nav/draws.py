@@ -2,8 +2,8 @@
 
 A run of a method that samples (FORTE with the LDM draws N_s noise samples per forecast) is one
 *draw* of that noise: deterministic for its seed, but a second seed is as valid a run as the
-first, and on 60 episodes two draws of the same configuration differed by 12-13 points (stop 40,
-``docs/navigation.md``). A comparison of two configurations then needs several draws of each on
+first, and on 60 episodes two draws of the same configuration differed by 12-13 points
+(``docs/navigation.md``). A comparison of two configurations then needs several draws of each on
 the same episodes, pooled, and a test paired on the episodes.
 
 * ``eval-nav --draws N`` runs draws 0..N-1 into ``OUT/draw0`` .. ``OUT/draw{N-1}``, each a

@@ -13,12 +13,16 @@ method's resolved configuration); a resumed run must agree on all of them
 (:func:`config_differences`), and may add methods, scenarios and episodes. A configuration
 field added after a folder was written (``ADDED_FIELDS``) is absent from its config; it agrees
 when the resumed run sets it to the value that reproduces the behaviour before the field existed.
+A field removed since (``REMOVED_FIELDS``) agrees when the folder has it at the value that gives
+today's behaviour, and a planner knob renamed since (``forte_gym.planning.registry.RENAMED_KNOBS``)
+is compared under its new name.
 """
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from forte_gym.planning.registry import REMOVED_KNOBS, planner_names, upgrade_knobs
 from forte_gym.registration import ENV_IDS, PROBE_ENV_IDS
 
 PROTOCOL_EPISODES = 50  # episodes per (method, scenario), as the paper's Table I
@@ -30,13 +34,21 @@ PROTOCOL_KEYS = ("env_kwargs", "max_steps", "personal_space_radius")
 
 # ForteConfig fields added after run folders existed -> the value that reproduces the earlier
 # behaviour (each was added switched off); a folder without the field agrees with that value
-ADDED_FIELDS: dict[str, Any] = {"forecast_grid": "forward", "teb_fallback": False, "teb_risk_speed": False,
-                                "forecast_every": 1, "horizon_extension": "none", "forecast_calibration": ""}
+ADDED_FIELDS: dict[str, Any] = {"forecast_grid": "forward", "forecast_every": 1, "horizon_extension": "none",
+                                "forecast_calibration": ""}
+# ForteConfig fields removed since run folders were written (experiments measured and not adopted)
+# -> the value that gives today's behaviour; a dotted name is a key of a nested entry. A folder
+# with the field at that value agrees with today's config, one with it on differs
+REMOVED_FIELDS: dict[str, Any] = {
+    "sample_base": False, "teb_fallback": False, "teb_risk_speed": False,
+    "predictor_kwargs.with_base": False, "predictor_kwargs.residual_gain": None,
+    **{f"planners.{planner}.{knob}": off for (planner, knob), off in REMOVED_KNOBS.items()},
+}
 # ForteConfig's one field per planner before the planner namespaces (ForteConfig.planners)
 LEGACY_PLANNER_FIELDS = ("tsr", "dwa", "teb", "astar")
 
-__all__ = ["ADDED_FIELDS", "PROTOCOL_EPISODES", "PROTOCOL_SEEDS", "PAPER_SCENARIOS", "PROTOCOL_KEYS", "check_envs",
-           "protocol_seeds", "config_differences", "merge_config"]
+__all__ = ["ADDED_FIELDS", "REMOVED_FIELDS", "PROTOCOL_EPISODES", "PROTOCOL_SEEDS", "PAPER_SCENARIOS", "PROTOCOL_KEYS", "check_envs",
+           "protocol_seeds", "config_differences", "merge_config", "used_planner_config"]
 
 
 def check_envs(envs: Sequence[str]) -> None:
@@ -74,29 +86,63 @@ def _diff(old: Any, new: Any, path: str) -> list[str]:
 
 
 def used_planner_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """A recorded ForteConfig (``asdict``) as far as rows depend on it: only the namespaces of
-    the planners it runs (guidance, local, and DWA under the TEB fallback), and a folder written
-    before the planner namespaces (one field per planner, ``aggregate`` / ``tau`` in
-    ``predictor_kwargs``) in today's shape. Anything else is returned as it is."""
+    """A recorded ForteConfig (``asdict``) as far as rows depend on it, in today's shape: only the
+    namespaces of the planners it runs (guidance and local), their renamed knobs under today's
+    names (``upgrade_knobs``), removed fields at their off value dropped (``REMOVED_FIELDS``),
+    and a folder written before the planner namespaces (one field per planner, ``aggregate`` /
+    ``tau`` in ``predictor_kwargs``) in today's shape. Anything else is returned as it is."""
     if not isinstance(cfg, Mapping) or "guidance" not in cfg or "local_planner" not in cfg:
         return dict(cfg) if isinstance(cfg, Mapping) else cfg
     out = {k: v for k, v in cfg.items() if k not in LEGACY_PLANNER_FIELDS}
     planners = dict(cfg.get("planners") or {k: cfg[k] for k in LEGACY_PLANNER_FIELDS if k in cfg})
     used = {cfg["guidance"], cfg["local_planner"]}
-    if cfg.get("teb_fallback") and cfg["local_planner"] == "teb":
-        used.add("dwa")
-    out["planners"] = {k: v for k, v in planners.items() if k in used and v}
+    out["planners"] = {k: upgrade_knobs(k, v) for k, v in planners.items() if k in used and v}
     kw = dict(cfg.get("predictor_kwargs") or {})
     if "aggregate" in kw:
         out["sample_aggregate"] = kw.pop("aggregate")
     if kw.get("tau") == cfg.get("tau"):
         kw.pop("tau", None)
     out["predictor_kwargs"] = kw
+    out = _without_removed(out)
+    out["planners"] = {k: v for k, v in out["planners"].items() if v}  # a namespace left empty is the defaults
     return out
 
 
+def _without_removed(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``cfg`` without the ``REMOVED_FIELDS`` it holds at their off value (copies of the entries
+    it changes)."""
+    out = dict(cfg)
+    for name, off in REMOVED_FIELDS.items():
+        *outer, key = name.split(".")
+        entry = out
+        for k in outer:  # copy the nested entries on the way down
+            if not isinstance(entry.get(k), Mapping):
+                break
+            entry[k] = dict(entry[k])
+            entry = entry[k]
+        else:
+            if key in entry and entry[key] == off:
+                del entry[key]
+    return out
+
+
+def _upgraded_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """A method's recorded ``--overrides`` with renamed planner knobs under today's names and
+    removed fields at their off value dropped, as :func:`used_planner_config` treats the config."""
+    out = {k: upgrade_knobs(k, v) if k in planner_names() and isinstance(v, Mapping) else v
+           for k, v in overrides.items()}
+    if isinstance(out.get("planners"), Mapping):
+        out["planners"] = {k: upgrade_knobs(k, v) if isinstance(v, Mapping) else v for k, v in out["planners"].items()}
+    return _without_removed(out)
+
+
 def _resolved(entry: Mapping[str, Any]) -> dict[str, Any]:
-    return {**entry, "config": used_planner_config(entry.get("config"))} if isinstance(entry, Mapping) else entry
+    if not isinstance(entry, Mapping):
+        return entry
+    out = {**entry, "config": used_planner_config(entry.get("config"))}
+    if isinstance(entry.get("overrides"), Mapping):
+        out["overrides"] = _upgraded_overrides(entry["overrides"])
+    return out
 
 
 def config_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:

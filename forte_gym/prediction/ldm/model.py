@@ -114,16 +114,14 @@ class LatentDiffusionOGM(nn.Module):
 
     def condition(
         self, past_ogm: torch.Tensor, static_map: torch.Tensor, workers: int = 1,
-        base_probs: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
         """c_t = [h_t, m_t] (B, Cc, 8, 8); the E latents of the last past OGMs and of m_t
         (B, z * n, 16, 16) (None when the config asks for none); and the residual base b_k
         (B * tau, z, 16, 16) (None unless ``diffusion.residual`` names one). ``workers`` > 1
-        computes b_k in a parallel thread beside the rest (each op on one torch thread);
-        ``base_probs``: :meth:`residual_base_probs` of these inputs when the caller has it already."""
+        computes b_k in a parallel thread beside the rest (each op on one torch thread)."""
         pending = None
         if workers > 1 and self.cfg.diffusion.residual != "none":
-            pending = _sample_pool(workers).submit(_one_thread, self.residual_base, past_ogm, static_map, base_probs)
+            pending = _sample_pool(workers).submit(_one_thread, self.residual_base, past_ogm, static_map)
         feats = self.conditioner(past_ogm, static_map)
         c = self.cfg.condition
         imgs = []
@@ -131,7 +129,7 @@ class LatentDiffusionOGM(nn.Module):
             imgs.append(past_ogm[:, -c.latent_frames :])
         if c.latent_static:
             imgs.append(static_map[:, None])
-        base = pending.result() if pending is not None else self.residual_base(past_ogm, static_map, base_probs)
+        base = pending.result() if pending is not None else self.residual_base(past_ogm, static_map)
         if not imgs:
             return feats, None, base
         x = torch.cat(imgs, 1)
@@ -169,17 +167,15 @@ class LatentDiffusionOGM(nn.Module):
         return self.prior_forecast(past_ogm, static_map).to(past_ogm.dtype)
 
     @torch.no_grad()
-    def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor,
-                      probs: torch.Tensor | None = None) -> torch.Tensor | None:
+    def residual_base(self, past_ogm: torch.Tensor, static_map: torch.Tensor) -> torch.Tensor | None:
         """b_k (B * tau, z, 16, 16) in scaled latent units: E of :meth:`residual_base_probs`'s
-        forecast (``probs`` when given, computed once by the caller; for ``"last"``, E of the last
-        OGM repeated over the tau steps); None for ``"none"``."""
+        forecast (for ``"last"``, E of the last OGM repeated over the tau steps); None for ``"none"``."""
         residual, tau = self.cfg.diffusion.residual, self.cfg.tau
         if residual == "none":
             return None
         if residual == "last":
             return self.encode_latents(past_ogm[:, -1:]).repeat_interleave(tau, dim=0)
-        return self.encode_latents(self.residual_base_probs(past_ogm, static_map) if probs is None else probs)
+        return self.encode_latents(self.residual_base_probs(past_ogm, static_map))
 
     def diffusion_target(self, z_future: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
         """x0 of the diffusion: the future latents, or (z_{t+k} - b_k) * residual_scale."""
@@ -313,8 +309,7 @@ class LatentDiffusionOGM(nn.Module):
         run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta)
         return run.latents(run.x_T, generator)
 
-    def _sampling_run(self, past_ogm, static_map, n_samples, num_steps, generator, eta, workers=1,
-                      base_probs=None) -> _SamplingRun:
+    def _sampling_run(self, past_ogm, static_map, n_samples, num_steps, generator, eta, workers=1) -> _SamplingRun:
         """What every sample of one call shares: the sampler, x_T (B * N_s * tau, z, h, w), the
         prepared condition and the residual base."""
         d = self.cfg.diffusion
@@ -324,7 +319,7 @@ class LatentDiffusionOGM(nn.Module):
         shape = self.latent_shape_for(*past_ogm.shape[-2:])
         x = torch.randn((b * n_samples * self.cfg.tau, *shape), generator=generator).to(past_ogm.device)
         dt = self.dtype
-        cond = self.condition(past_ogm.to(dt), static_map.to(dt), workers, base_probs)
+        cond = self.condition(past_ogm.to(dt), static_map.to(dt), workers)
         return _SamplingRun(self, sampler, x, self.denoiser.prepare_condition(cond), cond[2], b)
 
     @torch.no_grad()
@@ -337,8 +332,6 @@ class LatentDiffusionOGM(nn.Module):
         generator: torch.Generator | None = None,
         eta: float | None = None,
         workers: int = 1,
-        base_probs: torch.Tensor | None = None,
-        residual_gain: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Sampled occupancy probabilities (B, N_s, tau, 64, 64); with one worker all B*N_s*tau
         are denoised and decoded in one batch.
@@ -351,22 +344,14 @@ class LatentDiffusionOGM(nn.Module):
         samples, to float32 rounding with single-sample groups, whose convolutions block
         differently). With DDIM eta > 0 the steps draw fresh noise from ``generator`` in order,
         so such calls run on one worker.
-
-        ``residual_gain`` (tau,): with a residual base, sample k's generated residual is scaled by
-        ``residual_gain[k]`` before the base is added back, z_k = b_k + g_k * x0_k / residual_scale
-        (1 everywhere: the trained model; 0: the base itself; ``LDMPredictor(residual_gain=)``).
         """
         b = past_ogm.shape[0]
         groups = min(int(workers), n_samples)
         if groups > 1:
             with torch_threads(1):
-                run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, groups, base_probs)
+                run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, groups)
         else:
-            run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, 1, base_probs)
-        if residual_gain is not None:
-            if run.base is None:
-                raise ValueError("residual_gain: this model has no residual base (diffusion.residual = 'none')")
-            run.gain = torch.as_tensor(residual_gain, dtype=torch.float32).reshape(self.cfg.tau)
+            run = self._sampling_run(past_ogm, static_map, n_samples, num_steps, generator, eta, 1)
         if groups <= 1 or run.sampler.eta > 0:
             probs = self.decode_latents(run.latents(run.x_T, generator).to(self.dtype))
             return probs.float().reshape(b, n_samples, self.cfg.tau, *probs.shape[-2:])
@@ -402,7 +387,6 @@ class _SamplingRun:
                  base: torch.Tensor | None, b: int) -> None:
         self.model, self.sampler, self.x_T, self.cond_feats = model, sampler, x_T, cond_feats
         self.base, self.b = base, b
-        self.gain: torch.Tensor | None = None  # (tau,) residual gains g_k (LatentDiffusionOGM.sample)
 
     def latents(self, x: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
         """x_T of a group of samples (B * n * tau, z, h, w; every history's n samples
@@ -414,10 +398,7 @@ class _SamplingRun:
             tb = torch.full((self.b * n,), float(t), device=dev)
             v = m.denoiser(x.to(dt), tb, self.cond_feats)
             x = self.sampler.step(v.float(), t, x, generator=generator).prev_sample
-        base = self.expanded_base(n)
-        if base is not None and self.gain is not None:  # x is (B * n * tau, ...), step k innermost
-            x = x * self.gain.to(x.device).repeat(self.b * n).reshape(-1, *([1] * (x.dim() - 1)))
-        return m.latents_from_target(x, base)
+        return m.latents_from_target(x, self.expanded_base(n))
 
     def expanded_base(self, n: int) -> torch.Tensor | None:
         """The residual base b_k (B * tau, ...) repeated for n samples of each history:

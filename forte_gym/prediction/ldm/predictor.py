@@ -49,33 +49,17 @@ class LDMPredictor:
         convolutional, so another grid whose sides are multiples of 8 (``WIDE_GRID``, 96 x 96)
         runs the same weights on it (our extension; ``ForteConfig.forecast_grid="wide"``); the
         cost grows with the cells (2.25x for the wide grid)
-    with_base: the aggregate also takes the residual base as one more sample: the forecast whose
-        latents the denoiser's residual is added to (``LatentDiffusionOGM.residual_base_probs``;
-        cv-track's forecast for the shipped weights), i.e. the sample of a zero residual. With
-        the "max" aggregate every cell is then at least the base's probability: the samples can
-        add hypotheses to the base but not erase its own (our extension, off: the samples
-        alone; docs/forecast_calibration.md measures it). With ``keep_samples`` the base is then
-        also the last of the returned samples (N_s + 1 of them), so a planner that reads the
-        samples as hypotheses (DWA's ``chance_alpha``) weighs it as one more. Weights without a
-        residual base refuse it
     compile: ``torch.compile`` (inductor) the networks the forecast runs (denoiser, autoencoder,
         conditioner), in place on ``self.model``, so a forecast runs generated C++ kernels
         instead of eager ops (docs/timings.md measures it). Off by default: the first forecast
         (and the first of each new batch shape, e.g. another ``n_samples``) compiles, about a
         minute on a 2-core CPU, and it needs a C++ compiler. The forecast is the eager one to
         float32 rounding. Only with the intra-op layout (``sample_parallel=False``)
-    residual_gain: per-step gains g_1..g_tau of the generated residual (a sequence of tau floats,
-        or the path of a ``forte-gym fit-residual-gain`` JSON; None: 1 everywhere, the trained
-        model): sample k is z_k = b_k + g_k * r_k, and g_k = 0 gives step k the residual base's
-        forecast itself (cv-track's for the shipped weights, not its autoencoder round trip) in
-        every sample, g_k = 1 the model's own. A shrinkage read off validation windows
-        (``forte_gym.prediction.ldm.gain``; our extension, off by default). Weights without a
-        residual base refuse it
     static_threshold: the static map's binary threshold, for the m_t mask of the inputs and of
         the residual base (None: 0.5, what the weights were trained with; the network reads m_t's
         probabilities, which the threshold leaves alone). ``RECEDING_THRESHOLD`` (0.85) keeps
         walkers that walk away from the sensor out of the mask, so cv-track's base moves them
-        (:mod:`forte_gym.mapping.static_map`; our extension, off by default; stop 41)
+        (:mod:`forte_gym.mapping.static_map`; our extension, off by default)
 
     The weights are loaded and checked (shape, finiteness) here, so bad weights fail at
     construction, never at the first forecast.
@@ -96,9 +80,7 @@ class LDMPredictor:
         threads: int | None = None,
         grid: GridSpec | None = None,
         sample_parallel: bool = SAMPLE_PARALLEL,
-        with_base: bool = False,
         compile: bool = False,
-        residual_gain: list[float] | tuple[float, ...] | str | Path | None = None,
         static_threshold: float | None = None,
     ) -> None:
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
@@ -121,27 +103,10 @@ class LDMPredictor:
         self.sample_parallel = bool(sample_parallel)
         self.grid = DEFAULT_GRID if grid is None else grid
         self.model.latent_shape_for(self.grid.size, self.grid.size)  # a grid the network cannot take fails here
-        if with_base and self.model.cfg.diffusion.residual == "none":
-            raise ValueError(f"with_base: the weights {self.weights} generate the future latents themselves "
-                             "(diffusion.residual = 'none'); there is no residual base to add")
-        self.with_base = bool(with_base)
         from forte_gym.mapping.static_map import static_params
 
         # the static map's binary threshold: for the inputs' m_t mask and the residual base's
         self.static_map = static_params(static_threshold)
-        self.residual_gain = None
-        if residual_gain is not None:
-            if self.model.cfg.diffusion.residual == "none":
-                raise ValueError(f"residual_gain: the weights {self.weights} have no residual base "
-                                 "(diffusion.residual = 'none')")
-            if isinstance(residual_gain, (str, Path)):  # a fit-residual-gain JSON
-                import json
-
-                residual_gain = json.loads(Path(residual_gain).read_text())["residual_gain"]
-            gain = np.asarray(residual_gain, dtype=np.float32)
-            if gain.shape != (self.model.cfg.tau,) or not np.isfinite(gain).all():
-                raise ValueError(f"residual_gain must be {self.model.cfg.tau} finite floats, got {residual_gain!r}")
-            self.residual_gain = torch.as_tensor(gain)
         if compile and self.sample_parallel:
             raise ValueError("compile: the compiled networks run in the intra-op layout only (sample_parallel=False)")
         self.compiled = bool(compile)
@@ -167,28 +132,15 @@ class LDMPredictor:
         generator: torch.Generator | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Aligned (tau, H, W) past OGMs + (H, W) static map -> (aggregate (tau, H, W), samples
-        (N_s, tau, H, W); with ``with_base`` the base forecast is appended: N_s + 1)."""
+        (N_s, tau, H, W))."""
         threads = self.threads or predictor_threads()
         workers = threads if self.sample_parallel and self.device.type == "cpu" else 1
         self.model.static_threshold = self.static_map.threshold  # a model shared by two predictors serves each its own
         with torch_threads(threads):  # every torch op of the forecast
             past = torch.as_tensor(np.asarray(past_ogm, dtype=np.float32))[None].to(self.device)
             static = torch.as_tensor(np.asarray(static_map, dtype=np.float32))[None].to(self.device)
-            # with_base: the zero-residual sample joins the N_s drawn ones; its forecast is computed
-            # once here and handed to the sampler, which encodes it as the residual base
-            gain = self.residual_gain
-            exact = gain is not None and bool((gain == 0).any())  # steps that are the base's forecast
-            base = (self.model.residual_base_probs(past.to(self.model.dtype), static.to(self.model.dtype))
-                    if self.with_base or exact else None)
-            samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers,
-                                        base_probs=base, residual_gain=gain)[0]
-            if exact:
-                zero = gain == 0
-                samples[:, zero] = base[0, zero].float().to(samples.device)
-            if not self.with_base:
-                base = None
-            pool = samples if base is None else torch.cat([samples, base.float().to(samples.device)], 0)
-            return self._aggregate(pool).cpu().numpy(), pool.cpu().numpy()
+            samples = self.model.sample(past, static, n_samples, self.num_steps, generator, self.eta, workers)[0]
+            return self._aggregate(samples).cpu().numpy(), samples.cpu().numpy()
 
     def _aggregate(self, samples: torch.Tensor) -> torch.Tensor:
         """(N_s, tau, H, W) sample forecasts -> (tau, H, W) per ``aggregate`` (mean, max or quantile)."""
