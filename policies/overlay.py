@@ -84,17 +84,19 @@ def _font(size: int) -> ImageFont.ImageFont:
 
 def legend_strip(width: int, tau: int = 10, dt: float = 0.1, font_size: int = 15) -> np.ndarray:
     """A (H, ``width``, 3) uint8 legend of the scene's and :func:`draw_record`'s colours, to
-    stack under a rendered frame: the scene (walls, pedestrians, robot, goal, LiDAR endpoints)
-    and one FORTE cycle (current OGM, the forecast from t+dt to t+tau*dt, goal line and local
-    goals, candidate paths by topology class, the chosen guidance path, the local plan)."""
+    stack under a rendered frame: the scene (walls, pedestrians, robot, its start, goal, LiDAR
+    endpoints) and one FORTE cycle (current OGM, the forecast grid's outline, the forecast from
+    t+dt to t+tau*dt, goal line and local goals, candidate paths by topology class, the chosen
+    guidance path, the local plan)."""
     from forte_gym.sim.render import COLORS
 
     font = _font(font_size)
     sw = font_size + 4  # swatch size, px
     scene = [("wall / pillar", "line", COLORS["wall"]), ("pedestrian", "disk", COLORS["pedestrian"]),
-             ("robot", "disk", COLORS["robot"]), ("goal", "cross", COLORS["goal"]),
+             ("robot", "disk", COLORS["robot"]), ("robot start", "disk", COLORS["start"]),
+             ("goal", "cross", COLORS["goal"]),
              ("LiDAR endpoints", "dots", COLORS["scan"])]
-    cycle = [("current OGM", "square", (60, 60, 60)),
+    cycle = [("current OGM", "square", (60, 60, 60)), ("forecast grid", "line", (120, 120, 120)),
              (f"forecast t+{dt:g} s .. t+{tau * dt:g} s", "ramp", None),
              ("goal line", "line", (240, 210, 0)), ("local goals", "dot", (255, 140, 0)),
              ("candidate paths (colour: topology class)", "classes", None),

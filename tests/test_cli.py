@@ -106,3 +106,14 @@ def test_the_baselines_reach_the_cli_through_their_hooks(capsys):
             main(argv)
         out = capsys.readouterr().out
         assert exc.value.code == 0 and all(w in out for w in want), argv
+
+
+def test_the_readme_command_table_lists_every_subcommand():
+    """The README's command table has one row per subcommand, no more, no less."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Commands", 1)[1].split("\n## ", 1)[0]
+    listed = re.findall(r"^\| `forte-gym ([a-z-]+)", section, flags=re.M)
+    assert sorted(listed) == sorted(COMMANDS), listed

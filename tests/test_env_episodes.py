@@ -265,7 +265,33 @@ def test_demo_command(tmp_path):
 
     gif = tmp_path / "demo.gif"
     assert main(["demo", "--episodes", "1", "--gif", str(gif)]) == 0
-    assert gif.stat().st_size > 1000
+    import imageio.v2 as imageio
+
+    frame = imageio.mimread(gif)[0]
+    env = gym.make("ForteCorridor-v0", render_mode="rgb_array")
+    env.unwrapped.set_render_scale(64.0)
+    env.reset(seed=0)
+    bare = env.render()
+    # 64 px/m: the 16 m corridor is over 1,000 px wide; the legend strip sits under the scene
+    assert frame.shape[1] == bare.shape[1] >= 1000 and frame.shape[0] > bare.shape[0] + 40
+
+
+def test_render_scale_and_legend():
+    from policies.overlay import CLASS_COLORS, legend_strip
+
+    env = gym.make("ForteCorridor-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    w40 = env.render().shape[1]
+    env.unwrapped.set_render_scale(80.0)
+    assert env.render().shape[1] >= 2 * w40 - 32  # twice the scale, margins and 16 px rounding aside
+    with pytest.raises(ValueError, match="px_per_m"):
+        env.unwrapped.set_render_scale(0.0)
+    strip = legend_strip(1056, tau=20, dt=0.1)
+    assert strip.shape[1] == 1056 and strip.dtype == np.uint8
+    colours = {tuple(c) for c in strip.reshape(-1, 3)}
+    for c in [(0, 180, 0), (30, 90, 255), (60, 60, 60), CLASS_COLORS[0]]:  # guidance path, local plan, OGM, a class
+        assert c in colours, c
+    assert len(legend_strip(400)) > len(strip)  # a narrower strip breaks into more lines
 
 
 def test_render_scenarios_and_bench_commands(tmp_path, capsys):

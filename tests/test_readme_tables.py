@@ -33,14 +33,15 @@ def test_readme_has_one_headline_table_per_crowd_setting():
 S1, S2 = "ForteScenario1-v0", "ForteScenario2-v0"
 
 
-def write_run(folder: Path, episodes: dict[str, dict[tuple[str, int], float | None]]) -> Path:
+def write_run(folder: Path, episodes: dict[str, dict[tuple[str, int], float | None]],
+              env_kwargs: dict | None = None) -> Path:
     """A run folder as eval-nav writes it: config.json and episodes.csv; ``episodes``: method ->
     {(env, seed): time to goal, None for a collision}."""
     folder.mkdir(parents=True)
     envs = sorted({e for eps in episodes.values() for e, _ in eps})
     seeds = {e: sorted({s for eps in episodes.values() for ee, s in eps if ee == e}) for e in envs}
     (folder / "config.json").write_text(json.dumps({"command": "eval-nav", "methods": list(episodes), "envs": envs,
-                                                    "seeds": seeds, "env_kwargs": {}}, indent=2))
+                                                    "seeds": seeds, "env_kwargs": env_kwargs or {}}, indent=2))
     with (folder / "episodes.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, restval="")
         w.writeheader()
@@ -83,7 +84,7 @@ KNOWN = """\
 | **FORTE** | DWA | 100 | 50 | 75.0 [30, 95] | 23.3 |
 | pooled | DWA | 75 | 25 | 50.0 [15, 85] | 25.0 |
 
-4 episodes per row: seeds 0-1 of S1, S2. SR % per scenario; mean over scenarios with its Wilson 95 % interval; \
+4 episodes per row: seeds 0-1 of S1, S2, env defaults (the invisible crowd). SR % per scenario; mean over scenarios with its Wilson 95 % interval; \
 TTG: mean time to goal over the successful episodes of all scenarios. pooled pools 2 draws of its sampling noise \
 (SR over the episode-draws, interval on the episodes).
 """
@@ -140,3 +141,15 @@ def test_a_row_without_method_reads_the_folders_only_method(repo):
     assert "| pooled | DWA | 75 | 25 | 50.0 [15, 85] | 25.0 |" in table
     with pytest.raises(SystemExit, match="name one"):
         block_table(["both=runs/main"], repo)
+
+
+def test_rows_of_two_crowd_settings_are_refused_and_the_setting_is_named(repo):
+    from forte_gym.commands.nav.blocks import block_table
+
+    paper = {"crowd_model": "pedsim", "robot_interaction": "visible"}
+    write_run(repo / "runs" / "paper", {"forte-dwa": {(S1, 0): 18.0, (S1, 1): 22.0, (S2, 0): 30.0, (S2, 1): None}},
+              env_kwargs=paper)
+    with pytest.raises(SystemExit, match="different env settings"):
+        block_table(["a=runs/main:forte-dwa", "b=runs/paper:forte-dwa"], repo)
+    table = block_table(["b=runs/paper:forte-dwa"], repo)
+    assert "env kwargs crowd_model='pedsim', robot_interaction='visible'. SR %" in table

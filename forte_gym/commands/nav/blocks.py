@@ -19,7 +19,9 @@ folder); a path that does not exist there is tried relative to the current direc
 
 :func:`update_markdown` regenerates every block from the committed run folders and writes the
 file unless ``check``; text outside the blocks is never touched. Every row of a block must hold
-the same (scenario, seed) episodes, as ``nav-report``'s tables require; a row that differs is refused.
+the same (scenario, seed) episodes, as ``nav-report``'s tables require, and every run folder of a
+block the same env kwargs (the crowd setting, which the caption names); a row that differs is
+refused.
 
 The table (:func:`block_table`): per row the local planner (the method registry's), SR % per
 scenario, the mean over scenarios with its Wilson 95 % interval and the mean TTG (s) over the
@@ -149,6 +151,25 @@ def _seed_caption(episodes: set[tuple[str, int]], envs: Sequence[str]) -> str:
     return f"{len(episodes)} episodes per row ({scen})"
 
 
+def _one_setting(entries: Sequence[tuple[str, str]], root: Path) -> str:
+    """The env kwargs (the crowd setting) that every run folder of ``entries`` (label, source) was
+    run with, as the caption names them; ``SystemExit`` when two folders differ."""
+    from forte_gym.commands.nav.draws import parse_source
+
+    seen: dict[str, tuple[str, Path]] = {}
+    for label, source in entries:
+        for folders in parse_source(_resolve_source(source, root)):
+            for f in folders:
+                kw = json.loads((Path(f) / "config.json").read_text()).get("env_kwargs") or {}
+                seen.setdefault(json.dumps(kw, sort_keys=True), (label, Path(f)))
+    if len(seen) > 1:
+        raise SystemExit("the rows of one table ran in different env settings: " + "; ".join(
+            f"{label!r} ({folder}) with env kwargs {kw}" for kw, (label, folder) in seen.items()))
+    kw = json.loads(next(iter(seen)))
+    return "env defaults (the invisible crowd)" if not kw else "env kwargs " + ", ".join(
+        f"{k}={v!r}" for k, v in sorted(kw.items()))
+
+
 def block_table(rows: Sequence[str], root: str | Path = ".") -> str:
     """The Markdown of one block (module docstring) from ``rows`` (``"LABEL=SOURCE:METHOD"``,
     paths relative to ``root``), ending with a newline."""
@@ -166,6 +187,7 @@ def block_table(rows: Sequence[str], root: str | Path = ".") -> str:
             raise SystemExit(f"row label {label!r} is used twice")
         draws = load_draws(_resolve_source(source, root), method)
         loaded.append((label, method, draws))
+    setting = _one_setting([(label, source) for label, source, _ in entries], root)
     first, _, ref_draws = loaded[0]
     ref = set(ref_draws.episodes)
     for label, _, draws in loaded[1:]:
@@ -189,7 +211,7 @@ def block_table(rows: Sequence[str], root: str | Path = ".") -> str:
                      + ("-" if ttg is None else f"{ttg:.1f}") + " |")
         if len(draws.rows) > 1:
             pooled_labels.append(f"{label.replace('**', '')} pools {len(draws.rows)} draws")
-    caption = (f"{_seed_caption(ref, envs)}. SR % per scenario; mean over scenarios with its Wilson 95 % interval; "
+    caption = (f"{_seed_caption(ref, envs)}, {setting}. SR % per scenario; mean over scenarios with its Wilson 95 % interval; "
                "TTG: mean time to goal over the successful episodes of all scenarios.")
     if pooled_labels:
         caption += (" " + "; ".join(pooled_labels) + " of its sampling noise (SR over the episode-draws, "
