@@ -27,7 +27,8 @@ def test_readme_is_a_front_page():
 
 def test_no_stop_or_issue_numbers_in_text_or_code():
     files = _tracked("*.md", "*.py", "Makefile", "setup.py", "baselines/assets/*.json", "forte_gym/assets/*.json")
-    hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()[:100]}" for p in files if p.is_file()
+    files = [p for p in files if p.is_file() and p != Path(__file__).resolve()]  # this file names the pattern
+    hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()[:100]}" for p in files
             for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
             if SCHEDULING.search(line)]
     assert not hits, "\n".join(hits)
