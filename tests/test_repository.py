@@ -39,3 +39,15 @@ def test_the_package_carries_no_training_state():
     assert not list(pkg.rglob("train_state/*")) and not list(pkg.rglob("*_train.safetensors"))
     size = sum(p.stat().st_size for p in _tracked("forte_gym") if p.is_file())
     assert size < 25e6, f"forte_gym/ holds {size / 1e6:.1f} MB"
+
+
+def test_no_function_over_80_lines():
+    import ast
+
+    long = []
+    for p in _tracked("forte_gym/*.py", "forte_gym/**/*.py", "policies/*.py", "baselines/*.py", "baselines/**/*.py",
+                      "envs/*.py"):
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 80:
+                long.append(f"{p.relative_to(ROOT)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)")
+    assert not long, "\n".join(long)
