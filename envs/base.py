@@ -189,6 +189,7 @@ class ForteEnv(gym.Env):
         self._steps = 0
         self._done = False
         self._prev_goal_dist = float(np.linalg.norm(self.goal_world - self.robot.pose[:2]))
+        self._last_hit_time = np.full(len(specs), -np.inf)  # sim time a beam last hit each pedestrian
         obs = self._observe()
         info = self._info(outcome=None, min_dist=self._min_ped_distance(), terms=None)
         if self.render_mode == "human":
@@ -297,6 +298,7 @@ class ForteEnv(gym.Env):
         n_static = len(self.world.circles)
         if self.crowd.n:
             seen = np.bincount(hit[hit >= n_static] - n_static, minlength=self.crowd.n) > 0
+            self._last_hit_time[seen] = self.sim_time
             idx = np.flatnonzero(seen)
             if len(idx):
                 st = self.crowd.states()[idx]
@@ -390,6 +392,29 @@ class ForteEnv(gym.Env):
         out = np.zeros((len(poses), self.sensor_spec.n_beams), np.float32)
         for j, c in enumerate(self._future_crowd(len(poses))):
             out[j] = self._cast(poses[j], c)[0]
+        return out
+
+    def privileged_seen_humans(self, memory_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The true pedestrian states now, (N, 5) world frame (as ``info["privileged_humans"]``),
+        and which of them the sensor has seen, (N,) bool: hit by a beam of the current scan
+        (``memory_s`` None) or of any scan of the last ``memory_s`` seconds (noise-free beams:
+        the hit does not depend on the range noise)."""
+        if self.crowd is None:
+            raise gym.error.ResetNeeded("call reset() before using the privileged API")
+        age = self.sim_time - self._last_hit_time
+        limit = 0.0 if memory_s is None else float(memory_s)
+        return self.crowd.states(), age <= limit + 1e-9
+
+    def privileged_scans_of(self, poses: np.ndarray, disks: np.ndarray) -> np.ndarray:
+        """(k, n_beams) float32 noise-free scans: scan j cast from world pose ``poses[j]`` among
+        the walls, the pillars and the pedestrian disks ``disks[j]`` ((M, 3) x, y, radius in the
+        world frame) instead of the crowd (what the sensor would see of a hypothesized crowd)."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        disks = np.asarray(disks, dtype=np.float64).reshape(len(poses), -1, 3)
+        out = np.zeros((len(poses), self.sensor_spec.n_beams), np.float32)
+        for j, (pose, d) in enumerate(zip(poses, disks)):
+            circles = np.concatenate([self.world.circles, d]) if len(self.world.circles) else d
+            out[j] = self.lidar.cast(pose, self.world.segments, circles)[0]
         return out
 
     # -- rendering ---------------------------------------------------------------------

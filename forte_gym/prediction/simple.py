@@ -137,13 +137,17 @@ class OraclePredictor:
         self.env = env
         return self
 
-    def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
+    def prediction_frames(self, history: History) -> tuple[np.ndarray, np.ndarray]:
+        """F^_{t+1} in the history's odometry frame and its world pose in the simulator (the
+        odometry's relative motion from the last history pose carried onto the true pose)."""
         if self.env is None:
-            raise RuntimeError("OraclePredictor needs the env: OraclePredictor(env=env) or attach_env(env)")
-        u = self.env.unwrapped
+            raise RuntimeError(f"{type(self).__name__} needs the env: {type(self).__name__}(env=env) or attach_env(env)")
         frame = forte_prediction_frame(history.poses, history.velocities, history.dt)
         delta = se2_relative(np.asarray(history.poses[-1], dtype=np.float64), frame)
-        world_frame = se2_compose(np.asarray(u.robot_pose, dtype=np.float64), delta)
-        scans = np.asarray(u.privileged_future_scans(np.tile(world_frame, (self.tau, 1))))
+        return frame, se2_compose(np.asarray(self.env.unwrapped.robot_pose, dtype=np.float64), delta)
+
+    def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
+        frame, world_frame = self.prediction_frames(history)
+        scans = np.asarray(self.env.unwrapped.privileged_future_scans(np.tile(world_frame, (self.tau, 1))))
         probs = scans_to_ogm(scans, self.grid, history.sensor.angles, history.sensor.max_range)
         return Forecast(probs=probs, frames=np.tile(frame, (self.tau, 1)), n_samples=1)
