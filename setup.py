@@ -21,6 +21,7 @@ setup(
         "pymunk>=6.6",
         "numpy>=1.24",
         "scipy>=1.12",  # 1.12: scipy.optimize.isotonic_regression (forecast calibration)
+        "numba>=0.59",  # the lattice search's compiled inner loops (forte_gym.planning.lattice_kernels)
         "stable-baselines3>=2.3",
         "sb3-contrib>=2.9",  # RecurrentPPO: the recurrent HEIGHT-style agent
         "scikit-image>=0.22",

@@ -300,6 +300,8 @@ class _IndexState:
         self.generator.manual_seed(seed)
         self.guidance.reset()
         self.local.reset()
+        if hasattr(self.predictor, "reset"):  # a stateful predictor (a tracker) forgets the last episode
+            self.predictor.reset()
         if hasattr(self.local, "seed"):  # a sampling local planner (MPPI) draws from the episode's seed
             self.local.seed(seed)
         self.prev_path_world = None

@@ -17,6 +17,9 @@ class History:
     velocities: (tau, 2) float64 measured (v, omega) in m/s, rad/s
     dt: control period in s
     sensor: the LiDAR that took the scans (beam angles, no-return range)
+    steps: optional (tau,) int64 control-step index of each entry since the episode began
+        (``HistoryBuffer`` fills it; warm-start copies repeat the first entry's), so a stateful
+        predictor (a tracker) can tell which entries it has not read yet
     """
 
     scans: np.ndarray
@@ -24,6 +27,7 @@ class History:
     velocities: np.ndarray
     dt: float = CONTROL_DT
     sensor: SensorSpec = DEFAULT_SENSOR
+    steps: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not (len(self.scans) == len(self.poses) == len(self.velocities)):
@@ -31,6 +35,8 @@ class History:
                 f"History lengths differ: scans {len(self.scans)}, poses {len(self.poses)}, "
                 f"velocities {len(self.velocities)}"
             )
+        if self.steps is not None and len(self.steps) != len(self.scans):
+            raise ValueError(f"History steps has {len(self.steps)} entries, scans {len(self.scans)}")
         if np.shape(self.scans)[-1] != self.sensor.n_beams:
             raise ValueError(f"History scans have {np.shape(self.scans)[-1]} beams, the sensor "
                              f"{self.sensor.n_beams}")
@@ -63,6 +69,7 @@ class HistoryBuffer:
         self._scans: list[np.ndarray] = []
         self._poses: list[np.ndarray] = []
         self._vels: list[np.ndarray] = []
+        self._pushed = 0  # observations pushed since the reset (the next one's step index)
 
     def push(self, scan: np.ndarray, pose: np.ndarray, velocity: np.ndarray) -> None:
         scan = np.asarray(scan, dtype=np.float32).reshape(-1)
@@ -71,6 +78,7 @@ class HistoryBuffer:
         self._scans.append(scan.copy())
         self._poses.append(np.asarray(pose, dtype=np.float64).reshape(3).copy())
         self._vels.append(np.asarray(velocity, dtype=np.float64).reshape(2).copy())
+        self._pushed += 1
         if len(self._scans) > self.tau:
             del self._scans[0], self._poses[0], self._vels[0]
 
@@ -100,4 +108,5 @@ class HistoryBuffer:
             velocities=np.stack([self._vels[i] for i in idx]),
             dt=self.dt,
             sensor=self.sensor,
+            steps=self._pushed - len(self._scans) + np.asarray(idx, dtype=np.int64),
         )

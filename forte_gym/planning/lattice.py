@@ -43,6 +43,13 @@ scan, in the robot frame of the cycle. Per cycle:
    plan enters the inflated forecast), "brake" (every plan entered the static map: (0, 0)),
    "no_path" (no guidance: the straight line to the goal).
 
+The inner loops (the children and their step costs, the cost to go, the braking foresight, the
+beam's selection, the moving cells' distance transform) run as compiled kernels
+(:mod:`forte_gym.planning.lattice_kernels`, numba) that compute what the numpy functions here
+compute, in the same operations and order, so the plans are the same bit for bit; those
+functions (:func:`expand_segment`, :func:`cost_to_go`, :func:`braking_risk`,
+:func:`select_beam`) stay as the kernels' references.
+
 The search is deterministic (no sampling, no warm start). Everything is in the robot frame of the cycle
 (x forward, y left, m).
 """
@@ -57,6 +64,7 @@ from scipy import ndimage
 from forte_gym.config import from_kwargs
 from forte_gym.geometry import wrap_angle
 from forte_gym.mapping.grid import DEFAULT_GRID, LOCAL_GRID, GridSpec
+from forte_gym.planning import lattice_kernels as kernels
 from forte_gym.planning.forecast import ForecastReading, as_reading
 from forte_gym.planning.mppi import (
     SPACE_TIME_MODES,
@@ -65,15 +73,14 @@ from forte_gym.planning.mppi import (
     MPPIPlanner,
     PathField,
     crop_to_window,
-    layer_clearance,
     truncate_path,
 )
 from forte_gym.spec import CONTROL_DT, DEFAULT_ROBOT
 
 __all__ = ["LatticeParams", "LatticeResult", "LatticePlanner", "LATTICE_FORECAST", "children", "step_costs", "cost_to_go",
            "select_beam", "lattice_keys", "diversity_keys", "advance", "forecast_clearance_at", "path_progress",
-           "braking_risk", "commands", "moving_clearance",
-           "PaddedLayers", "SearchMaps"]
+           "braking_risk", "commands", "moving_clearance", "expand_segment", "KernelInputs", "kernel_inputs",
+           "braking_risk_compiled", "select_beam_compiled", "cost_to_go_compiled", "PaddedLayers", "SearchMaps"]
 
 
 # the lattice's forecast reading: MPPI's (steps past the forecast meet its extrapolated motion)
@@ -241,6 +248,8 @@ class PaddedLayers:
         self.flat = pad.reshape(-1)
         self.width, self.stride, self.n = n + 2, (n + 2) ** 2, n
         self.x0, self.y0, self.res = grid.x_min, grid.y_min, grid.resolution
+        # the same, as the compiled kernels read it (lattice_kernels.cell_index)
+        self.geo = (int(self.width), int(self.stride), int(self.n), float(self.x0), float(self.y0), float(self.res))
 
     def index(self, xy: np.ndarray) -> np.ndarray:
         """Flat cell index (within a layer) of points (..., 2)."""
@@ -286,7 +295,9 @@ def moving_clearance(maps: CostMaps) -> np.ndarray | None:
     if static is None:
         return None
     static = ndimage.binary_dilation(static, iterations=1)
-    return layer_clearance((maps.forecast_clearance <= 0.0) & ~static[None], maps.forecast_grid.resolution)
+    # mppi.layer_clearance, by the compiled exact distance transform (the same values)
+    return kernels.layer_clearance(np.ascontiguousarray((maps.forecast_clearance <= 0.0) & ~static[None]),
+                                   float(maps.forecast_grid.resolution))
 
 
 def step_costs(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -357,6 +368,19 @@ def cost_to_go(X: np.ndarray, sm: SearchMaps, path: np.ndarray, s_path: np.ndarr
     return rest / p.v_max + p.turn_weight * turn
 
 
+def cost_to_go_compiled(X: np.ndarray, sm: SearchMaps, path: np.ndarray, s_path: np.ndarray, goal_beyond: float,
+                        p: LatticeParams) -> np.ndarray:
+    """:func:`cost_to_go` by the compiled kernel (:func:`lattice_kernels.cost_to_go_states`)."""
+    field = sm.maps.path
+    g = field.grid
+    geo = (float(g.x_min), float(g.y_min), float(g.resolution), int(g.size))
+    return kernels.cost_to_go_states(np.ascontiguousarray(X, dtype=np.float64), field.s, field.yaw, geo,
+                                     np.ascontiguousarray(path[:, 0], dtype=np.float64),
+                                     np.ascontiguousarray(path[:, 1], dtype=np.float64),
+                                     np.ascontiguousarray(s_path, dtype=np.float64), float(goal_beyond),
+                                     (float(p.v_max), float(p.omega_max), float(p.turn_weight)))
+
+
 def braking_risk(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams) -> np.ndarray:
     """The foresight of the beam (s, (N,)): the forecast collisions that states (N, 5) reached at
     step k would still meet if they braked to a stop now (command (0, 0) to the horizon's end),
@@ -382,6 +406,87 @@ def braking_risk(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams) -> np.
         c = sm.forecast.at(sm.forecast.index(Y[:, :2])[None], sm.layer[rest - 1][:, None])
         risk += ((c < r_c) * (p.collision_discount ** (rest - 1))[:, None]).sum(axis=0)
     return p.w_forecast_collision * p.braking_weight * risk
+
+
+def expand_segment(X: np.ndarray, g: np.ndarray, layer: int, sm: SearchMaps, cmds: np.ndarray, p: LatticeParams):
+    """The children of the beam states ``X`` (time so far ``g``) over segment ``layer``:
+    ``(states (M, seg, 5), parent (M,), time so far (M,), f_hit (M, seg), s_hit (M, seg),
+    arrived_at (M,))``, ``arrived_at`` the step in the segment a child reached the goal (-1:
+    not), its hits counted up to that step. The planner runs the same by a compiled kernel
+    (:func:`lattice_kernels.expand_segment`); this is its numpy reference."""
+    maps, seg = sm.maps, p.segment_steps
+    Y, parent = children(X, p, cmds)
+    M = len(Y)
+    gy = g[parent].copy()
+    f_hit = np.zeros((M, seg), dtype=bool)
+    s_hit = np.zeros((M, seg), dtype=bool)
+    live = np.ones(M, dtype=bool)  # not yet at the goal
+    arrived_at = np.full(M, -1)
+    for j in range(seg):
+        c, f_hit[:, j], s_hit[:, j] = step_costs(Y[:, j], layer * seg + j + 1, sm, p)
+        gy += np.where(live, c, 0.0)
+        if maps.goal is not None:  # a state at the goal ends the episode: later steps cost nothing
+            at = live & (np.hypot(Y[:, j, 0] - maps.goal[0], Y[:, j, 1] - maps.goal[1]) <= p.goal_tolerance)
+            arrived_at[at] = j
+            live &= ~at
+    until = np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None]  # steps up to arrival
+    return Y, parent, gy, f_hit & until, s_hit & until, arrived_at
+
+
+@dataclass
+class KernelInputs:
+    """One cycle's :class:`SearchMaps` and the parameters as the compiled kernels read them
+    (:mod:`forte_gym.planning.lattice_kernels`): each map ``(flat, geo)`` (empty when absent),
+    ``layer`` (n_steps,) int64 the forecast layer of each step, ``motion`` and ``costs`` the
+    tuples ``kernels.MOTION`` and ``kernels.COSTS`` name, ``disc`` (n_steps,) the collision
+    discount ``collision_discount ** (k - 1)`` of each step k by Python's pow (as
+    :func:`step_costs` takes it), ``disc_rest`` the same by numpy's (as :func:`braking_risk`'s
+    standing still), ``goal`` (2,) m or empty."""
+
+    forecast: tuple[np.ndarray, tuple]
+    moving: tuple[np.ndarray, tuple]
+    static: tuple[np.ndarray, tuple]
+    layer: np.ndarray
+    motion: tuple
+    costs: tuple
+    disc: np.ndarray
+    disc_rest: np.ndarray
+    goal: np.ndarray
+
+
+def kernel_inputs(sm: SearchMaps, p: LatticeParams) -> KernelInputs:
+    """The :class:`KernelInputs` of a cycle's maps: the constants of :func:`step_costs`,
+    :func:`advance` and :func:`braking_risk`, computed as they compute them."""
+    def arrays(pl: PaddedLayers | None) -> tuple[np.ndarray, tuple]:
+        return (np.zeros(0), (0, 0, 0, 0.0, 0.0, 1.0)) if pl is None else (pl.flat, pl.geo)
+
+    h = p.model_dt / p.substeps
+    r_c = 0.0 if sm.forecast is None else p.robot_radius + 0.5 * sm.forecast.res
+    r_s = 0.0 if sm.static is None else p.robot_radius + 0.5 * sm.static.res
+    band = p.forecast.margin + p.forecast_clearance
+    costs = [p.model_dt, r_c, r_c + p.forecast.margin, band, r_c + band, p.w_forecast_collision, p.w_forecast_margin,
+             r_s, p.w_static_collision, p.w_static_margin, max(p.clearance_max, 1e-6), p.w_reverse,
+             -p.v_cmd_min if p.v_cmd_min < 0 else 0.0, p.goal_tolerance]
+    layer = np.zeros(p.n_steps, dtype=np.int64) if sm.layer is None else sm.layer
+    goal = np.zeros(0) if sm.maps.goal is None else sm.maps.goal[:2]
+    return KernelInputs(arrays(sm.forecast), arrays(sm.moving), arrays(sm.static),
+                        np.ascontiguousarray(layer, dtype=np.int64),
+                        (int(p.substeps), float(h), float(p.acc_v * h), float(p.acc_omega * h)),
+                        tuple(float(c) for c in costs),
+                        np.array([p.collision_discount ** (k - 1) for k in range(1, p.n_steps + 1)], dtype=np.float64),
+                        np.asarray(p.collision_discount ** (np.arange(1, p.n_steps + 1) - 1), dtype=np.float64),
+                        np.ascontiguousarray(goal, dtype=np.float64))
+
+
+def braking_risk_compiled(X: np.ndarray, k: int, sm: SearchMaps, p: LatticeParams, ki: KernelInputs) -> np.ndarray:
+    """:func:`braking_risk` by the compiled kernel (:func:`lattice_kernels.braking_segment`)."""
+    if sm.forecast is None or k >= p.n_steps or len(X) < 2:  # one state: numpy's sum of its column is pairwise
+        return braking_risk(X, k, sm, p)
+    dv, dw = p.acc_v * p.model_dt, p.acc_omega * p.model_dt
+    n_stop = int(np.ceil(max(np.abs(X[:, 3]).max() / dv, np.abs(X[:, 4]).max() / dw, 0.0) - 1e-9))
+    return kernels.braking_segment(np.ascontiguousarray(X, dtype=np.float64), k, n_stop, p.n_steps, ki.motion,
+                                   *ki.forecast, ki.layer, ki.costs[1], ki.disc, ki.disc_rest,
+                                   p.w_forecast_collision * p.braking_weight)
 
 
 def lattice_keys(X: np.ndarray, p: LatticeParams) -> np.ndarray:
@@ -429,6 +534,22 @@ def select_beam(X: np.ndarray, f: np.ndarray, p: LatticeParams, foresight=None) 
     rank = np.arange(len(rest)) - np.repeat(start, np.diff(np.r_[start, len(rest)]))
     rr = by_sq[np.lexsort((by_sq, rank))][: W - n_greedy]  # round robin, cheapest first in each round
     return np.concatenate([greedy, rest[rr]])
+
+
+def select_beam_compiled(X: np.ndarray, f: np.ndarray, p: LatticeParams, foresight=None) -> np.ndarray:
+    """:func:`select_beam` by the compiled kernels (:func:`lattice_kernels.distinct_states`,
+    :func:`lattice_kernels.round_robin`): the same states in the same order."""
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    res = (float(p.xy_res), float(p.heading_res), float(0.5 * p.acc_v * p.model_dt), float(0.5 * p.acc_omega * p.model_dt))
+    idx = kernels.distinct_states(X, np.argsort(f, kind="stable"), res)
+    if foresight is not None:
+        idx = idx[np.argsort(f[idx] + foresight(X[idx]), kind="stable")]
+    W = p.beam_width
+    if len(idx) <= W:
+        return idx
+    n_greedy = int(round(p.greedy_share * W))
+    cell = (float(p.diversity_cell), float(p.diversity_heading), float(p.diversity_speed), float(p.diversity_turn))
+    return np.concatenate([idx[:n_greedy], kernels.round_robin(X, idx[n_greedy:], W - n_greedy, cell)])
 
 
 # -- the planner -------------------------------------------------------------------------------------
@@ -501,12 +622,13 @@ class LatticePlanner:
         X = np.array([[0.0, 0.0, 0.0, float(v_t), float(omega_t)]])
         g = np.zeros(1)
         cmds = commands(p)
+        ki = kernel_inputs(sm, p)
         n_layers = p.n_steps // p.segment_steps
         layers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         arrival = None
         n_expanded, last_f = 0, None
         for layer in range(n_layers):
-            Y, parent, gy, f_hit, s_hit, arrived_at = self._expand(X, g, layer, sm, cmds)
+            Y, parent, gy, f_hit, s_hit, arrived_at = self._expand(X, g, layer, sm, cmds, ki)
             n_expanded += len(X)
             done = arrived_at >= 0
             if done.any():
@@ -516,40 +638,27 @@ class LatticePlanner:
             go = ~done
             if not go.any():
                 break
-            Y, parent, gy, f_hit, s_hit = Y[go], parent[go], gy[go], f_hit[go], s_hit[go]
-            f = gy + cost_to_go(Y[:, -1], sm, guide, s_guide, goal_beyond, p)
+            if not go.all():
+                Y, parent, gy, f_hit, s_hit = Y[go], parent[go], gy[go], f_hit[go], s_hit[go]
+            last = np.ascontiguousarray(Y[:, -1])
+            f = gy + cost_to_go_compiled(last, sm, guide, s_guide, goal_beyond, p)
             if arrival is not None and f.min() >= arrival[0]:  # nothing left can arrive sooner
                 break
             foresight = None
             if p.braking_weight > 0 and layer + 1 < n_layers:
-                foresight = partial(braking_risk, k=(layer + 1) * p.segment_steps, sm=sm, p=p)
-            sel = select_beam(Y[:, -1], f, p, foresight)
+                foresight = partial(braking_risk_compiled, k=(layer + 1) * p.segment_steps, sm=sm, p=p, ki=ki)
+            sel = select_beam_compiled(last, f, p, foresight)
             layers.append((Y[sel], parent[sel], f_hit[sel], s_hit[sel]))
-            X, g, last_f = Y[sel, -1], gy[sel], f[sel]
+            X, g, last_f = last[sel], gy[sel], f[sel]
         return layers, arrival, last_f, n_expanded
 
-    def _expand(self, X: np.ndarray, g: np.ndarray, layer: int, sm: SearchMaps, cmds: np.ndarray):
-        """The children of the beam states ``X`` (time so far ``g``) over segment ``layer``:
-        ``(states (M, seg, 5), parent (M,), time so far (M,), f_hit (M, seg), s_hit (M, seg),
-        arrived_at (M,))``, ``arrived_at`` the step in the segment a child reached the goal (-1:
-        not), its hits counted up to that step."""
-        p, maps, seg = self.params, sm.maps, self.params.segment_steps
-        Y, parent = children(X, p, cmds)
-        M = len(Y)
-        gy = g[parent].copy()
-        f_hit = np.zeros((M, seg), dtype=bool)
-        s_hit = np.zeros((M, seg), dtype=bool)
-        live = np.ones(M, dtype=bool)  # not yet at the goal
-        arrived_at = np.full(M, -1)
-        for j in range(seg):
-            c, f_hit[:, j], s_hit[:, j] = step_costs(Y[:, j], layer * seg + j + 1, sm, p)
-            gy += np.where(live, c, 0.0)
-            if maps.goal is not None:  # a state at the goal ends the episode: later steps cost nothing
-                at = live & (np.hypot(Y[:, j, 0] - maps.goal[0], Y[:, j, 1] - maps.goal[1]) <= p.goal_tolerance)
-                arrived_at[at] = j
-                live &= ~at
-        until = np.arange(seg)[None] <= np.where(arrived_at < 0, seg, arrived_at)[:, None]  # steps up to arrival
-        return Y, parent, gy, f_hit & until, s_hit & until, arrived_at
+    def _expand(self, X: np.ndarray, g: np.ndarray, layer: int, sm: SearchMaps, cmds: np.ndarray,
+                ki: KernelInputs):
+        """:func:`expand_segment` by the compiled kernel (:func:`lattice_kernels.expand_segment`)."""
+        p = self.params
+        return kernels.expand_segment(np.ascontiguousarray(X, dtype=np.float64), np.ascontiguousarray(g, dtype=np.float64),
+                                      cmds, p.segment_steps, layer * p.segment_steps, ki.motion, *ki.forecast,
+                                      ki.moving[0], *ki.static, ki.layer, ki.costs, ki.disc, ki.goal)
 
     def _hold(self, v_t: float, omega_t: float, status: str, n_expanded: int = 0, beyond: int = 0,
               cost: float = float("nan")) -> LatticeResult:

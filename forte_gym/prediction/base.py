@@ -118,6 +118,9 @@ PREDICTOR_REGISTRY: dict[str, PredictorEntry] = {
                               "cell-wise constant-velocity flow of the dynamic cells"),
     "cv-track": PredictorEntry("forte_gym.prediction.track:ConstantVelocityTrackPredictor", _SCAN_GRID,
                                "blob tracking with constant-velocity extrapolation"),
+    "kf-track": PredictorEntry("forte_gym.prediction.kalman:KalmanTrackPredictor", _SCAN_GRID,
+                               "Kalman people tracks from the scans, kept through occlusion (3 s), "
+                               "extrapolated with a widening footprint"),
     "ldm": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_predictor", _SAMPLING_LDM,
                           "FORTE's latent diffusion model (shipped weights)"),
     "ldm-1step": PredictorEntry("forte_gym.prediction.ldm.predictor:make_ldm_1step_predictor", _SAMPLING_LDM,

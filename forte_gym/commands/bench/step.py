@@ -21,13 +21,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--torch-threads", type=int, default=1,
                         help="torch threads (forte_gym.threads.set_torch_threads; eval-nav's default: 1)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--overrides", default="{}",
+                        help='JSON dict of ForteConfig overrides, e.g. \'{"forecast_grid": "wide", "tau": 20}\'')
 
 
 def measure_step(policy: str = "forte-dwa", predictor: str = "default", env_id: str = "ForteCorridor-v0",
-                 steps: int = 100, warmup: int = 5, seed: int = 0) -> dict[str, dict[str, float]]:
+                 steps: int = 100, warmup: int = 5, seed: int = 0,
+                 overrides: dict | None = None) -> dict[str, dict[str, float]]:
     """Per FORTE stage (and ``total``): ``median``, ``mean`` and ``p95`` wall time in ms over
-    ``steps`` control steps of ``policy`` on ``env_id`` after ``warmup`` untimed ones
-    (``forte_gym.metrics.navigation.stage_time_stats``); episodes restart with seed + 1."""
+    ``steps`` control steps of ``policy`` (with the ForteConfig ``overrides``) on ``env_id``
+    after ``warmup`` untimed ones (``forte_gym.metrics.navigation.stage_time_stats``); episodes
+    restart with seed + 1."""
     import gymnasium as gym
 
     import forte_gym  # noqa: F401  (registers the envs)
@@ -37,7 +41,9 @@ def measure_step(policy: str = "forte-dwa", predictor: str = "default", env_id: 
     from policies.forte import STAGES
 
     env = gym.make(env_id)
-    overrides = {} if predictor == "default" else {"predictor": predictor}
+    overrides = dict(overrides or {})
+    if predictor != "default":
+        overrides["predictor"] = predictor
     pol = make_policy(policy, **overrides)
     pol.attach_env(env)
     done = 0
@@ -61,10 +67,13 @@ def run(args: argparse.Namespace) -> int:
 
     set_torch_threads(args.torch_threads)
     load0 = os.getloadavg()[0]
-    stats = measure_step(args.policy, args.predictor, args.env_id, args.steps, args.warmup, args.seed)
+    import json
+
+    overrides = json.loads(args.overrides)
+    stats = measure_step(args.policy, args.predictor, args.env_id, args.steps, args.warmup, args.seed, overrides)
     m = machine_info()
-    print(f"forte-gym bench step: {args.policy} (predictor {args.predictor}) on {args.env_id}, {args.steps} control "
-          f"steps after {args.warmup} untimed")
+    print(f"forte-gym bench step: {args.policy} (predictor {args.predictor}, overrides {overrides}) on {args.env_id}, "
+          f"{args.steps} control steps after {args.warmup} untimed")
     print(f"machine: {m['cpu']}, {m['cores']} logical CPUs; torch {m['torch']}, {m['torch_threads']} thread(s), "
           f"GOMP_SPINCOUNT={os.environ.get('GOMP_SPINCOUNT', 'unset')}; load average {load0:.2f} -> {m['load_avg'][0]:.2f}")
     print("| stage | median ms | p95 ms |\n|---|---:|---:|")
