@@ -7,20 +7,23 @@ import numpy as np
 import pytest
 
 import forte_gym  # noqa: F401  (registers the envs)
+from forte_gym.geometry import constant_velocity_pose, inverse_transform_points
 from forte_gym.mapping import HistoryBuffer
 from forte_gym.mapping.grid import WIDE_GRID
 from forte_gym.prediction.base import available_predictors, make_predictor
-from forte_gym.prediction.kalman import KalmanTrackParams, KalmanTrackPredictor, detect_people
+from forte_gym.prediction.kalman import KalmanTrackParams, KalmanTrackPredictor, cast_disks, detect_people, draw_disks
 from forte_gym.spec import DEFAULT_SENSOR
 
 ANGLES, MAX_RANGE = DEFAULT_SENSOR.angles, DEFAULT_SENSOR.max_range
 
 
-def cast(disks: np.ndarray) -> np.ndarray:
-    """(n_beams,) ranges from the origin (heading +x) among disks (m, 3) x, y, radius."""
+def cast(disks: np.ndarray, pose=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(n_beams,) ranges from ``pose`` (x, y, heading) among disks (m, 3) x, y, radius."""
     d = np.stack([np.cos(ANGLES), np.sin(ANGLES)], axis=1)  # (n, 2)
     out = np.full(len(ANGLES), MAX_RANGE)
-    for x, y, r in np.asarray(disks, dtype=np.float64).reshape(-1, 3):
+    disks = np.asarray(disks, dtype=np.float64).reshape(-1, 3)
+    disks = np.concatenate([inverse_transform_points(np.asarray(pose, float), disks[:, :2]), disks[:, 2:]], axis=1)
+    for x, y, r in disks:
         b = d @ np.array([x, y])  # distance along the beam to the closest approach
         disc = b * b - (x * x + y * y - r * r)
         hit = (disc >= 0) & (b > 0)
@@ -118,19 +121,22 @@ def test_a_receding_walker_is_moved_not_frozen():
     assert not occupied_near(last, now, 0.3) and occupied_near(last, later)
 
 
-def test_walls_and_pillars_never_become_tracks():
-    """Scenario 3 without pedestrians, driving at 0.3 m/s for 8 s: no confirmed track ever, so
-    every layer is the current OGM (copy-last's forecast)."""
+@pytest.mark.parametrize("seed,turn,tau", [(0, 0.0, 20), (1, 0.2, 10)])
+def test_walls_and_pillars_never_become_tracks(seed, turn, tau):
+    """Scenario 3 without pedestrians, driving at 0.3-0.4 m/s for 8 s (straight, or turning at
+    0.2 rad/s after 4 s, where a wall's arc cut by the field of view's end once slid into a
+    track): no confirmed track ever, so every layer is the current OGM (copy-last's forecast)."""
     env = gym.make("ForteScenario3-v0", n_pedestrians=0)
-    obs, _ = env.reset(seed=0)
-    buf = HistoryBuffer(20)
-    kf = make_predictor("kf-track", tau=20, grid=WIDE_GRID)
-    copy = make_predictor("copy-last", tau=20, grid=WIDE_GRID)
-    for _ in range(80):
+    obs, _ = env.reset(seed=seed)
+    buf = HistoryBuffer(tau)
+    kf = make_predictor("kf-track", tau=tau, grid=WIDE_GRID)
+    copy = make_predictor("copy-last", tau=tau, grid=WIDE_GRID)
+    for k in range(80):
         buf.push(obs["scan"], obs["pose"], obs["velocity"])
         fc = kf.forecast(buf.as_history())
-        assert fc.info["tracks"] == 0
-        obs, *_ = env.step(np.array([0.3, 0.0], np.float32))
+        assert fc.info["tracks"] == 0, k
+        action = [0.3, 0.0] if turn == 0.0 else [0.4, turn if k > 40 else 0.0]
+        obs, *_ = env.step(np.array(action, np.float32))
     np.testing.assert_array_equal(fc.probs, copy.forecast(buf.as_history()).probs)
 
 
@@ -169,3 +175,90 @@ def test_the_footprint_widens_with_the_predicted_uncertainty():
         sizes[g] = fcs[-1].probs.sum(axis=(1, 2))
     assert sizes[0.0][0] == pytest.approx(sizes[0.0][-1], abs=3)
     assert sizes[1.0][-1] > sizes[1.0][0] + 10
+
+
+def test_a_walker_seen_from_a_driving_turning_robot():
+    """The robot drives at 0.4 m/s turning at 0.3 rad/s from (1, 2, 0.5); a walker crosses at
+    1 m/s. The track is the walker's world state, and the forecast's first layer, in F^_{t+1},
+    holds the walker where it will be 0.1 s on."""
+    w = lambda t: np.array([4.5, 0.5 + 1.0 * t, 0.25])  # noqa: E731
+    p = KalmanTrackPredictor(tau=10, grid=WIDE_GRID)
+    buf, pose = HistoryBuffer(10), np.array([1.0, 2.0, 0.5])
+    for k in range(25):
+        buf.push(cast([w(0.1 * k)], pose), pose, np.array([0.4, 0.3]))
+        fc = p.forecast(buf.as_history())
+        pose = constant_velocity_pose(pose, 0.4, 0.3, 0.1)
+    tr = p.tracker
+    assert tr.confirmed.sum() == 1
+    np.testing.assert_allclose(tr.x[0, :2], w(2.4)[:2], atol=0.05)
+    np.testing.assert_allclose(tr.x[0, 2:], [0.0, 1.0], atol=0.15)
+    in_frame = inverse_transform_points(fc.frames[0], w(2.5)[None, :2])[0]
+    assert occupied_near(fc.probs[0], in_frame, 0.3)
+    assert not occupied_near(fc.probs[0], inverse_transform_points(fc.frames[0], w(1.9)[None, :2])[0], 0.2)
+
+
+def test_histories_without_steps_read_the_same_scans():
+    """Without ``History.steps`` the tracker finds the last scan it read: the same tracks."""
+    import dataclasses
+
+    w = lambda t: [4.0, -2.0 + 1.0 * t, 0.25]  # noqa: E731
+    a, b = KalmanTrackPredictor(grid=WIDE_GRID), KalmanTrackPredictor(grid=WIDE_GRID)
+    buf = HistoryBuffer(10)
+    for k in range(30):
+        buf.push(cast([w(0.1 * k)]), np.zeros(3), np.zeros(2))
+        h = buf.as_history()
+        fa, fb = a.forecast(h), b.forecast(dataclasses.replace(h, steps=None))
+    np.testing.assert_array_equal(a.tracker.x, b.tracker.x)
+    np.testing.assert_array_equal(fa.probs, fb.probs)
+
+
+def test_a_new_episode_resets_and_a_repeated_call_changes_nothing():
+    """A history whose steps start again is a new episode (the old tracks go); a second call on
+    the same history gives the same forecast and reads nothing twice."""
+    w = lambda t: [4.0, -2.0 + 1.0 * t, 0.25]  # noqa: E731
+    p = KalmanTrackPredictor(grid=WIDE_GRID)
+    fcs, _ = run_scene(lambda t: np.array([w(t)]), 30, p)
+    hits = p.tracker.hits.copy()
+    buf = HistoryBuffer(10)
+    for k in range(30):
+        buf.push(cast([w(0.1 * k)]), np.zeros(3), np.zeros(2))
+    again = p.forecast(buf.as_history())  # the same scans: steps 0..29 again, last step read
+    np.testing.assert_array_equal(again.probs, fcs[-1].probs)
+    assert p.tracker.hits.tolist() == hits.tolist()
+    buf = HistoryBuffer(10)
+    buf.push(cast([[3.0, 1.0, 0.25]]), np.zeros(3), np.zeros(2))
+    p.forecast(buf.as_history())
+    assert len(p.tracker.x) == 0  # without the reset the old track would coast here (3 s of memory)
+
+
+def test_a_gap_longer_than_the_history_is_predicted_across():
+    """Called every 15 cycles with a 10-scan history, the walker keeps one track: the 5 unread
+    scans' time is predicted across."""
+    w = lambda t: [4.0, -3.0 + 0.8 * t, 0.25]  # noqa: E731
+    p = KalmanTrackPredictor(grid=WIDE_GRID)
+    _, states = run_scene(lambda t: np.array([w(t)]), 75, p, every=15)
+    assert p.tracker.ids.tolist() == [0]
+    np.testing.assert_allclose(p.tracker.x[0, :2], w(7.4)[:2], atol=0.1)
+
+
+def test_no_track_starts_from_an_arc_cut_by_the_field_of_view():
+    """A disk at the end of the field of view (-135 deg) is a candidate that may update a track
+    but not start one; the same disk in full view may."""
+    params = KalmanTrackParams()
+    edge = 3.0 * np.array([np.cos(ANGLES[0]), np.sin(ANGLES[0])])
+    det = detect_people(cast([[*edge, 0.25]]), np.zeros(3), ANGLES, MAX_RANGE, params)
+    assert len(det.centers) == 1 and det.occluded[0] and not det.spawn[0]
+    det = detect_people(cast([[3.0, 0.0, 0.25]]), np.zeros(3), ANGLES, MAX_RANGE, params)
+    assert det.spawn.tolist() == [True] and not det.occluded[0]
+
+
+def test_cast_and_drawn_disks_known_answers():
+    """A 0.5 m disk 3 m ahead: the beam straight ahead returns 2.5 m, the one at 90 deg nothing;
+    drawn whole it covers about pi r^2 of 0.1 m cells."""
+    centers, radii = np.array([[[3.0, 0.0]]]), np.array([[0.5]])
+    scan = cast_disks(centers, radii, ANGLES, MAX_RANGE)[0]
+    assert scan[np.argmin(np.abs(ANGLES))] == pytest.approx(2.5, abs=1e-3)
+    assert scan[np.argmin(np.abs(ANGLES - np.pi / 2))] == MAX_RANGE
+    np.testing.assert_allclose(scan, cast([[3.0, 0.0, 0.5]]), atol=1e-5)
+    cells = draw_disks(centers, radii, WIDE_GRID)[0]
+    assert abs(int(cells.sum()) - np.pi * 25) <= 6

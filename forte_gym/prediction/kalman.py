@@ -15,13 +15,16 @@ ch. 6; the people trackers of mobile robots, e.g. Arras et al. 2008 and Linder e
    whose cells lie in the Bayesian static map (threshold
    :data:`~forte_gym.mapping.static_map.RECEDING_THRESHOLD`, three hits) may update a track
    but never starts one, so walls and pillars seen for a while never become tracks; nor does a
-   candidate farther than ``grid_margin`` outside the forecast grid, and a track that leaves
-   the grid by more than that is dropped.
+   candidate outside the forecast grid (where the static map cannot vouch for it), a partial
+   arc of fewer than ``spawn_points`` endpoints or one at the end of the field of view (where
+   a fixed-radius fit slides as the robot turns). A track that leaves the grid by more than
+   ``grid_margin`` is dropped.
 2. **Motion filter.** A constant-velocity Kalman filter per track, state (x, y, vx, vy), white
    acceleration noise of ``accel_std``; the first velocity is unknown (``init_speed_std``).
 3. **Association.** Hungarian assignment (:func:`scipy.optimize.linear_sum_assignment`) on the
-   squared Mahalanobis distance of each detection to each track's predicted measurement, gated
-   by the chi-square ``gate_chi2`` and by ``max_gate`` metres.
+   squared Mahalanobis distance of each detection to each track's predicted measurement (the
+   detection's own noise included), gated by the chi-square ``gate_chi2`` and by ``max_gate``
+   metres.
 4. **Track management.** A track is confirmed once it has ``n_confirm`` hits by candidates
    that are not static-like (a wall fragment newly revealed is static by its third hit) and
    moves at ``min_speed`` or faster (a pillar or a person who stands stays in o_t in place);
@@ -31,19 +34,22 @@ ch. 6; the people trackers of mobile robots, e.g. Arras et al. 2008 and Linder e
    its centre and half its radius to either side pass beyond it: negative evidence). A track
    that ``still_scans`` static candidates in a row have updated and that moves slower than
    ``min_speed`` has settled on a wall or a pillar (a walker passing one can hand its track
-   over) and dies.
+   over) and dies. Of two tracks closer than ``merge_dist`` (two on one person) the one hit
+   more recently stays.
 5. **Forecast.** Layer k (t + k dt) holds the static cells of o_t, every dynamic cell of o_t no
    confirmed track explains (in place, as cv-track keeps its untracked blobs), and every
    confirmed track at its predicted position: a disk of its radius widened by
    ``growth_sigma`` times the predicted position standard deviation (at most ``max_growth``),
    cast as a scan from F^_{t+1} among the layer's disks (``footprint="scan"``: the arcs the
    sensor would see, the disks occluding each other, as the oracle and the privileged
-   diagnostics cast theirs) or drawn whole (``"disk"``). A receding walker, whose cells the static map takes in, is moved
-   by its track and not frozen.
+   diagnostics cast theirs) or drawn whole (``"disk"``). A receding walker, whose cells the
+   static map takes in, is moved by its track and not frozen.
 
-The tracker is stateful: each ``forecast`` call processes the history's scans it has not seen
-(one per control cycle, more when the forecast runs every k cycles) and ``reset()`` empties it
-(the FORTE policy calls it at every episode start). Deterministic.
+The tracker is stateful: each ``forecast`` call reads the history's scans it has not read
+(``History.steps``; one per control cycle, more when the forecast runs every k cycles, and a
+gap longer than the history is predicted across) and ``reset()`` empties it (the FORTE policy
+calls it at every episode start). A second call on the same history gives the same forecast.
+Deterministic.
 """
 from __future__ import annotations
 
@@ -73,6 +79,7 @@ class KalmanTrackParams:
     jump: float = 0.25  # m, a gap between consecutive endpoints that starts a new segment
     max_width: float = 1.0  # m, wider segments are not people
     min_points: int = 2  # fewer endpoints: no detection
+    spawn_points: int = 4  # a partial arc (a hidden edge) starts a track only with this many endpoints
     radius: float = 0.25  # m, the body radius a detection is given before its own estimate
     radius_range: tuple[float, float] = (0.15, 0.4)  # m, the estimates' clip
     static_fraction: float = 0.5  # a candidate with more of its cells static starts no track
@@ -91,19 +98,21 @@ class KalmanTrackParams:
     growth_sigma: float = 0.0  # footprint widening per predicted position standard deviation (0: none)
     max_growth: float = 0.5  # m, cap on the widening
     grid_margin: float = 1.0  # m, a track this far outside the forecast grid is dropped
+    merge_dist: float = 0.3  # m, of two tracks closer than this the better one stays
     footprint: str = "scan"  # "scan" | "disk" (module docstring, step 5)
 
     def __post_init__(self) -> None:
         positive = ("jump", "max_width", "radius", "accel_std", "meas_std", "init_speed_std", "max_speed",
-                    "gate_chi2", "max_gate", "occluded_noise")
+                    "gate_chi2", "max_gate", "occluded_noise", "merge_dist")
         for name in positive:
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"KalmanTrackParams.{name} must be a finite number > 0, got {getattr(self, name)!r}")
         for name in ("memory_s", "growth_sigma", "max_growth", "grid_margin", "min_speed"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"KalmanTrackParams.{name} must be a finite number >= 0, got {getattr(self, name)!r}")
-        if min(self.min_points, self.n_confirm, self.free_misses, self.still_scans) < 1:
-            raise ValueError("KalmanTrackParams.min_points, n_confirm, free_misses and still_scans must be >= 1")
+        if min(self.min_points, self.spawn_points, self.n_confirm, self.free_misses, self.still_scans) < 1:
+            raise ValueError("KalmanTrackParams.min_points, spawn_points, n_confirm, free_misses and still_scans "
+                             "must be >= 1")
         lo, hi = self.radius_range
         if not 0 < lo <= self.radius <= hi:
             raise ValueError(f"KalmanTrackParams.radius_range must hold radius: {self.radius_range}, {self.radius}")
@@ -167,11 +176,12 @@ def _fit_circle(pts: np.ndarray, radius: float, center: np.ndarray, iters: int =
 def detect_people(scan: np.ndarray, pose: np.ndarray, angles: np.ndarray, max_range: float,
                   params: KalmanTrackParams) -> Detections:
     """Person candidates of one scan (module docstring, step 1), in the frame of ``pose``'s
-    parent (the odometry frame); none is static and every one may start a track (the
-    predictor fills ``static`` and narrows ``spawn``)."""
+    parent (the odometry frame); none is static (the predictor fills ``static``); ``spawn``
+    holds the whole silhouettes and the partial arcs of at least ``spawn_points`` endpoints
+    that do not touch the field of view's ends (the predictor narrows it further)."""
     ranges = np.asarray(scan, dtype=np.float64)
     local = scan_to_points(ranges, angles, max_range)
-    centers, radii, points, occluded = [], [], [], []
+    centers, radii, points, occluded, spawn = [], [], [], [], []
     lo, hi = params.radius_range
     step = abs(angles[1] - angles[0])
     for a, b in _segments(ranges, local, params.jump):
@@ -192,13 +202,16 @@ def detect_people(scan: np.ndarray, pose: np.ndarray, angles: np.ndarray, max_ra
         radii.append(radius)
         points.append(local[a:b])
         occluded.append(hidden)
+        # a track starts from a whole silhouette, or a partial arc of enough points away from
+        # the field of view's ends (there a fixed-radius fit slides as the robot turns)
+        spawn.append(not hidden or (b - a >= params.spawn_points and a > 0 and b < len(ranges)))
     n = len(centers)
     if not n:
         return Detections(np.zeros((0, 2)), np.zeros(0), [], np.zeros(0, bool), np.zeros(0, bool), np.zeros(0, bool))
     pose = np.asarray(pose, dtype=np.float64)
     return Detections(transform_points(pose, np.asarray(centers)), np.asarray(radii),
                       [transform_points(pose, p) for p in points], np.asarray(occluded),
-                      np.zeros(n, bool), np.ones(n, bool))
+                      np.zeros(n, bool), np.asarray(spawn))
 
 
 class KalmanTracker:
@@ -252,9 +265,10 @@ class KalmanTracker:
         if len(self.x) == 0 or len(det.centers) == 0:
             return []
         p = self.params
-        S = self.P[:, :2, :2] + np.eye(2) * p.meas_std ** 2  # (n, 2, 2)
+        r2 = (p.meas_std * np.where(det.occluded, p.occluded_noise, 1.0)) ** 2  # (m,) per detection
+        S = self.P[:, None, :2, :2] + r2[None, :, None, None] * np.eye(2)  # (n, m, 2, 2)
         d = det.centers[None, :, :] - self.x[:, None, :2]  # (n, m, 2)
-        m2 = np.einsum("nmi,nij,nmj->nm", d, np.linalg.inv(S), d)
+        m2 = np.einsum("nmi,nmij,nmj->nm", d, np.linalg.inv(S), d)
         ok = (m2 <= p.gate_chi2) & (np.hypot(d[..., 0], d[..., 1]) <= p.max_gate)
         cost = np.where(ok, m2, 1e6)
         rows, cols = linear_sum_assignment(cost)
@@ -297,6 +311,21 @@ class KalmanTracker:
         for name in ("x", "P", "radius", "hits", "age_miss", "free", "ids", "conf", "still"):
             setattr(self, name, getattr(self, name)[keep])
 
+    def _duplicates(self) -> np.ndarray:
+        """(n,) bool: tracks within ``merge_dist`` of a better one (hit more recently, then hit
+        more often, then older), two tracks on one person."""
+        n = len(self.x)
+        dup = np.zeros(n, bool)
+        if n < 2:
+            return dup
+        d = np.hypot(*(self.x[:, None, :2] - self.x[None, :, :2]).transpose(2, 0, 1))
+        rank = np.lexsort((self.ids, -self.hits, self.age_miss))  # best first
+        for a_pos, i in enumerate(rank):
+            if not dup[i]:
+                later = rank[a_pos + 1:]
+                dup[later[d[i, later] < self.params.merge_dist]] = True
+        return dup
+
     def _seen_through(self, scan: np.ndarray, pose: np.ndarray, angles: np.ndarray, max_range: float) -> np.ndarray:
         """(n,) bool: the scan's beams toward each track's predicted centre and half its radius
         to either side all pass beyond it (it should have been seen and was not there)."""
@@ -311,10 +340,13 @@ class KalmanTracker:
         rng = np.asarray(scan, dtype=np.float64)[beam]
         return in_fov & (rng > (dist + self.radius)[:, None]).all(axis=1)
 
-    def step(self, det: Detections, scan: np.ndarray, pose: np.ndarray, angles: np.ndarray, max_range: float) -> None:
-        """One scan: predict, associate, update, coast or delete, start tracks (steps 2-4)."""
+    def step(self, det: Detections, scan: np.ndarray, pose: np.ndarray, angles: np.ndarray, max_range: float,
+             dt: float | None = None) -> None:
+        """One scan, ``dt`` after the last (the control period by default): predict, associate,
+        update, coast or delete, start tracks (steps 2-4)."""
         p = self.params
-        self.predict()
+        dt = self.dt if dt is None else float(dt)
+        self.predict(dt)
         pairs = self._associate(det)
         hit = np.zeros(len(self.x), bool)
         used = np.zeros(len(det.centers), bool)
@@ -325,7 +357,7 @@ class KalmanTracker:
             self.matched[j] = int(self.ids[i])
         through = self._seen_through(scan, pose, angles, max_range)
         miss = ~hit
-        self.age_miss[miss] += self.dt
+        self.age_miss[miss] += dt
         self.free[miss & through] += 1
         self.free[miss & ~through] = 0
         speed = np.hypot(self.x[:, 2], self.x[:, 3])
@@ -333,6 +365,7 @@ class KalmanTracker:
         keep = hit | (self.conf & (self.age_miss <= p.memory_s) & (self.free < p.free_misses))
         keep &= ~((self.still >= p.still_scans) & (speed < p.min_speed))  # settled on a wall or a pillar
         self.keep(keep)
+        self.keep(~self._duplicates())
         self._spawn(det, [j for j in range(len(det.centers)) if not used[j] and det.spawn[j]])
 
     def forecast_states(self, tau: int) -> tuple[np.ndarray, np.ndarray]:
@@ -415,38 +448,49 @@ class KalmanTrackPredictor:
         self.static_map = static_params(static_threshold)
         self.params = KalmanTrackParams(**params)
         self.tracker = KalmanTracker(self.params, dt)
-        self._last: tuple[np.ndarray, np.ndarray] | None = None  # the last scan and pose processed
-        self._last_step: int | None = None  # the last History.steps entry processed
+        self.reset()
 
     def reset(self) -> None:
         """Forget every track (a new episode)."""
         self.tracker.reset()
-        self._last = None
-        self._last_step: int | None = None
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # the last scan and pose read
+        self._last_step: int | None = None  # its History.steps entry
+        self._last_det: Detections | None = None  # its candidates (which cells of o_t the tracks explain)
 
-    def _new_entries(self, history: History) -> list[int] | range:
-        """Indices of the history's entries the tracker has not processed: by their step index
-        (``History.steps``; an index below the last one processed is a new episode), else by
-        finding the last scan and pose it processed (all entries, after the warm-start copies of
-        the first, when it is not there)."""
-        if history.steps is not None:
-            steps = np.asarray(history.steps, dtype=np.int64)
-            if self._last_step is not None and steps[-1] < self._last_step:
-                self.reset()
-            after = -1 if self._last_step is None else self._last_step
-            new = [j for j in range(len(steps)) if steps[j] > after and (j == 0 or steps[j] != steps[j - 1])]
-            self._last_step = int(steps[-1])
-            return new
+    def _new_entries(self, history: History) -> list[tuple[int, int]]:
+        """(index, control steps since the entry read before it) of the history's entries the
+        tracker has not read. By ``History.steps``: an entry is new when its step is past the
+        last one read, and a new episode (the tracker resets) shows as a last step below the
+        last one read or a different scan at that step. Without steps, the entries after the
+        last scan and pose read (all of them, after the warm-start copies of the first, when
+        that one is not there; an entry equal to it counts as read), one step apart."""
         scans, poses = np.asarray(history.scans), np.asarray(history.poses)
-        if self._last is not None:
-            for j in range(len(scans) - 1, -1, -1):
-                if np.array_equal(scans[j], self._last[0]) and np.array_equal(poses[j], self._last[1]):
-                    return range(j + 1, len(scans))
-            self.reset()
-        first = 0
-        while first + 1 < len(scans) and np.array_equal(scans[first + 1], scans[0]) and np.array_equal(poses[first + 1], poses[0]):
-            first += 1
-        return range(first, len(scans))
+        if history.steps is None:
+            start = None
+            if self._last is not None:
+                start = next((j + 1 for j in range(len(scans) - 1, -1, -1) if self._is_last(scans[j], poses[j])), None)
+                if start is None:
+                    self.reset()
+            if start is None:
+                start = 0
+                while start + 1 < len(scans) and np.array_equal(scans[start + 1], scans[0]) \
+                        and np.array_equal(poses[start + 1], poses[0]):
+                    start += 1
+            return [(j, 1) for j in range(start, len(scans))]
+        steps = np.asarray(history.steps, dtype=np.int64)
+        if self._last_step is not None:
+            at = np.flatnonzero(steps == self._last_step)
+            if steps[-1] < self._last_step or (len(at) and not self._is_last(scans[at[-1]], poses[at[-1]])):
+                self.reset()
+        out, prev = [], self._last_step
+        for j in range(len(steps)):
+            if (prev is None or steps[j] > prev) and (j == 0 or steps[j] != steps[j - 1]):
+                out.append((j, 1 if prev is None else int(steps[j] - prev)))
+                prev = int(steps[j])
+        return out
+
+    def _is_last(self, scan: np.ndarray, pose: np.ndarray) -> bool:
+        return self._last is not None and np.array_equal(scan, self._last[0]) and np.array_equal(pose, self._last[1])
 
     def forecast(self, history: History, n_samples: int = 8, generator: torch.Generator | None = None) -> Forecast:
         from forte_gym.mapping.pipeline import prepare_forte_inputs
@@ -455,15 +499,16 @@ class KalmanTrackPredictor:
         static = inp.static_binary >= 0.5
         angles, max_range = history.sensor.angles, history.sensor.max_range
         self.tracker.dt, self._sensor = float(history.dt), history.sensor
-        det = None
-        for j in self._new_entries(history):
+        for j, gap in self._new_entries(history):
             det = detect_people(history.scans[j], history.poses[j], angles, max_range, self.params)
             det.static = self._static_like(det, static, inp.frame)
-            det.spawn = ~det.static & self._near_grid(det.centers, inp.frame, self.params.grid_margin)
-            self.tracker.step(det, history.scans[j], history.poses[j], angles, max_range)
+            det.spawn &= ~det.static & self._near_grid(det.centers, inp.frame, 0.0)
+            self.tracker.step(det, history.scans[j], history.poses[j], angles, max_range, dt=gap * self.tracker.dt)
+            self._last = (np.array(history.scans[j]), np.array(history.poses[j]))
+            self._last_step = None if history.steps is None else int(history.steps[j])
+            self._last_det = det
         self.tracker.keep(self._near_grid(self.tracker.x[:, :2], inp.frame, self.params.grid_margin))
-        self._last = (np.array(history.scans[-1]), np.array(history.poses[-1]))
-        probs = self._layers(inp.past_ogm[-1] >= 0.5, inp.frame, det)
+        probs = self._layers(inp.past_ogm[-1] >= 0.5, inp.frame, self._last_det)
         return Forecast(probs=probs.astype(np.float32), frames=np.tile(np.asarray(inp.frame, dtype=np.float64), (self.tau, 1)),
                         n_samples=1, info={"tracks": int(self.tracker.confirmed.sum())})
 
@@ -482,7 +527,7 @@ class KalmanTrackPredictor:
         """(n,) bool: more than ``static_fraction`` of the candidate's cells in the grid are static."""
         out = np.zeros(len(det.points), bool)
         for i, pts in enumerate(det.points):
-            c = self._cells(pts, frame)
+            c = np.unique(self._cells(pts, frame), axis=0)
             out[i] = len(c) > 0 and static[c[:, 0], c[:, 1]].mean() > self.params.static_fraction
         return out
 
