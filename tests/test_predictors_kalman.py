@@ -11,7 +11,13 @@ from forte_gym.geometry import constant_velocity_pose, inverse_transform_points
 from forte_gym.mapping import HistoryBuffer
 from forte_gym.mapping.grid import WIDE_GRID
 from forte_gym.prediction.base import available_predictors, make_predictor
-from forte_gym.prediction.kalman import KalmanTrackParams, KalmanTrackPredictor, cast_disks, detect_people, draw_disks
+from forte_gym.prediction.kalman import (
+    KalmanTrackParams,
+    KalmanTrackPredictor,
+    cast_disks,
+    detect_people,
+    draw_disks,
+)
 from forte_gym.spec import DEFAULT_SENSOR
 
 ANGLES, MAX_RANGE = DEFAULT_SENSOR.angles, DEFAULT_SENSOR.max_range
