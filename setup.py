@@ -5,7 +5,7 @@ from setuptools import find_packages, setup
 
 setup(
     name="forte-gym",
-    version="0.2.0",
+    version="0.3.0",
     description="FORTE crowd navigation: LiDAR OGM forecasting with latent diffusion and "
     "topology-driven spatiotemporal risk-aware planning, on pymunk Gymnasium environments",
     long_description=open("README.md", encoding="utf-8").read(),

@@ -5,7 +5,7 @@ ForteScenario1-v0 ... ForteScenario6-v0) by entry-point strings, so it stays lig
 """
 from __future__ import annotations
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 from forte_gym.registration import ENV_IDS, register_envs
 
