@@ -443,11 +443,11 @@ class KalmanTrackPredictor:
     name = "kf-track"
 
     def __init__(self, tau: int = 10, grid: GridSpec = DEFAULT_GRID, static_threshold: float = RECEDING_THRESHOLD,
-                 dt: float = CONTROL_DT, **params) -> None:
+                 **params) -> None:
         self.tau, self.grid = int(tau), grid
         self.static_map = static_params(static_threshold)
         self.params = KalmanTrackParams(**params)
-        self.tracker = KalmanTracker(self.params, dt)
+        self.tracker = KalmanTracker(self.params)  # its dt is each history's
         self.reset()
 
     def reset(self) -> None:
